@@ -1,0 +1,336 @@
+//! Typed, validated simulation configuration (`configs/*.toml`): how to simulate. What to simulate
+//! (protocols × ξ × amplitudes × seeds) is a job (`sweep::job`).
+//!
+//! Every struct is `deny_unknown_fields`; after parsing, [`Config::validate`] checks every value
+//! against its allowed range and returns an [`InputError`] naming file, key and range.
+//! Omitted keys take the study's values (PHYSICS.md §11), so `configs/paper.toml` only spells
+//! them out for the reader.
+
+use crate::error::InputError;
+use serde::{Deserialize, Serialize};
+use std::path::Path;
+
+/// Largest N accepted; beyond this the neighbor list and snapshots of one task no longer fit a
+/// typical node's memory per rank (≈ 1 KiB per particle in the working set).
+pub const MAX_PARTICLES: usize = 4_000_000;
+
+/// The whole simulation configuration.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+#[serde(deny_unknown_fields)]
+pub struct Config {
+    #[serde(default)]
+    pub system: System,
+    #[serde(default)]
+    pub neighbors: Neighbors,
+    #[serde(default)]
+    pub minimizer: Minimizer,
+    #[serde(default)]
+    pub quench: Quench,
+    #[serde(default)]
+    pub drive: Drive,
+    #[serde(default)]
+    pub moduli: Moduli,
+    #[serde(default)]
+    pub record: Record,
+}
+
+/// §1–§2: system size, packing fraction and potential exponent.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct System {
+    /// Number of particles N (even, ≥ 4; 50:50 bidisperse).
+    pub n: usize,
+    /// Packing fraction φ ∈ (0, 1).
+    pub phi: f64,
+    /// Potential exponent α > 1 (2.5 Hertz, 2 harmonic).
+    pub alpha: f64,
+}
+
+impl Default for System {
+    fn default() -> Self {
+        System {
+            n: 2048,
+            phi: 0.95,
+            alpha: 2.5,
+        }
+    }
+}
+
+/// Verlet list parameters.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Neighbors {
+    /// Verlet skin (units of the small diameter). Larger: fewer rebuilds, longer lists.
+    pub skin: f64,
+}
+
+impl Default for Neighbors {
+    fn default() -> Self {
+        Neighbors { skin: 0.25 }
+    }
+}
+
+/// §5: FIRE 2.0 (Guénolé et al. 2020) parameters and the convergence criterion.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Minimizer {
+    /// Convergence: max_i |F_i| < ftol (projected force for AQRD).
+    pub ftol: f64,
+    /// Iteration budget of one minimization (one quasistatic step).
+    pub max_iterations: u64,
+    /// Initial time step.
+    pub dt0: f64,
+    /// Largest time step.
+    pub dt_max: f64,
+    /// Smallest time step the decrease may reach.
+    pub dt_min: f64,
+    /// Number of downhill steps before dt may grow (N_delay).
+    pub n_delay: u32,
+    /// Time-step growth factor (f_inc > 1).
+    pub f_inc: f64,
+    /// Time-step decrease factor on an uphill move (0 < f_dec < 1).
+    pub f_dec: f64,
+    /// Initial velocity-mixing parameter α₀.
+    pub alpha0: f64,
+    /// Mixing decay factor f_α.
+    pub f_alpha: f64,
+    /// Newton–CG polish once max|F| falls below this value (0 = off, plain FIRE to ftol).
+    /// The polish converges to the same minimum FIRE is heading for (it only starts inside the
+    /// basin); see BENCHMARKS.md for the equivalence study.
+    pub polish_below: f64,
+}
+
+impl Default for Minimizer {
+    fn default() -> Self {
+        Minimizer {
+            ftol: 1e-12,
+            max_iterations: 200_000,
+            dt0: 0.1,
+            dt_max: 1.0,
+            dt_min: 1e-4,
+            n_delay: 5,
+            f_inc: 1.1,
+            f_dec: 0.5,
+            alpha0: 0.1,
+            f_alpha: 0.99,
+            polish_below: 0.0,
+        }
+    }
+}
+
+/// §4: the quench of the random initial positions to the inherent state.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Quench {
+    /// Iteration budget of the quench from uniform random positions (slow: it starts far away).
+    pub max_iterations: u64,
+}
+
+impl Default for Quench {
+    fn default() -> Self {
+        Quench {
+            max_iterations: 5_000_000,
+        }
+    }
+}
+
+/// §6–§8: step sizes, number of cycles and the field grid.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Drive {
+    /// AQS strain step Δγ.
+    pub strain_step: f64,
+    /// AQRD displacement step Δũ/L.
+    pub displacement_step: f64,
+    /// Number of cycles T after the ramp.
+    pub cycles: usize,
+    /// Field grid size M (0: M = round(L), the study's convention, §7).
+    pub field_grid: usize,
+}
+
+impl Default for Drive {
+    fn default() -> Self {
+        Drive {
+            strain_step: 1e-4,
+            displacement_step: 1e-4,
+            cycles: 10,
+            field_grid: 0,
+        }
+    }
+}
+
+/// §9: exact linear-response moduli.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Moduli {
+    /// Compute μ, κ and 𝔉 at the initial state and the last snapshot.
+    pub enabled: bool,
+    /// CG stops when ‖r‖ ≤ rtol ‖b‖.
+    pub cg_rtol: f64,
+    /// CG iteration budget.
+    pub cg_max_iterations: usize,
+}
+
+impl Default for Moduli {
+    fn default() -> Self {
+        Moduli {
+            enabled: true,
+            cg_rtol: 1e-12,
+            cg_max_iterations: 100_000,
+        }
+    }
+}
+
+/// What a task records besides its summaries.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Record {
+    /// Store positions at +A after the ramp and after each cycle (needed for MSD anyway; this
+    /// only decides whether they are kept in the output).
+    pub snapshots: bool,
+    /// Store the per-step curve (strain, stress, energy, FIRE iterations).
+    pub curve: bool,
+}
+
+impl Default for Record {
+    fn default() -> Self {
+        Record {
+            snapshots: true,
+            curve: true,
+        }
+    }
+}
+
+fn err(source: &str, key: &str, message: String) -> InputError {
+    InputError::new(source, key, message)
+}
+
+/// Checks `lo < v < hi` style ranges and finiteness with one message shape.
+fn check_range(source: &str, key: &str, v: f64, lo: f64, hi: f64, open_lo: bool, open_hi: bool) -> Result<(), InputError> {
+    let lo_ok = if open_lo { v > lo } else { v >= lo };
+    let hi_ok = if open_hi { v < hi } else { v <= hi };
+    if v.is_finite() && lo_ok && hi_ok {
+        return Ok(());
+    }
+    let l = if open_lo { "(" } else { "[" };
+    let h = if open_hi { ")" } else { "]" };
+    let hs = if hi.is_infinite() { "inf".to_string() } else { format!("{hi}") };
+    Err(err(source, key, format!("must be in {l}{lo}, {hs}{h} (got {v})")))
+}
+
+impl Config {
+    /// Parses TOML text; `source` names it in errors (a path or "embedded ...").
+    pub fn from_toml_str(text: &str, source: &str) -> Result<Config, InputError> {
+        let config: Config = toml::from_str(text).map_err(|e| toml_error(source, &e))?;
+        config.validate(source)?;
+        Ok(config)
+    }
+
+    /// Reads and validates a config file.
+    pub fn load(path: &Path) -> Result<(Config, String), InputError> {
+        let source = path.display().to_string();
+        let text = read_text(path)?;
+        let config = Config::from_toml_str(&text, &source)?;
+        Ok((config, text))
+    }
+
+    /// Checks every value against its allowed range.
+    pub fn validate(&self, source: &str) -> Result<(), InputError> {
+        let s = &self.system;
+        if s.n < 4 || s.n % 2 != 0 || s.n > MAX_PARTICLES {
+            return Err(err(
+                source,
+                "[system] n",
+                format!("must be an even integer in [4, {MAX_PARTICLES}] (got {})", s.n),
+            ));
+        }
+        check_range(source, "[system] phi", s.phi, 0.0, 1.0, true, true)?;
+        check_range(source, "[system] alpha", s.alpha, 1.0, 10.0, true, false)?;
+        check_range(source, "[neighbors] skin", self.neighbors.skin, 0.0, 2.0, true, false)?;
+        let m = &self.minimizer;
+        check_range(source, "[minimizer] ftol", m.ftol, 0.0, 1.0, true, true)?;
+        if m.max_iterations == 0 {
+            return Err(err(source, "[minimizer] max_iterations", "must be ≥ 1 (got 0)".into()));
+        }
+        check_range(source, "[minimizer] dt0", m.dt0, 0.0, 10.0, true, false)?;
+        check_range(source, "[minimizer] dt_max", m.dt_max, m.dt0, 10.0, false, false)
+            .map_err(|e| InputError { message: format!("{} (dt_max must be ≥ dt0 = {})", e.message, m.dt0), ..e })?;
+        check_range(source, "[minimizer] dt_min", m.dt_min, 0.0, m.dt0, false, false)
+            .map_err(|e| InputError { message: format!("{} (dt_min must be ≤ dt0 = {})", e.message, m.dt0), ..e })?;
+        if m.n_delay > 10_000 {
+            return Err(err(source, "[minimizer] n_delay", format!("must be in [0, 10000] (got {})", m.n_delay)));
+        }
+        check_range(source, "[minimizer] f_inc", m.f_inc, 1.0, 2.0, true, false)?;
+        check_range(source, "[minimizer] f_dec", m.f_dec, 0.0, 1.0, true, true)?;
+        check_range(source, "[minimizer] alpha0", m.alpha0, 0.0, 1.0, true, true)?;
+        check_range(source, "[minimizer] f_alpha", m.f_alpha, 0.0, 1.0, true, false)?;
+        check_range(source, "[minimizer] polish_below", m.polish_below, 0.0, 1.0, false, true)?;
+        if self.quench.max_iterations == 0 {
+            return Err(err(source, "[quench] max_iterations", "must be ≥ 1 (got 0)".into()));
+        }
+        let d = &self.drive;
+        check_range(source, "[drive] strain_step", d.strain_step, 0.0, 0.01, true, false)?;
+        check_range(source, "[drive] displacement_step", d.displacement_step, 0.0, 0.01, true, false)?;
+        if d.cycles == 0 || d.cycles > 10_000 {
+            return Err(err(source, "[drive] cycles", format!("must be in [1, 10000] (got {})", d.cycles)));
+        }
+        if d.field_grid != 0 && !(4..=4096).contains(&d.field_grid) {
+            return Err(err(
+                source,
+                "[drive] field_grid",
+                format!("must be 0 (M = round(L)) or in [4, 4096] (got {})", d.field_grid),
+            ));
+        }
+        let mo = &self.moduli;
+        check_range(source, "[moduli] cg_rtol", mo.cg_rtol, 0.0, 1e-3, true, false)?;
+        if mo.cg_max_iterations == 0 {
+            return Err(err(source, "[moduli] cg_max_iterations", "must be ≥ 1 (got 0)".into()));
+        }
+        Ok(())
+    }
+
+    /// Box side L = sqrt(N π (1 + 1.4²) / (8 φ)) (§1).
+    pub fn box_length(&self) -> f64 {
+        crate::model::box_length(self.system.n, self.system.phi)
+    }
+
+    /// The field grid size M actually used (§7).
+    pub fn field_grid(&self) -> usize {
+        if self.drive.field_grid == 0 {
+            (self.box_length().round() as usize).max(4)
+        } else {
+            self.drive.field_grid
+        }
+    }
+
+    /// Canonical TOML of the effective configuration (every key spelled out), for provenance.
+    pub fn to_toml(&self) -> String {
+        toml::to_string(self).expect("a Config always serializes")
+    }
+}
+
+/// Reads a UTF-8 text file, with an error that names the file.
+pub fn read_text(path: &Path) -> Result<String, InputError> {
+    let source = path.display().to_string();
+    match std::fs::read(path) {
+        Ok(bytes) => String::from_utf8(bytes).map_err(|_| InputError::whole(source, "is not UTF-8 text")),
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => Err(InputError::whole(source, "no such file")),
+        Err(e) => Err(InputError::whole(source, format!("cannot be read: {e}"))),
+    }
+}
+
+/// Turns a toml/serde error into one paragraph that names the file, line and key.
+pub fn toml_error(source: &str, e: &toml::de::Error) -> InputError {
+    let msg = e.message().trim().to_string();
+    let location = match e.span() {
+        Some(_) => {
+            // toml's Display carries "TOML parse error at line L, column C" plus a snippet; keep
+            // the first line only for a one-paragraph message.
+            let full = e.to_string();
+            full.lines().next().unwrap_or("").trim().trim_end_matches(':').to_string()
+        }
+        None => String::new(),
+    };
+    let message = if location.is_empty() { msg } else { format!("{location}: {msg}") };
+    InputError::whole(source, message.replace('\n', " "))
+}

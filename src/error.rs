@@ -1,0 +1,97 @@
+//! Error types. `InputError` is everything a user can get wrong (files, keys, ranges, CLI
+//! arguments, existing outputs): the binary maps it to exit code 2. `SimError` is a task that ran
+//! and failed (a minimization that did not converge, a non-finite value): the sweep records it as
+//! the task's error and goes on.
+
+use std::fmt;
+
+/// A user input error: names the file (or argument), the key and what is allowed.
+#[derive(Debug, Clone, PartialEq)]
+pub struct InputError {
+    /// The file or source the input came from (a path, "command line", "embedded quick job").
+    pub source: String,
+    /// The key, e.g. "[system] phi"; empty when the error concerns the whole file.
+    pub key: String,
+    /// What is wrong and what is allowed, e.g. "must be in (0, 1) (got 1.2)".
+    pub message: String,
+}
+
+impl InputError {
+    pub fn new(source: impl Into<String>, key: impl Into<String>, message: impl Into<String>) -> Self {
+        InputError {
+            source: source.into(),
+            key: key.into(),
+            message: message.into(),
+        }
+    }
+
+    /// An error about a whole file or argument, without a key.
+    pub fn whole(source: impl Into<String>, message: impl Into<String>) -> Self {
+        Self::new(source, "", message)
+    }
+}
+
+impl fmt::Display for InputError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        if self.key.is_empty() {
+            write!(f, "{}: {}", self.source, self.message)
+        } else {
+            write!(f, "{}: {} {}", self.source, self.key, self.message)
+        }
+    }
+}
+
+impl std::error::Error for InputError {}
+
+/// Why a minimization stopped (argmin-style typed termination; PHYSICS.md §5).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+pub enum Termination {
+    /// max_i |F_i| < ftol (for AQRD the projected force).
+    Converged,
+    /// The iteration budget ran out before convergence.
+    MaxIterations,
+    /// A force, energy or position became NaN or infinite.
+    NonFinite,
+    /// The caller asked to stop (signal); no result.
+    Interrupted,
+}
+
+impl fmt::Display for Termination {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        let s = match self {
+            Termination::Converged => "converged",
+            Termination::MaxIterations => "maximum iterations reached",
+            Termination::NonFinite => "non-finite value",
+            Termination::Interrupted => "interrupted",
+        };
+        f.write_str(s)
+    }
+}
+
+/// A task that ran and could not produce a result.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum SimError {
+    /// A minimization failed; carries where and its numbers (PHYSICS.md §5: never a silent pass).
+    #[error("minimization failed during {stage} (step {step}): {termination} after {iterations} iterations, max|F| = {max_force:.3e} (ftol {ftol:.1e})")]
+    Minimization {
+        stage: String,
+        step: usize,
+        termination: Termination,
+        iterations: u64,
+        max_force: f64,
+        ftol: f64,
+    },
+    /// A linear-response solve did not reach its tolerance.
+    #[error("linear response ({what}) did not converge: residual {residual:.3e} after {iterations} CG iterations")]
+    LinearResponse {
+        what: String,
+        iterations: usize,
+        residual: f64,
+    },
+    /// Inconsistent input discovered while simulating (e.g. an --initial file of the wrong size).
+    #[error("{0}")]
+    Input(String),
+    /// Stopped on request (SIGTERM/SIGINT); not a failure of the task.
+    #[error("interrupted")]
+    Interrupted,
+}

@@ -1,0 +1,232 @@
+//! FIRE 2.0 (Guénolé et al., Comput. Mater. Sci. 175, 109584 (2020); after Bitzek et al.,
+//! PRL 97, 170201 (2006)) for the disk packing, optionally constrained to the hyperplane
+//! ⟨c|r − r₀⟩ = const of an AQRD step (§7).
+//!
+//! State: velocities v (real coordinates, unit masses), time step Δt, mixing α, the count of
+//! consecutive downhill steps. One iteration, with P = F·v:
+//! * P > 0: after N_delay downhill steps, Δt ← min(f_inc Δt, Δt_max), α ← f_α α;
+//! * P ≤ 0: (after the first N_delay iterations) Δt ← max(f_dec Δt, Δt_min), α ← α₀; then the
+//!   FIRE 2.0 correction x ← x − ½Δt v and v ← 0;
+//! * semi-implicit Euler: v ← v + Δt F, mixing v ← (1−α) v + α |v| F/|F|, x ← x + Δt v.
+//!
+//! Norms |v|, |F| are over the whole 2N vector (no ε regularization: TOOLCHAIN.md notes that
+//! sqrt(ΣF² + ε) degrades FIRE to damped dynamics at small forces). Convergence is
+//! max_i |F_i| < ftol on the per-particle force norm (§5). With a constraint c (⟨c|c⟩ = 1) the
+//! forces and velocities are projected, F⊥ = F − ⟨F|c⟩c (a Lagrange multiplier), and convergence
+//! is judged on F⊥. Positions move in real coordinates; the reduced frame follows
+//! (s_x += Δx − γΔy).
+
+use crate::config::Minimizer as MinimizerConfig;
+use crate::error::Termination;
+use crate::model::{Evaluation, ForceField, Packing};
+use std::sync::atomic::{AtomicBool, Ordering};
+
+/// FIRE parameters (see `[minimizer]` in the config for meanings and defaults).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FireParams {
+    pub ftol: f64,
+    pub max_iterations: u64,
+    pub dt0: f64,
+    pub dt_max: f64,
+    pub dt_min: f64,
+    pub n_delay: u32,
+    pub f_inc: f64,
+    pub f_dec: f64,
+    pub alpha0: f64,
+    pub f_alpha: f64,
+}
+
+impl FireParams {
+    pub fn from_config(m: &MinimizerConfig) -> FireParams {
+        FireParams {
+            ftol: m.ftol,
+            max_iterations: m.max_iterations,
+            dt0: m.dt0,
+            dt_max: m.dt_max,
+            dt_min: m.dt_min,
+            n_delay: m.n_delay,
+            f_inc: m.f_inc,
+            f_dec: m.f_dec,
+            alpha0: m.alpha0,
+            f_alpha: m.f_alpha,
+        }
+    }
+}
+
+/// The outcome of one minimization.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FireStats {
+    pub termination: Termination,
+    /// Force evaluations after the initial one (0 if the start was already converged).
+    pub iterations: u64,
+    /// Final max_i |F_i| (projected for a constrained minimization).
+    pub max_force: f64,
+    /// Energy, virial and contacts at the final positions.
+    pub evaluation: Evaluation,
+    /// ⟨F|c⟩ of the full force at the final positions (0 without constraint).
+    pub force_along_pattern: f64,
+}
+
+/// FIRE with its work buffers (reused between minimizations: no allocation per step).
+#[derive(Debug, Clone)]
+pub struct Fire {
+    pub params: FireParams,
+    vx: Vec<f64>,
+    vy: Vec<f64>,
+    /// Forces at the last evaluated positions (projected when constrained).
+    pub fx: Vec<f64>,
+    pub fy: Vec<f64>,
+}
+
+/// Polls for a stop request every this many iterations (an atomic load is cheap, but not free).
+const STOP_POLL_INTERVAL: u64 = 256;
+
+impl Fire {
+    pub fn new(params: FireParams) -> Fire {
+        Fire {
+            params,
+            vx: Vec::new(),
+            vy: Vec::new(),
+            fx: Vec::new(),
+            fy: Vec::new(),
+        }
+    }
+
+    /// Minimizes `p` in place at fixed box and strain. `constraint` = (c_x, c_y) with ⟨c|c⟩ = 1.
+    pub fn minimize(
+        &mut self,
+        p: &mut Packing,
+        ff: &mut ForceField,
+        constraint: Option<(&[f64], &[f64])>,
+        stop: Option<&AtomicBool>,
+    ) -> FireStats {
+        let n = p.n();
+        let prm = self.params;
+        self.vx.clear();
+        self.vx.resize(n, 0.0);
+        self.vy.clear();
+        self.vy.resize(n, 0.0);
+        self.fx.resize(n, 0.0);
+        self.fy.resize(n, 0.0);
+        let ftol2 = prm.ftol * prm.ftol;
+
+        let mut ev = ff.compute(p, &mut self.fx, &mut self.fy);
+        let (mut fc, mut fmax2, mut fnorm2) = project(&mut self.fx, &mut self.fy, constraint);
+        let stats = |termination, iterations, fmax2: f64, ev, fc| FireStats {
+            termination,
+            iterations,
+            max_force: fmax2.sqrt(),
+            evaluation: ev,
+            force_along_pattern: fc,
+        };
+        if !ev.energy.is_finite() || !fmax2.is_finite() {
+            return stats(Termination::NonFinite, 0, fmax2, ev, fc);
+        }
+        if fmax2 < ftol2 {
+            return stats(Termination::Converged, 0, fmax2, ev, fc);
+        }
+
+        let mut dt = prm.dt0;
+        let mut alpha = prm.alpha0;
+        let mut n_pos: u32 = 0;
+        for it in 1..=prm.max_iterations {
+            let (vx, vy) = (&mut self.vx[..n], &mut self.vy[..n]);
+            let (fx, fy) = (&self.fx[..n], &self.fy[..n]);
+            let mut power = 0.0;
+            for i in 0..n {
+                power += fx[i] * vx[i] + fy[i] * vy[i];
+            }
+            if power > 0.0 {
+                n_pos += 1;
+                if n_pos > prm.n_delay {
+                    dt = (dt * prm.f_inc).min(prm.dt_max);
+                    alpha *= prm.f_alpha;
+                }
+            } else {
+                n_pos = 0;
+                if it > prm.n_delay as u64 {
+                    dt = (dt * prm.f_dec).max(prm.dt_min);
+                    alpha = prm.alpha0;
+                }
+                let h = -0.5 * dt;
+                let g = p.strain;
+                for i in 0..n {
+                    let (dx, dy) = (h * vx[i], h * vy[i]);
+                    p.sx[i] += dx - g * dy;
+                    p.sy[i] += dy;
+                }
+                vx.fill(0.0);
+                vy.fill(0.0);
+            }
+            // v ← v + Δt F, then mix with |v| F/|F|.
+            let mut vnorm2 = 0.0;
+            for i in 0..n {
+                vx[i] += dt * fx[i];
+                vy[i] += dt * fy[i];
+                vnorm2 += vx[i] * vx[i] + vy[i] * vy[i];
+            }
+            let mix = if fnorm2 > 0.0 { alpha * (vnorm2 / fnorm2).sqrt() } else { 0.0 };
+            let keep = 1.0 - alpha;
+            let g = p.strain;
+            for i in 0..n {
+                vx[i] = keep * vx[i] + mix * fx[i];
+                vy[i] = keep * vy[i] + mix * fy[i];
+                let (dx, dy) = (dt * vx[i], dt * vy[i]);
+                p.sx[i] += dx - g * dy;
+                p.sy[i] += dy;
+            }
+            if let Some((cx, cy)) = constraint {
+                // Keep v ⊥ c against rounding drift.
+                let vc = dot(vx, vy, cx, cy);
+                for i in 0..n {
+                    vx[i] -= vc * cx[i];
+                    vy[i] -= vc * cy[i];
+                }
+            }
+            ev = ff.compute(p, &mut self.fx, &mut self.fy);
+            (fc, fmax2, fnorm2) = project(&mut self.fx, &mut self.fy, constraint);
+            if !ev.energy.is_finite() || !fmax2.is_finite() {
+                return stats(Termination::NonFinite, it, fmax2, ev, fc);
+            }
+            if fmax2 < ftol2 {
+                return stats(Termination::Converged, it, fmax2, ev, fc);
+            }
+            if it % STOP_POLL_INTERVAL == 0 && stop.is_some_and(|s| s.load(Ordering::Relaxed)) {
+                return stats(Termination::Interrupted, it, fmax2, ev, fc);
+            }
+        }
+        stats(Termination::MaxIterations, prm.max_iterations, fmax2, ev, fc)
+    }
+}
+
+fn dot(ax: &[f64], ay: &[f64], bx: &[f64], by: &[f64]) -> f64 {
+    let mut s = 0.0;
+    for i in 0..ax.len() {
+        s += ax[i] * bx[i] + ay[i] * by[i];
+    }
+    s
+}
+
+/// Projects F ⊥ c in place when constrained; returns (⟨F|c⟩ of the full force, max_i |F_i|²,
+/// |F|²) of the (projected) force.
+fn project(fx: &mut [f64], fy: &mut [f64], constraint: Option<(&[f64], &[f64])>) -> (f64, f64, f64) {
+    let n = fx.len();
+    let mut fc = 0.0;
+    if let Some((cx, cy)) = constraint {
+        fc = dot(fx, fy, cx, cy);
+        for i in 0..n {
+            fx[i] -= fc * cx[i];
+            fy[i] -= fc * cy[i];
+        }
+    }
+    let (mut fmax2, mut fnorm2) = (0.0f64, 0.0);
+    for i in 0..n {
+        let f2 = fx[i] * fx[i] + fy[i] * fy[i];
+        fnorm2 += f2;
+        // `max` would drop a NaN; keep it visible.
+        if f2 > fmax2 || f2.is_nan() {
+            fmax2 = f2;
+        }
+    }
+    (fc, fmax2, fnorm2)
+}

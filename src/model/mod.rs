@@ -1,0 +1,13 @@
+//! The model (PHYSICS.md §1–§3): particles in a Lees-Edwards box, the Hertzian pair law, the
+//! neighbor lists and the force/energy/virial evaluation built on them.
+
+pub mod forces;
+pub mod neighbors;
+pub mod packing;
+pub mod potential;
+pub mod snapshot;
+
+pub use forces::{Contact, Evaluation, ForceField};
+pub use neighbors::NeighborList;
+pub use packing::{box_length, min_image, Packing, LARGE_RADIUS, SMALL_RADIUS};
+pub use potential::Potential;

@@ -1,0 +1,270 @@
+//! Neighbor search that knows Lees-Edwards (PHYSICS.md §3): a cell list finds candidate pairs, a
+//! Verlet list with skin keeps them, and a displacement-plus-strain criterion decides rebuilds.
+//!
+//! * Half list in CSR form: for each i, the partners j > i (and, in tiny boxes, further images)
+//!   with the reduced image shift that was the Lees-Edwards minimum image at build time. Between
+//!   builds the force loop needs no rounding: ds = s_j − s_i + shift, r = (ds_x + γ ds_y, ds_y).
+//! * Cells live in the reduced frame of the equivalent strain γ' = γ − round(γ) ∈ [−½, ½] (the
+//!   image lattice at γ and γ' is the same). A pair at real distance ≤ R has
+//!   |Δs'_y| ≤ R and |Δs'_x| ≤ R √(1+γ'²), so cells of at least that width and a 3×3 stencil
+//!   find every pair, at any γ. With fewer than 3 cells per side the list is built by brute force
+//!   over all pairs and all images within reach, so even N = 4 boxes are exact.
+//! * Rebuild rule: a pair outside the list at build (|r| ≥ σᵢⱼ + skin at γ₀) can reach contact
+//!   only if 2 d_max (1 + |Δγ|) + |Δγ| σ_max ≥ skin, where d_max is the largest real
+//!   displacement since the build and Δγ = γ − γ₀ (the strain moves a pair at height Δy by
+//!   Δγ·Δy in x, and only pairs with |Δy| < σ_max + 2 d_max can touch). The list is rebuilt as
+//!   soon as that bound reaches the skin.
+
+use super::packing::{min_image, Packing};
+
+/// Verlet list with Lees-Edwards images.
+#[derive(Debug, Clone)]
+pub struct NeighborList {
+    skin: f64,
+    /// CSR offsets: pairs of i are `start[i]..start[i+1]`.
+    pub(crate) start: Vec<u32>,
+    /// Partner index j of each pair.
+    pub(crate) partner: Vec<u32>,
+    /// Reduced image shift of each pair (multiples of L).
+    pub(crate) shift_x: Vec<f64>,
+    pub(crate) shift_y: Vec<f64>,
+    /// 1/σᵢⱼ of each pair.
+    pub(crate) inv_sigma: Vec<f64>,
+    ref_sx: Vec<f64>,
+    ref_sy: Vec<f64>,
+    ref_strain: f64,
+    ref_box: f64,
+    sigma_max: f64,
+    builds: u64,
+    valid: bool,
+    // Scratch for the cell sort (kept to avoid allocation on rebuild).
+    cell_of: Vec<u32>,
+    cell_start: Vec<u32>,
+    cell_members: Vec<u32>,
+}
+
+impl NeighborList {
+    /// An empty list with the given skin; built on first use.
+    pub fn new(skin: f64) -> NeighborList {
+        NeighborList {
+            skin,
+            start: Vec::new(),
+            partner: Vec::new(),
+            shift_x: Vec::new(),
+            shift_y: Vec::new(),
+            inv_sigma: Vec::new(),
+            ref_sx: Vec::new(),
+            ref_sy: Vec::new(),
+            ref_strain: 0.0,
+            ref_box: 0.0,
+            sigma_max: 0.0,
+            builds: 0,
+            valid: false,
+            cell_of: Vec::new(),
+            cell_start: Vec::new(),
+            cell_members: Vec::new(),
+        }
+    }
+
+    /// The Verlet skin.
+    pub fn skin(&self) -> f64 {
+        self.skin
+    }
+
+    /// Number of builds so far.
+    pub fn builds(&self) -> u64 {
+        self.builds
+    }
+
+    /// Number of listed pairs.
+    pub fn len(&self) -> usize {
+        self.partner.len()
+    }
+
+    /// True if no pair is listed.
+    pub fn is_empty(&self) -> bool {
+        self.partner.is_empty()
+    }
+
+    /// Forces a rebuild on next use (after positions were changed wholesale).
+    pub fn invalidate(&mut self) {
+        self.valid = false;
+    }
+
+    /// True if the displacement-plus-strain bound (module docs) reached the skin.
+    pub fn needs_rebuild(&self, p: &Packing) -> bool {
+        if !self.valid || p.n() != self.ref_sx.len() || p.box_l != self.ref_box {
+            return true;
+        }
+        let g = p.strain;
+        let mut d2max = 0.0f64;
+        for i in 0..p.n() {
+            let dsx = p.sx[i] - self.ref_sx[i];
+            let dsy = p.sy[i] - self.ref_sy[i];
+            let dx = dsx + g * dsy;
+            let d2 = dx * dx + dsy * dsy;
+            d2max = d2max.max(d2);
+        }
+        let dg = (g - self.ref_strain).abs();
+        let bound = 2.0 * d2max.sqrt() * (1.0 + dg) + dg * self.sigma_max;
+        // NaN positions make the bound NaN: rebuild (and let the force loop report non-finite).
+        bound >= self.skin || bound.is_nan()
+    }
+
+    /// Rebuilds if needed; returns true if it rebuilt.
+    pub fn ensure(&mut self, p: &Packing) -> bool {
+        if self.needs_rebuild(p) {
+            self.build(p);
+            true
+        } else {
+            false
+        }
+    }
+
+    /// Builds the list for the current positions and strain.
+    pub fn build(&mut self, p: &Packing) {
+        let n = p.n();
+        let l = p.box_l;
+        let rmax = p.radius.iter().cloned().fold(0.0, f64::max);
+        self.sigma_max = 2.0 * rmax;
+        let reach = self.sigma_max + self.skin;
+        let g = p.strain;
+        let k = g.round();
+        let gp = g - k;
+        let mx = (l / (reach * (1.0 + gp * gp).sqrt())).floor() as usize;
+        let my = (l / reach).floor() as usize;
+
+        self.start.clear();
+        self.partner.clear();
+        self.shift_x.clear();
+        self.shift_y.clear();
+        self.inv_sigma.clear();
+        self.start.reserve(n + 1);
+
+        if !p.is_finite() {
+            // Nothing sensible to list; the force evaluation reports the non-finite state.
+            self.start.resize(n + 1, 0);
+        } else if mx >= 3 && my >= 3 {
+            self.build_cells(p, mx, my, k);
+        } else {
+            self.build_brute_force(p);
+        }
+
+        self.ref_sx.clear();
+        self.ref_sx.extend_from_slice(&p.sx);
+        self.ref_sy.clear();
+        self.ref_sy.extend_from_slice(&p.sy);
+        self.ref_strain = g;
+        self.ref_box = l;
+        self.builds += 1;
+        self.valid = true;
+    }
+
+    fn build_cells(&mut self, p: &Packing, mx: usize, my: usize, k: f64) {
+        let n = p.n();
+        let l = p.box_l;
+        let g = p.strain;
+        let skin = self.skin;
+        let ncell = mx * my;
+        let wrap = |v: f64| {
+            let w = v - l * (v / l).floor();
+            if w >= l {
+                0.0
+            } else {
+                w
+            }
+        };
+        self.cell_of.resize(n, 0);
+        self.cell_start.clear();
+        self.cell_start.resize(ncell + 1, 0);
+        for i in 0..n {
+            // Position in the frame of γ' = γ − k: s'_x = s_x + k s_y.
+            let xp = wrap(p.sx[i] + k * p.sy[i]);
+            let yp = wrap(p.sy[i]);
+            let cx = ((xp / l * mx as f64) as usize).min(mx - 1);
+            let cy = ((yp / l * my as f64) as usize).min(my - 1);
+            let c = cy * mx + cx;
+            self.cell_of[i] = c as u32;
+            self.cell_start[c + 1] += 1;
+        }
+        for c in 0..ncell {
+            self.cell_start[c + 1] += self.cell_start[c];
+        }
+        self.cell_members.resize(n, 0);
+        let mut fill: Vec<u32> = self.cell_start[..ncell].to_vec();
+        for i in 0..n {
+            let c = self.cell_of[i] as usize;
+            self.cell_members[fill[c] as usize] = i as u32;
+            fill[c] += 1;
+        }
+        self.start.push(0);
+        for i in 0..n {
+            let c = self.cell_of[i] as usize;
+            let (cx, cy) = (c % mx, c / mx);
+            let (xi, yi, ri) = (p.sx[i], p.sy[i], p.radius[i]);
+            for oy in [my - 1, 0, 1] {
+                let ny = (cy + oy) % my;
+                for ox in [mx - 1, 0, 1] {
+                    let nx = (cx + ox) % mx;
+                    let nc = ny * mx + nx;
+                    let (a, b) = (self.cell_start[nc] as usize, self.cell_start[nc + 1] as usize);
+                    for &jj in &self.cell_members[a..b] {
+                        let j = jj as usize;
+                        if j <= i {
+                            continue;
+                        }
+                        let (dsx0, dsy0) = (p.sx[j] - xi, p.sy[j] - yi);
+                        let (dsx, dsy) = min_image(dsx0, dsy0, l, g);
+                        let rx = dsx + g * dsy;
+                        let sigma = ri + p.radius[j];
+                        let cut = sigma + skin;
+                        if rx * rx + dsy * dsy < cut * cut {
+                            self.partner.push(jj);
+                            self.shift_x.push(dsx - dsx0);
+                            self.shift_y.push(dsy - dsy0);
+                            self.inv_sigma.push(1.0 / sigma);
+                        }
+                    }
+                }
+            }
+            self.start.push(self.partner.len() as u32);
+        }
+    }
+
+    /// All pairs i ≤ j and all images within reach (exact in boxes of any size).
+    fn build_brute_force(&mut self, p: &Packing) {
+        let n = p.n();
+        let l = p.box_l;
+        let g = p.strain;
+        let reach = self.sigma_max + self.skin;
+        let kmax = ((reach * (1.0 + g.abs())) / l).ceil() as i64 + 1;
+        self.start.push(0);
+        for i in 0..n {
+            for j in i..n {
+                let sigma = p.radius[i] + p.radius[j];
+                let cut = sigma + self.skin;
+                let (dsx0, dsy0) = (p.sx[j] - p.sx[i], p.sy[j] - p.sy[i]);
+                // Centre the image search on the Lees-Edwards minimum image.
+                let (cx, cy) = min_image(dsx0, dsy0, l, g);
+                for ny in -kmax..=kmax {
+                    for nx in -kmax..=kmax {
+                        if i == j && (ny < 0 || (ny == 0 && nx <= 0)) {
+                            // Self-images: count each unordered image pair once, skip n = 0.
+                            continue;
+                        }
+                        let dsx = cx + nx as f64 * l;
+                        let dsy = cy + ny as f64 * l;
+                        let rx = dsx + g * dsy;
+                        if rx * rx + dsy * dsy < cut * cut {
+                            self.partner.push(j as u32);
+                            self.shift_x.push(dsx - dsx0);
+                            self.shift_y.push(dsy - dsy0);
+                            self.inv_sigma.push(1.0 / sigma);
+                        }
+                    }
+                }
+            }
+            self.start.push(self.partner.len() as u32);
+        }
+    }
+}

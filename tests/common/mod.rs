@@ -1,0 +1,57 @@
+//! Helpers shared by the integration tests: fixture loading (tests/data, copied from the
+//! independent reference implementation; see tests/data/FIXTURES.md) and small utilities.
+#![allow(dead_code)]
+
+use memsweep::model::Packing;
+use serde_json::Value;
+use std::path::PathBuf;
+
+pub fn data_path(name: &str) -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("tests").join("data").join(name)
+}
+
+pub fn load(name: &str) -> Value {
+    let text = std::fs::read_to_string(data_path(name)).expect("fixture present in tests/data");
+    serde_json::from_str(&text).expect("fixture is valid JSON")
+}
+
+pub fn f(v: &Value) -> f64 {
+    v.as_f64().unwrap_or_else(|| panic!("not a number: {v}"))
+}
+
+pub fn vec1(v: &Value) -> Vec<f64> {
+    v.as_array().expect("array").iter().map(f).collect()
+}
+
+/// An N×2 array as two columns.
+pub fn cols(v: &Value) -> (Vec<f64>, Vec<f64>) {
+    let rows = v.as_array().expect("array");
+    (rows.iter().map(|r| f(&r[0])).collect(), rows.iter().map(|r| f(&r[1])).collect())
+}
+
+/// An M×M grid, row-major G[a][b] → out[a*M + b].
+pub fn grid(v: &Value) -> Vec<f64> {
+    v.as_array().expect("array").iter().flat_map(|row| vec1(row)).collect()
+}
+
+/// The packing of a fixture: `positions` (or `positions_reduced`), radii, L, at strain γ.
+pub fn packing(fix: &Value, key: &str, strain: f64) -> Packing {
+    let (sx, sy) = cols(&fix[key]);
+    Packing {
+        box_l: f(&fix["L"]),
+        strain,
+        sx,
+        sy,
+        radius: vec1(&fix["radii"]),
+    }
+}
+
+pub fn rel(a: f64, b: f64) -> f64 {
+    (a - b).abs() / b.abs()
+}
+
+#[track_caller]
+pub fn assert_rel(got: f64, want: f64, tol: f64, what: &str) {
+    let r = rel(got, want);
+    assert!(r <= tol, "{what}: got {got:e}, want {want:e}, relative deviation {r:e} > {tol:e}");
+}
