@@ -7,17 +7,17 @@
 //! → `report`. Physics modules never import `sweep`, `store` or `mpi`.
 
 pub mod config;
-// pub mod drive;
+pub mod drive;
 pub mod error;
-// pub mod measure;
+pub mod measure;
 pub mod minimize;
 pub mod model;
 pub mod rng;
-// pub mod simulate;
+pub mod simulate;
 
 pub use config::Config;
 pub use error::{InputError, SimError};
-// pub use simulate::{simulate, Protocol, Task, TaskResult};
+pub use simulate::{simulate, Protocol, Task, TaskResult};
 
 /// The crate version, recorded as provenance in every output file.
 pub const VERSION: &str = env!("CARGO_PKG_VERSION");

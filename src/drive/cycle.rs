@@ -1,0 +1,108 @@
+//! The oscillation schedule (PHYSICS.md §8): ramp 0 → +A, then T cycles +A → −A → +A, in steps
+//! of the protocol's increment. Positions are counted with integers (position n means n·Δ), never
+//! by accumulating floats.
+
+/// Ramp plus cycles for an amplitude of K steps.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Schedule {
+    /// Steps per amplitude, K = A/Δ.
+    pub k: usize,
+    /// Number of cycles T.
+    pub cycles: usize,
+}
+
+/// Relative tolerance for "A is a whole number of steps": 0.0175/1e-4 is 174.99999999999997 in
+/// binary, so exact division cannot be required; a genuine mismatch is ≥ 1/K ≫ 1e-9.
+pub const STEP_MULTIPLE_RTOL: f64 = 1e-9;
+
+impl Schedule {
+    /// K = A/Δ if A is a positive whole number of steps (relative tolerance above).
+    pub fn steps_per_amplitude(amplitude: f64, step: f64) -> Result<usize, String> {
+        if !(amplitude.is_finite() && amplitude > 0.0) {
+            return Err(format!("must be a finite number > 0 (got {amplitude})"));
+        }
+        let ratio = amplitude / step;
+        let k = ratio.round();
+        if k < 1.0 || (k * step - amplitude).abs() > STEP_MULTIPLE_RTOL * amplitude {
+            return Err(format!(
+                "must be a whole multiple of the step {step} (got {amplitude} = {ratio:.6} steps)"
+            ));
+        }
+        if k > 1e8 {
+            return Err(format!("needs {k} steps per amplitude; at most 1e8 are allowed"));
+        }
+        Ok(k as usize)
+    }
+
+    pub fn new(k: usize, cycles: usize) -> Schedule {
+        assert!(k >= 1 && cycles >= 1);
+        Schedule { k, cycles }
+    }
+
+    /// Number of steps (excluding the initial state): K + 4KT.
+    pub fn total_steps(&self) -> usize {
+        self.k + 4 * self.k * self.cycles
+    }
+
+    /// Position (in units of Δ) after step s (s = 0 is the initial state).
+    pub fn position(&self, s: usize) -> i64 {
+        let k = self.k as i64;
+        let s = s as i64;
+        if s <= k {
+            return s;
+        }
+        let r = (s - k) % (4 * k);
+        if r <= 2 * k {
+            k - r
+        } else {
+            -k + (r - 2 * k)
+        }
+    }
+
+    /// The snapshot index taken after step s, if any: 0 at the end of the ramp, t at the end of
+    /// cycle t.
+    pub fn snapshot_index(&self, s: usize) -> Option<usize> {
+        if s < self.k {
+            None
+        } else if (s - self.k) % (4 * self.k) == 0 {
+            Some((s - self.k) / (4 * self.k))
+        } else {
+            None
+        }
+    }
+
+    /// Curve indices [first, last] of cycle t (1-based): its path of 4K + 1 points.
+    pub fn cycle_points(&self, t: usize) -> (usize, usize) {
+        assert!(t >= 1 && t <= self.cycles);
+        let start = self.k + 4 * self.k * (t - 1);
+        (start, start + 4 * self.k)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn amplitudes_that_are_whole_steps_are_accepted() {
+        assert_eq!(Schedule::steps_per_amplitude(0.0175, 1e-4), Ok(175));
+        assert_eq!(Schedule::steps_per_amplitude(0.1, 1e-4), Ok(1000));
+        assert_eq!(Schedule::steps_per_amplitude(0.0025, 1e-4), Ok(25));
+        assert!(Schedule::steps_per_amplitude(0.00015, 1e-4).is_err());
+        assert!(Schedule::steps_per_amplitude(0.0, 1e-4).is_err());
+        assert!(Schedule::steps_per_amplitude(f64::NAN, 1e-4).is_err());
+        assert!(Schedule::steps_per_amplitude(0.01 + 3e-8, 1e-4).is_err());
+    }
+
+    #[test]
+    fn positions_trace_ramp_and_cycles() {
+        let s = Schedule::new(2, 2);
+        let pos: Vec<i64> = (0..=s.total_steps()).map(|i| s.position(i)).collect();
+        assert_eq!(pos, vec![0, 1, 2, 1, 0, -1, -2, -1, 0, 1, 2, 1, 0, -1, -2, -1, 0, 1, 2]);
+        let snaps: Vec<(usize, usize)> = (0..=s.total_steps()).filter_map(|i| s.snapshot_index(i).map(|t| (i, t))).collect();
+        assert_eq!(snaps, vec![(2, 0), (10, 1), (18, 2)]);
+        assert_eq!(s.cycle_points(2), (10, 18));
+        assert_eq!(s.position(10), 2);
+        assert_eq!(s.position(14), -2);
+    }
+}

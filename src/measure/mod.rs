@@ -1,0 +1,9 @@
+//! Observables (PHYSICS.md §9): contact structure and rattlers, exact and finite-difference
+//! moduli, κ and the pattern variance 𝔉, loop measures (σmax, γ₀, I), memory (MSD) and stress
+//! drops.
+
+pub mod drops;
+pub mod loops;
+pub mod memory;
+pub mod moduli;
+pub mod structure;

@@ -1,0 +1,386 @@
+//! `simulate(&Config, &Task) -> Result<TaskResult, SimError>`: the whole physics of one task,
+//! pure and deterministic (no MPI, no files, no clock). Builds the initial state from the seed
+//! (§4), the pattern (AQRD, §7), runs the ramp and T cycles (§8) and measures (§9).
+
+use crate::config::Config;
+use crate::drive::field::WhiteNoise;
+use crate::drive::step::{minimization_error, Mode};
+use crate::drive::{Driver, Pattern, Schedule, StepRecord};
+use crate::error::{SimError, Termination};
+use crate::measure::drops::{stress_drops, StressDrop};
+use crate::measure::loops::{measure_cycle, LoopMeasures};
+use crate::measure::memory::msd_per_cycle;
+use crate::measure::moduli::{linear_response, LinearResponse, SolveOptions};
+use crate::measure::structure::rattlers;
+use crate::minimize::{Fire, FireParams};
+use crate::model::{ForceField, Packing, Potential};
+use crate::rng::{stream, Stream};
+use serde::{Deserialize, Serialize};
+use std::sync::atomic::AtomicBool;
+
+/// The two driving protocols.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Protocol {
+    /// Athermal quasistatic shear (§6).
+    Aqs,
+    /// Athermal quasistatic random displacement (§7).
+    Aqrd,
+}
+
+impl Protocol {
+    pub fn name(self) -> &'static str {
+        match self {
+            Protocol::Aqs => "aqs",
+            Protocol::Aqrd => "aqrd",
+        }
+    }
+
+    pub fn parse(s: &str) -> Option<Protocol> {
+        match s.to_ascii_lowercase().as_str() {
+            "aqs" => Some(Protocol::Aqs),
+            "aqrd" => Some(Protocol::Aqrd),
+            _ => None,
+        }
+    }
+}
+
+impl std::fmt::Display for Protocol {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+/// One task of a sweep.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Task {
+    /// Stable id within its job (expansion order, see `sweep::job`).
+    pub id: u64,
+    pub protocol: Protocol,
+    /// Correlation length ξ (AQRD only).
+    pub xi: Option<f64>,
+    /// γmax (AQS) or ũmax/L (AQRD).
+    pub amplitude: f64,
+    /// Seed index: fixes the initial state (and the field noise).
+    pub seed: u64,
+    /// The job's base seed (§10: streams derive from (job seed, seed index, stream)).
+    pub job_seed: u64,
+}
+
+/// State variables of one configuration.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+pub struct StateSummary {
+    pub energy_per_particle: f64,
+    pub pressure: f64,
+    pub shear_stress: f64,
+    pub contacts: usize,
+    pub rattlers: usize,
+    /// max_i |F_i| of the configuration (full force, not projected).
+    pub max_force: f64,
+}
+
+/// Per-step records (row 0 is the initial state, then one row per step).
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+pub struct Curve {
+    /// γ (AQS) or γ̃ (AQRD).
+    pub strain: Vec<f64>,
+    /// σ (AQS) or σ̃ (AQRD).
+    pub stress: Vec<f64>,
+    pub energy: Vec<f64>,
+    pub iterations: Vec<u32>,
+}
+
+impl Curve {
+    fn push(&mut self, r: &StepRecord) {
+        self.strain.push(r.strain);
+        self.stress.push(r.stress);
+        self.energy.push(r.energy);
+        self.iterations.push(r.iterations.min(u32::MAX as u64) as u32);
+    }
+}
+
+/// Everything a task measures (§9). Deterministic: equal inputs give bit-identical values.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TaskResult {
+    pub task: Task,
+    pub n: usize,
+    pub box_l: f64,
+    pub cycles: usize,
+    /// K = A/Δ.
+    pub steps_per_amplitude: usize,
+    /// The amplitude in strain units: γmax (AQS) or γ̃max (AQRD).
+    pub strain_amplitude: f64,
+    pub initial: StateSummary,
+    /// At the last snapshot (end of cycle T, +A).
+    pub end: StateSummary,
+    /// Linear response of the initial state (NaN entries where not computed).
+    pub response0: LinearResponse,
+    /// Linear response at the last snapshot.
+    pub response_end: LinearResponse,
+    /// Loop measures of the last cycle (σ̃, γ̃ for AQRD).
+    pub last_cycle: LoopMeasures,
+    /// MSD(t, t−1) for t = 1..T.
+    pub msd: Vec<f64>,
+    /// Stress drops of the last cycle (step index counted from the cycle's start point).
+    pub drops: Vec<StressDrop>,
+    /// FIRE iterations of the quench to the initial state.
+    pub quench_iterations: u64,
+    /// FIRE iterations of all driving steps.
+    pub fire_iterations: u64,
+    /// Largest residual max|F| over all steps (projected for AQRD).
+    pub max_residual_force: f64,
+    /// Per-step curve (empty if `[record] curve = false`).
+    pub curve: Curve,
+    /// Real positions of the initial state, wrapped (empty if `[record] snapshots = false`).
+    pub initial_positions: Vec<[f64; 2]>,
+    /// Real positions, wrapped, at the end of the ramp (0) and of each cycle (1..T); at strain
+    /// +γmax for AQS (empty if `[record] snapshots = false`).
+    pub snapshots: Vec<Vec<[f64; 2]>>,
+    /// Radii (empty if `[record] snapshots = false`).
+    pub radius: Vec<f64>,
+}
+
+impl TaskResult {
+    /// μ₀ of the task's own protocol.
+    pub fn mu0(&self) -> f64 {
+        match self.task.protocol {
+            Protocol::Aqs => self.response0.mu_aqs,
+            Protocol::Aqrd => self.response0.mu_aqrd,
+        }
+    }
+    /// μ at the last snapshot, of the task's protocol.
+    pub fn mu_end(&self) -> f64 {
+        match self.task.protocol {
+            Protocol::Aqs => self.response_end.mu_aqs,
+            Protocol::Aqrd => self.response_end.mu_aqrd,
+        }
+    }
+    /// 𝔉 of the task's driving pattern at the initial state (the affine pattern for AQS).
+    pub fn pattern_variance0(&self) -> f64 {
+        match self.task.protocol {
+            Protocol::Aqs => self.response0.pattern_variance_aqs,
+            Protocol::Aqrd => self.response0.pattern_variance,
+        }
+    }
+    /// 𝔉 of the task's driving pattern at the last snapshot.
+    pub fn pattern_variance_end(&self) -> f64 {
+        match self.task.protocol {
+            Protocol::Aqs => self.response_end.pattern_variance_aqs,
+            Protocol::Aqrd => self.response_end.pattern_variance,
+        }
+    }
+}
+
+/// Options that do not change a result: a stop flag (SIGTERM), a progress callback, and an
+/// explicit initial configuration (`memsweep run --initial`).
+#[derive(Default)]
+pub struct RunOptions<'a> {
+    pub stop: Option<&'a AtomicBool>,
+    pub progress: Option<&'a dyn Fn(usize, usize)>,
+    pub initial: Option<Packing>,
+}
+
+/// The task's protocol step in its own units: Δγ, or Δũ/L.
+pub fn protocol_step(config: &Config, protocol: Protocol) -> f64 {
+    match protocol {
+        Protocol::Aqs => config.drive.strain_step,
+        Protocol::Aqrd => config.drive.displacement_step,
+    }
+}
+
+fn fire_for(config: &Config) -> Fire {
+    Fire::new(FireParams::from_config(&config.minimizer))
+}
+
+fn force_field(config: &Config) -> ForceField {
+    ForceField::new(Potential::from_alpha(config.system.alpha), config.neighbors.skin)
+}
+
+/// The inherent state of a seed (§4): uniform random positions from the packing stream, then
+/// FIRE at fixed box to ftol. Returns the state and the quench's iterations.
+pub fn initial_state(config: &Config, job_seed: u64, seed: u64, stop: Option<&AtomicBool>) -> Result<(Packing, u64), SimError> {
+    let mut rng = stream(job_seed, seed, Stream::Packing);
+    let mut p = Packing::random(config.system.n, config.system.phi, &mut rng);
+    let mut fire = fire_for(config);
+    fire.params.max_iterations = config.quench.max_iterations;
+    let mut ff = force_field(config);
+    let stats = fire.minimize(&mut p, &mut ff, None, stop);
+    if stats.termination != Termination::Converged {
+        return Err(minimization_error("the quench to the initial state", 0, &stats, config.minimizer.ftol));
+    }
+    Ok((p, stats.iterations))
+}
+
+/// The pattern of an AQRD task on its initial state (§7).
+pub fn task_pattern(config: &Config, task: &Task, initial: &Packing, ff: &mut ForceField) -> Pattern {
+    let xi = task.xi.expect("AQRD tasks carry ξ");
+    let m = if config.drive.field_grid == 0 {
+        (initial.box_l.round() as usize).max(4)
+    } else {
+        config.drive.field_grid
+    };
+    let mut rng = stream(task.job_seed, task.seed, Stream::FieldNoise);
+    let noise = WhiteNoise::draw(m, &mut rng);
+    let contacts = ff.contacts(initial);
+    let rattler = rattlers(initial.n(), &contacts);
+    let positions = initial.real_positions_wrapped();
+    Pattern::generate(&noise, initial.box_l, xi, &positions, &rattler)
+}
+
+fn summarize_state(p: &Packing, ff: &mut ForceField) -> StateSummary {
+    let mut fx = vec![0.0; p.n()];
+    let mut fy = vec![0.0; p.n()];
+    let ev = ff.compute(p, &mut fx, &mut fy);
+    let contacts = ff.contacts(p);
+    let r = rattlers(p.n(), &contacts);
+    let max_force = fx.iter().zip(&fy).map(|(a, b)| a * a + b * b).fold(0.0, f64::max).sqrt();
+    StateSummary {
+        energy_per_particle: ev.energy / p.n() as f64,
+        pressure: ev.pressure(p.box_l),
+        shear_stress: ev.shear_stress(p.box_l),
+        contacts: ev.contacts,
+        rattlers: r.iter().filter(|&&b| b).count(),
+        max_force,
+    }
+}
+
+fn response(config: &Config, p: &Packing, ff: &mut ForceField, pattern: Option<&Pattern>) -> Result<LinearResponse, SimError> {
+    if !config.moduli.enabled {
+        return Ok(LinearResponse {
+            mu_born: f64::NAN,
+            mu_aqs: f64::NAN,
+            mu_aqrd: f64::NAN,
+            kappa: f64::NAN,
+            pattern_variance: f64::NAN,
+            pattern_variance_aqs: f64::NAN,
+            ..Default::default()
+        });
+    }
+    let contacts = ff.contacts(p);
+    let opts = SolveOptions {
+        rtol: config.moduli.cg_rtol,
+        max_iterations: config.moduli.cg_max_iterations,
+    };
+    linear_response(ff.potential, p, &contacts, pattern.map(|c| (&c.cx[..], &c.cy[..])), opts)
+}
+
+/// Runs one task (pure and deterministic).
+pub fn simulate(config: &Config, task: &Task) -> Result<TaskResult, SimError> {
+    simulate_with(config, task, RunOptions::default())
+}
+
+/// [`simulate`] with a stop flag, progress callback or explicit initial state.
+pub fn simulate_with(config: &Config, task: &Task, opts: RunOptions<'_>) -> Result<TaskResult, SimError> {
+    let step = protocol_step(config, task.protocol);
+    let k = Schedule::steps_per_amplitude(task.amplitude, step)
+        .map_err(|m| SimError::Input(format!("task {}: amplitude {m}", task.id)))?;
+    if task.protocol == Protocol::Aqrd && !task.xi.is_some_and(|x| x.is_finite() && x > 0.0) {
+        return Err(SimError::Input(format!("task {}: AQRD needs ξ > 0 (got {:?})", task.id, task.xi)));
+    }
+    let schedule = Schedule::new(k, config.drive.cycles);
+    let ftol = config.minimizer.ftol;
+
+    // §4: the initial state (seeded quench, or a given configuration minimized if needed).
+    let mut ff = force_field(config);
+    let (initial, quench_iterations) = match opts.initial {
+        Some(p) => {
+            let mut p = p;
+            let mut fire = fire_for(config);
+            fire.params.max_iterations = config.quench.max_iterations;
+            let stats = fire.minimize(&mut p, &mut ff, None, opts.stop);
+            if stats.termination != Termination::Converged {
+                return Err(minimization_error("the minimization of the given initial state", 0, &stats, ftol));
+            }
+            (p, stats.iterations)
+        }
+        None => initial_state(config, task.job_seed, task.seed, opts.stop)?,
+    };
+    if task.protocol == Protocol::Aqrd && initial.strain != 0.0 {
+        return Err(SimError::Input(format!(
+            "task {}: AQRD runs in the unsheared periodic box (§3), but the initial state has γ = {}",
+            task.id, initial.strain
+        )));
+    }
+    let n = initial.n();
+    let box_l = initial.box_l;
+    let initial_summary = summarize_state(&initial, &mut ff);
+
+    let (mode, pattern) = match task.protocol {
+        Protocol::Aqs => (
+            Mode::Aqs {
+                strain_step: step,
+                strain_offset: initial.strain,
+            },
+            None,
+        ),
+        Protocol::Aqrd => {
+            let c = task_pattern(config, task, &initial, &mut ff);
+            (Mode::Aqrd { pattern: c.clone(), step: step * box_l }, Some(c))
+        }
+    };
+    let response0 = response(config, &initial, &mut ff, pattern.as_ref())?;
+
+    // §8: ramp and cycles.
+    let mut driver = Driver::new(initial.clone(), ff, fire_for(config), mode);
+    let mut curve = Curve::default();
+    let first = driver
+        .relax(opts.stop)
+        .map_err(|s| minimization_error("the initial state", 0, &s, ftol))?;
+    curve.push(&first);
+    let mut snapshots: Vec<Packing> = Vec::with_capacity(schedule.cycles + 1);
+    let mut fire_iterations = 0u64;
+    let mut max_residual = first.max_force;
+    let total = schedule.total_steps();
+    for s in 1..=total {
+        let rec = driver
+            .step_to(schedule.position(s), opts.stop)
+            .map_err(|st| minimization_error("a driving step", s, &st, ftol))?;
+        fire_iterations += rec.iterations;
+        max_residual = max_residual.max(rec.max_force);
+        curve.push(&rec);
+        if schedule.snapshot_index(s).is_some() {
+            snapshots.push(driver.packing.clone());
+        }
+        if let Some(cb) = opts.progress {
+            cb(s, total);
+        }
+    }
+
+    // §9: measures.
+    let (a, b) = schedule.cycle_points(schedule.cycles);
+    let last_cycle = measure_cycle(&curve.strain[a..=b], &curve.stress[a..=b]);
+    let drops = stress_drops(&curve.strain[a..=b], &curve.stress[a..=b]);
+    let msd = msd_per_cycle(&snapshots);
+    let last = snapshots.last().expect("at least one cycle").clone();
+    let mut ff_end = force_field(config);
+    let end = summarize_state(&last, &mut ff_end);
+    let response_end = response(config, &last, &mut ff_end, pattern.as_ref())?;
+
+    let record_snapshots = config.record.snapshots;
+    Ok(TaskResult {
+        task: *task,
+        n,
+        box_l,
+        cycles: schedule.cycles,
+        steps_per_amplitude: k,
+        strain_amplitude: driver.strain_of(k as i64) - driver.strain_of(0),
+        initial: initial_summary,
+        end,
+        response0,
+        response_end,
+        last_cycle,
+        msd,
+        drops,
+        quench_iterations,
+        fire_iterations,
+        max_residual_force: max_residual,
+        curve: if config.record.curve { curve } else { Curve::default() },
+        initial_positions: if record_snapshots { initial.real_positions_wrapped() } else { Vec::new() },
+        snapshots: if record_snapshots {
+            snapshots.iter().map(|p| p.real_positions_wrapped()).collect()
+        } else {
+            Vec::new()
+        },
+        radius: if record_snapshots { initial.radius.clone() } else { Vec::new() },
+    })
+}
