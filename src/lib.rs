@@ -14,6 +14,8 @@ pub mod minimize;
 pub mod model;
 pub mod rng;
 pub mod simulate;
+pub mod store;
+pub mod commands;
 
 pub use config::Config;
 pub use error::{InputError, SimError};

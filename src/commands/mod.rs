@@ -1,0 +1,93 @@
+//! The subcommands behind the CLI (`main.rs` only parses and dispatches). Each returns a
+//! [`CommandError`], whose exit code is 2 for bad input, 3 for an interrupted run and 1 for
+//! anything else.
+
+pub mod run;
+
+use crate::error::{InputError, SimError};
+use crate::store::StoreError;
+
+/// Exit code for bad input (files, keys, ranges, arguments, existing outputs).
+pub const EXIT_INPUT: i32 = 2;
+/// Exit code for a run stopped by SIGTERM/SIGINT (resumable).
+pub const EXIT_INTERRUPTED: i32 = 3;
+
+/// What a command can fail with.
+#[derive(Debug, thiserror::Error)]
+pub enum CommandError {
+    #[error("{0}")]
+    Input(#[from] InputError),
+    #[error("{0}")]
+    Store(#[from] StoreError),
+    #[error("{0}")]
+    Sim(#[from] SimError),
+    /// Stopped by a signal; the message says how to resume.
+    #[error("{0}")]
+    Interrupted(String),
+    #[error("{0}")]
+    Other(String),
+}
+
+impl CommandError {
+    pub fn exit_code(&self) -> i32 {
+        match self {
+            CommandError::Input(_) => EXIT_INPUT,
+            CommandError::Store(StoreError::Input { .. }) => EXIT_INPUT,
+            CommandError::Sim(SimError::Input(_)) => EXIT_INPUT,
+            CommandError::Interrupted(_) | CommandError::Sim(SimError::Interrupted) => EXIT_INTERRUPTED,
+            _ => 1,
+        }
+    }
+}
+
+/// Current UTC time as RFC 3339 (provenance; never part of a result).
+pub fn utc_now() -> String {
+    let secs = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map(|d| d.as_secs() as i64)
+        .unwrap_or(0);
+    let (days, rem) = (secs.div_euclid(86_400), secs.rem_euclid(86_400));
+    // Civil date from days since 1970-01-01 (Howard Hinnant's algorithm).
+    let z = days + 719_468;
+    let era = z.div_euclid(146_097);
+    let doe = z.rem_euclid(146_097);
+    let yoe = (doe - doe / 1460 + doe / 36_524 - doe / 146_096) / 365;
+    let y = yoe + era * 400;
+    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
+    let mp = (5 * doy + 2) / 153;
+    let d = doy - (153 * mp + 2) / 5 + 1;
+    let m = if mp < 10 { mp + 3 } else { mp - 9 };
+    let y = if m <= 2 { y + 1 } else { y };
+    format!("{y:04}-{m:02}-{d:02}T{:02}:{:02}:{:02}Z", rem / 3600, rem / 60 % 60, rem % 60)
+}
+
+/// Refuses an existing output unless `force` (then says so on stderr).
+pub fn check_output(path: &std::path::Path, force: bool, what: &str) -> Result<(), InputError> {
+    let shown = path.display().to_string();
+    if let Some(parent) = path.parent().filter(|p| !p.as_os_str().is_empty()) {
+        if !parent.is_dir() {
+            return Err(InputError::new(shown, "-o", format!("cannot be written: directory '{}' does not exist", parent.display())));
+        }
+    }
+    if path.is_dir() {
+        return Err(InputError::new(shown, "-o", "is a directory; give a file name".to_string()));
+    }
+    if path.exists() && !force {
+        return Err(InputError::new(
+            shown,
+            "-o",
+            format!("already exists; {what} never overwrites an output without --force (nothing was changed)"),
+        ));
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn utc_now_is_rfc3339_shaped() {
+        let s = super::utc_now();
+        assert_eq!(s.len(), 20);
+        assert!(s.starts_with("20") && s.ends_with('Z') && &s[10..11] == "T");
+    }
+}

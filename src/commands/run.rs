@@ -1,0 +1,306 @@
+//! `memsweep run`: one task end to end — config, optional initial state, progress bar, the
+//! summary (human or `--json`), and a one-task sweep file with curve, snapshots and provenance.
+
+use super::{check_output, utc_now, CommandError};
+use crate::config::Config;
+use crate::drive::Schedule;
+use crate::error::InputError;
+use crate::model::snapshot::parse_text;
+use crate::model::Packing;
+use crate::simulate::{protocol_step, simulate_with, Protocol, RunOptions, Task, TaskResult};
+use crate::store::schema::{sha256_hex, FLOAT_FIELDS, INT_FIELDS};
+use crate::store::{Layout, Provenance, SweepFile};
+use serde_json::{json, Map, Value};
+use std::path::{Path, PathBuf};
+use std::sync::atomic::AtomicBool;
+use std::sync::Arc;
+use std::time::Instant;
+
+/// Arguments of `memsweep run` (parsed by the binary).
+#[derive(Debug, Clone)]
+pub struct RunArgs {
+    pub config: PathBuf,
+    pub protocol: Protocol,
+    pub amplitude: f64,
+    pub xi: Option<f64>,
+    pub seed: u64,
+    pub job_seed: u64,
+    pub cycles: Option<usize>,
+    pub initial: Option<PathBuf>,
+    /// For an .h5 initial file: "initial" or a snapshot index t.
+    pub initial_snapshot: String,
+    /// For an .h5 initial file: which row (task) to take it from.
+    pub initial_row: usize,
+    pub output: PathBuf,
+    pub force: bool,
+    pub json: bool,
+    pub quiet: bool,
+}
+
+const CLI: &str = "command line";
+
+/// Loads the config and applies `--cycles`.
+pub fn load_config(path: &Path, cycles: Option<usize>) -> Result<(Config, String), InputError> {
+    let (mut config, text) = Config::load(path)?;
+    if let Some(c) = cycles {
+        config.drive.cycles = c;
+        config.validate(CLI).map_err(|e| InputError::new(CLI, "--cycles", e.message))?;
+    }
+    Ok((config, text))
+}
+
+/// The task of a `run`, validated against the config.
+pub fn task_from_args(args: &RunArgs, config: &Config) -> Result<Task, InputError> {
+    let step = protocol_step(config, args.protocol);
+    let step_key = match args.protocol {
+        Protocol::Aqs => "[drive] strain_step",
+        Protocol::Aqrd => "[drive] displacement_step",
+    };
+    Schedule::steps_per_amplitude(args.amplitude, step).map_err(|m| {
+        InputError::new(CLI, "--amplitude", format!("{m}; the step is {step_key} = {step} in {}", args.config.display()))
+    })?;
+    match (args.protocol, args.xi) {
+        (Protocol::Aqrd, None) => return Err(InputError::new(CLI, "--xi", "is required for --protocol aqrd (correlation length ξ > 0)")),
+        (Protocol::Aqrd, Some(x)) if !(x.is_finite() && x > 0.0 && x <= 1e4) => {
+            return Err(InputError::new(CLI, "--xi", format!("must be a finite number in (0, 1e4] (got {x})")))
+        }
+        (Protocol::Aqs, Some(_)) => return Err(InputError::new(CLI, "--xi", "only applies to --protocol aqrd")),
+        _ => {}
+    }
+    Ok(Task {
+        id: 0,
+        protocol: args.protocol,
+        xi: args.xi,
+        amplitude: args.amplitude,
+        seed: args.seed,
+        job_seed: args.job_seed,
+    })
+}
+
+/// Reads `--initial`: a memsweep .h5 file (a row's initial state or snapshot t) or the
+/// plain-text format of `model::snapshot`.
+pub fn load_initial(path: &Path, snapshot: &str, row: usize) -> Result<Packing, CommandError> {
+    let shown = path.display().to_string();
+    let is_h5 = std::fs::read(path)
+        .map(|b| b.starts_with(b"\x89HDF\r\n\x1a\n"))
+        .map_err(|e| InputError::whole(shown.clone(), if e.kind() == std::io::ErrorKind::NotFound { "no such file".to_string() } else { format!("cannot be read: {e}") }))?;
+    if !is_h5 {
+        let text = crate::config::read_text(path)?;
+        return Ok(parse_text(&text, &shown)?);
+    }
+    let f = SweepFile::open_read(path)?;
+    let l = &f.layout;
+    if row >= l.rows() {
+        return Err(InputError::new(CLI, "--initial-row", format!("must be < {} (rows of {shown}; got {row})", l.rows())).into());
+    }
+    if !l.record_snapshots {
+        return Err(InputError::whole(shown, "holds no snapshots ([record] snapshots = false when it was written)").into());
+    }
+    if f.statuses()?[row] != crate::store::Status::Done {
+        return Err(InputError::whole(shown, format!("row {row} is not finished; its snapshots are not written")).into());
+    }
+    let (ini, pos, radius) = f.snapshots(row)?;
+    let n = l.n;
+    let box_l = f.float_column("box_l")?[row];
+    let (flat, strain) = if snapshot == "initial" {
+        (ini, 0.0)
+    } else {
+        let t: usize = snapshot
+            .parse()
+            .ok()
+            .filter(|&t| t <= l.cycles)
+            .ok_or_else(|| InputError::new(CLI, "--initial-snapshot", format!("must be 'initial' or a cycle index in [0, {}] (got '{snapshot}')", l.cycles)))?;
+        let task = &l.tasks[row];
+        let strain = if task.protocol == Protocol::Aqs { task.amplitude } else { 0.0 };
+        (pos[t * n * 2..(t + 1) * n * 2].to_vec(), strain)
+    };
+    let p = Packing {
+        box_l,
+        strain,
+        sx: (0..n).map(|i| flat[2 * i] - strain * flat[2 * i + 1]).collect(),
+        sy: (0..n).map(|i| flat[2 * i + 1]).collect(),
+        radius,
+    };
+    Ok(p.wrapped())
+}
+
+/// The `--json` summary of a task (keys documented in README.md).
+pub fn summary_json(r: &TaskResult, wall_seconds: f64) -> Value {
+    let mut m = Map::new();
+    m.insert("protocol".into(), json!(r.task.protocol.name()));
+    m.insert("xi".into(), json!(r.task.xi));
+    m.insert("amplitude".into(), json!(r.task.amplitude));
+    m.insert("seed".into(), json!(r.task.seed));
+    m.insert("job_seed".into(), json!(r.task.job_seed));
+    m.insert("n".into(), json!(r.n));
+    m.insert("box_l".into(), json!(r.box_l));
+    m.insert("cycles".into(), json!(r.cycles));
+    m.insert("steps".into(), json!(r.steps_per_amplitude * (1 + 4 * r.cycles)));
+    for f in FLOAT_FIELDS {
+        m.insert(f.name.into(), json!((f.get)(r)));
+    }
+    for f in INT_FIELDS {
+        m.insert(f.name.into(), json!((f.get)(r)));
+    }
+    m.insert("msd".into(), json!(r.msd));
+    m.insert("wall_seconds".into(), json!(wall_seconds));
+    Value::Object(m)
+}
+
+fn fmt(v: f64) -> String {
+    if v.is_nan() {
+        "n/a".into()
+    } else {
+        format!("{v:.4e}")
+    }
+}
+
+/// Human-readable summary: the main numbers, then one closing line.
+pub fn summary_text(r: &TaskResult, wall_seconds: f64, output: &Path) -> String {
+    let tilde = if r.task.protocol == Protocol::Aqrd { "~" } else { "" };
+    let what = match r.task.protocol {
+        Protocol::Aqs => format!("AQS γmax = {}", r.task.amplitude),
+        Protocol::Aqrd => format!("AQRD ξ = {}, ũmax/L = {} (γ̃max = {:.4e})", r.task.xi.unwrap_or(f64::NAN), r.task.amplitude, r.strain_amplitude),
+    };
+    let mut s = String::new();
+    s += &format!("{what}, seed {}, N = {}, T = {} cycles\n", r.task.seed, r.n, r.cycles);
+    s += &format!(
+        "  initial state : U/N = {}, p = {}, σ = {}, contacts = {}, rattlers = {}\n",
+        fmt(r.initial.energy_per_particle), fmt(r.initial.pressure), fmt(r.initial.shear_stress), r.initial.contacts, r.initial.rattlers
+    );
+    s += &format!(
+        "  moduli (t=0)  : μ0 = {}, μ0_AQS = {}, κ0 = {}, 𝔉0 = {}, 𝔉0_AQS = {}\n",
+        fmt(r.mu0()), fmt(r.response0.mu_aqs), fmt(r.response0.kappa), fmt(r.pattern_variance0()), fmt(r.response0.pattern_variance_aqs)
+    );
+    s += &format!(
+        "  last cycle    : σ{tilde}max = {}, γ{tilde}0 = {}, I{tilde} = {} (σ_c = {}, {} stress drops)\n",
+        fmt(r.last_cycle.sigma_max), fmt(r.last_cycle.gamma_0), fmt(r.last_cycle.loop_area), fmt(r.last_cycle.sigma_center), r.drops.len()
+    );
+    let msd: Vec<String> = r.msd.iter().map(|&v| format!("{v:.3e}")).collect();
+    s += &format!("  MSD(t,t-1)    : {}\n", msd.join(" "));
+    s += &format!("  end           : μ = {}, κ = {}, 𝔉 = {}, contacts = {}, rattlers = {}\n", fmt(r.mu_end()), fmt(r.response_end.kappa), fmt(r.pattern_variance_end()), r.end.contacts, r.end.rattlers);
+    let steps = r.steps_per_amplitude * (1 + 4 * r.cycles);
+    s += &format!(
+        "done: {steps} steps, {} FIRE iterations ({:.0}/step), max residual |F| = {:.1e}, {:.1} s → {}",
+        r.fire_iterations,
+        r.fire_iterations as f64 / steps as f64,
+        r.max_residual_force,
+        wall_seconds,
+        output.display()
+    );
+    s
+}
+
+/// A temporary sibling path for atomic writes.
+pub fn partial_path(output: &Path) -> PathBuf {
+    let name = output.file_name().map(|n| n.to_string_lossy().to_string()).unwrap_or_else(|| "out.h5".into());
+    output.with_file_name(format!(".{name}.partial-{}", std::process::id()))
+}
+
+/// Runs `memsweep run`.
+pub fn run(args: &RunArgs) -> Result<(), CommandError> {
+    let (config, _text) = load_config(&args.config, args.cycles)?;
+    let task = task_from_args(args, &config)?;
+    check_output(&args.output, args.force, "memsweep run")?;
+    let initial = match &args.initial {
+        Some(p) => Some(load_initial(p, &args.initial_snapshot, args.initial_row)?),
+        None => None,
+    };
+    if let Some(p) = &initial {
+        if p.n() != config.system.n {
+            return Err(InputError::new(
+                args.initial.as_ref().unwrap().display().to_string(),
+                "N",
+                format!("is {} but [system] n = {} in {}; use a config with the same N", p.n(), config.system.n, args.config.display()),
+            )
+            .into());
+        }
+    }
+    let stop = Arc::new(AtomicBool::new(false));
+    for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
+        let _ = signal_hook::flag::register(sig, Arc::clone(&stop));
+    }
+    let k = Schedule::steps_per_amplitude(task.amplitude, protocol_step(&config, task.protocol)).expect("validated above");
+    let total = Schedule::new(k, config.drive.cycles).total_steps();
+    let bar = if args.quiet || args.json {
+        indicatif::ProgressBar::hidden()
+    } else {
+        let b = indicatif::ProgressBar::new(total as u64);
+        b.set_style(
+            indicatif::ProgressStyle::with_template("{spinner} {msg} [{bar:30}] {pos}/{len} steps, {per_sec}, ETA {eta}")
+                .unwrap()
+                .progress_chars("=> "),
+        );
+        b.set_message(format!("{} {}", task.protocol, task.amplitude));
+        b
+    };
+    if !args.quiet && !args.json {
+        eprintln!("memsweep run: preparing the initial state (N = {}) ...", config.system.n);
+    }
+    let start = Instant::now();
+    let progress = |s: usize, _t: usize| bar.set_position(s as u64);
+    let result = simulate_with(
+        &config,
+        &task,
+        RunOptions {
+            stop: Some(&stop),
+            progress: Some(&progress),
+            initial,
+        },
+    );
+    bar.finish_and_clear();
+    let result = match result {
+        Ok(r) => r,
+        Err(crate::error::SimError::Interrupted) => {
+            return Err(CommandError::Interrupted("memsweep run: interrupted; no output was written (rerun the same command)".into()))
+        }
+        Err(e) => return Err(e.into()),
+    };
+    let wall = start.elapsed().as_secs_f64();
+
+    let canonical = config.to_toml();
+    let job_text = format!(
+        "# memsweep run\nprotocol = \"{}\"\namplitude = {}\nxi = {}\nseed = {}\njob_seed = {}\ninitial = \"{}\"\n",
+        task.protocol,
+        task.amplitude,
+        task.xi.map_or("nan".to_string(), |x| x.to_string()),
+        task.seed,
+        task.job_seed,
+        args.initial.as_ref().map_or(String::new(), |p| format!("{}:{}:{}", p.display(), args.initial_row, args.initial_snapshot)),
+    );
+    let provenance = Provenance {
+        kind: "run".into(),
+        job_name: "run".into(),
+        job_hash: sha256_hex(&job_text),
+        config_hash: sha256_hex(&canonical),
+        job_text,
+        config_text: canonical,
+        memsweep_version: crate::VERSION.into(),
+        git_commit: crate::GIT_COMMIT.into(),
+        created: utc_now(),
+        shard: String::new(),
+        job_tasks: 1,
+    };
+    let layout = Layout::new(vec![task], vec![k], config.drive.cycles, result.n, config.record.curve, config.record.snapshots);
+    let tmp = partial_path(&args.output);
+    let _ = std::fs::remove_file(&tmp);
+    let written = (|| {
+        let f = SweepFile::create(&tmp, layout, provenance, None, true)?;
+        f.write_result(0, &result, wall, 1)?;
+        f.close()
+    })();
+    if let Err(e) = written {
+        let _ = std::fs::remove_file(&tmp);
+        return Err(e.into());
+    }
+    if args.force && args.output.exists() {
+        eprintln!("memsweep run: --force: replacing {}", args.output.display());
+    }
+    std::fs::rename(&tmp, &args.output).map_err(|e| CommandError::Other(format!("{}: cannot move the finished file into place: {e}", args.output.display())))?;
+    if args.json {
+        println!("{}", summary_json(&result, wall));
+    } else {
+        println!("{}", summary_text(&result, wall, &args.output));
+    }
+    Ok(())
+}

@@ -1,0 +1,191 @@
+//! FIRE and the quasistatic steps against the reference minimized packings
+//! (tests/data/packing_N64.json, packing_N256.json): perturb-and-recover, the AQS and AQRD
+//! finite-difference blocks, and why the pattern's mean must be removed.
+
+mod common;
+use common::*;
+use memsweep::drive::field::Pattern;
+use memsweep::error::Termination;
+use memsweep::minimize::{Fire, FireParams};
+use memsweep::model::{ForceField, Packing, Potential};
+use rand::{RngExt, SeedableRng};
+
+fn fire(ftol: f64) -> Fire {
+    Fire::new(FireParams {
+        ftol,
+        max_iterations: 500_000,
+        dt0: 0.1,
+        dt_max: 1.0,
+        dt_min: 1e-4,
+        n_delay: 5,
+        f_inc: 1.1,
+        f_dec: 0.5,
+        alpha0: 0.1,
+        f_alpha: 0.99,
+    })
+}
+
+/// A small random perturbation (1e-3 per coordinate, below every contact margin of 8.7e-4…5.5e-3
+/// only statistically, but far inside the basin) is undone by FIRE to ftol = 1e-12: the energy
+/// returns to 1e-10 relative (E − E₀ = O(|δF|²/k) ≈ 1e-24/1e-2, far below) and σ to 1e-8
+/// relative (δσ ≈ |δr|·|F|/L² with |δr| ≲ ftol/λ_min ≈ 1e-12/1e-4).
+#[test]
+fn perturbed_packings_relax_back_to_reference_energy_and_stress() {
+    for name in ["packing_N64.json", "packing_N256.json"] {
+        let fix = load(name);
+        let mut p = packing(&fix, "positions", 0.0);
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);
+        for i in 0..p.n() {
+            p.displace_real(i, 1e-3 * (rng.random::<f64>() - 0.5), 1e-3 * (rng.random::<f64>() - 0.5));
+        }
+        let mut ff = ForceField::new(Potential::Hertz, 0.25);
+        let mut fr = fire(1e-12);
+        let st = fr.minimize(&mut p, &mut ff, None, None);
+        assert_eq!(st.termination, Termination::Converged, "{name}");
+        assert!(st.max_force < 1e-12);
+        assert_rel(st.evaluation.energy, f(&fix["energy"]), 1e-10, "energy");
+        assert_rel(st.evaluation.shear_stress(p.box_l), f(&fix["shear_stress"]), 1e-8, "σ");
+        assert_rel(st.evaluation.pressure(p.box_l), f(&fix["pressure"]), 1e-10, "p");
+        assert_eq!(st.evaluation.contacts as u64, fix["n_contacts"].as_u64().unwrap());
+    }
+}
+
+/// σ after a ±1e-6 strain step and re-minimization (FIRE to 1e-12), and the central-difference
+/// μ: the fixture's own FIRE-at-1e-12 route is 1.9e-5 / 7.6e-6 from the Hessian value, and its
+/// README suggests 1e-4 relative for a Rust FD test.
+#[test]
+fn aqs_finite_difference_block() {
+    for name in ["packing_N64.json", "packing_N256.json"] {
+        let fix = load(name);
+        let fd = &fix["fd_AQS"];
+        let h = f(&fd["fire_ftol_1e-12"]["gamma_plus"]);
+        let mut sig = [0.0; 2];
+        for (k, sign) in [1.0, -1.0].iter().enumerate() {
+            let mut p = packing(&fix, "positions", sign * h);
+            let mut ff = ForceField::new(Potential::Hertz, 0.25);
+            let st = fire(1e-12).minimize(&mut p, &mut ff, None, None);
+            assert_eq!(st.termination, Termination::Converged);
+            sig[k] = st.evaluation.shear_stress(p.box_l);
+            let key = if k == 0 { "energy_at_gamma_plus" } else { "energy_at_gamma_minus" };
+            assert_rel(st.evaluation.energy, f(&fd["newton"][key]), 1e-9, "energy after the step");
+        }
+        let newton = &fd["newton"];
+        // Newton reaches 1e-15; FIRE at 1e-12 leaves σ errors of ≈ 1e-12/L² per ulp of force.
+        assert!((sig[0] - f(&newton["sigma_at_gamma_plus"])).abs() < 1e-10, "{name}: σ(+h)");
+        assert!((sig[1] - f(&newton["sigma_at_gamma_minus"])).abs() < 1e-10, "{name}: σ(−h)");
+        let mu = (sig[0] - sig[1]) / (2.0 * h);
+        assert_rel(mu, f(&fix["mu_AQS"]), 1e-4, "μ_AQS by FD");
+    }
+}
+
+/// AQRD with Δũ = ±u along the stored c, projected FIRE to 1e-12: σ̃ and μ_AQRD by central
+/// difference against the fixture (its FIRE route: 1.9e-6 / 5.3e-7 from the Hessian value).
+#[test]
+fn aqrd_finite_difference_block() {
+    for name in ["packing_N64.json", "packing_N256.json"] {
+        let fix = load(name);
+        let fd = &fix["fd_AQRD"];
+        let (cx, cy) = cols(&fix["pattern"]["c"]);
+        let gt = f(&fd["projected_fire_ftol_1e-12"]["gamma_tilde_plus"]);
+        let p0 = packing(&fix, "positions", 0.0);
+        let n = p0.n() as f64;
+        let u = gt * p0.box_l * (n / 3.0).sqrt();
+        assert_rel(u, f(&fd["projected_fire_ftol_1e-12"]["displacement_amplitude_u_plus"]), 1e-12, "u");
+        let mut sig = [0.0; 2];
+        for (k, sign) in [1.0, -1.0].iter().enumerate() {
+            let mut p = p0.clone();
+            for i in 0..p.n() {
+                p.sx[i] += sign * u * cx[i];
+                p.sy[i] += sign * u * cy[i];
+            }
+            let mut ff = ForceField::new(Potential::Hertz, 0.25);
+            let st = fire(1e-12).minimize(&mut p, &mut ff, Some((&cx, &cy)), None);
+            assert_eq!(st.termination, Termination::Converged);
+            sig[k] = -st.force_along_pattern * (n / 3.0).sqrt() / p.box_l;
+            // The constraint ⟨c|r − r₀⟩ = ±u holds to rounding.
+            let proj: f64 = (0..p.n()).map(|i| cx[i] * (p.sx[i] - p0.sx[i]) + cy[i] * (p.sy[i] - p0.sy[i])).sum();
+            assert!((proj - sign * u).abs() < 1e-13, "constraint residual {}", proj - sign * u);
+            let key = if k == 0 { "energy_at_plus" } else { "energy_at_minus" };
+            assert_rel(st.evaluation.energy, f(&fd["newton_kkt"][key]), 1e-9, "energy after the step");
+        }
+        let kkt = &fd["newton_kkt"];
+        let scale = f(&kkt["sigma_tilde_at_plus"]).abs();
+        assert!((sig[0] - f(&kkt["sigma_tilde_at_plus"])).abs() < 1e-5 * scale, "{name}: σ̃(+)");
+        assert!((sig[1] - f(&kkt["sigma_tilde_at_minus"])).abs() < 1e-5 * scale, "{name}: σ̃(−)");
+        let mu = (sig[0] - sig[1]) / (2.0 * gt);
+        assert_rel(mu, f(&fix["pattern"]["mu_AQRD"]), 1e-4, "μ_AQRD by FD");
+    }
+}
+
+/// Why the pattern's mean is removed (§7): a pattern with a uniform component u₀ lets the
+/// constrained minimization satisfy ⟨c|Δr⟩ = u by a rigid translation, at zero energy cost.
+/// Driving along c' = (c + t)/|c + t| (t uniform) relaxes to the *unstrained* energy with the
+/// whole packing translated; the mean-free c keeps the strain energy.
+#[test]
+fn pattern_with_uniform_component_relaxes_by_translation() {
+    let fix = load("packing_N64.json");
+    let p0 = packing(&fix, "positions", 0.0);
+    let n = p0.n();
+    let (cx, cy) = cols(&fix["pattern"]["c"]);
+    let e0 = f(&fix["energy"]);
+    // Uniform component of weight comparable to the pattern's: t = (0.1, 0) per particle.
+    let mut bx: Vec<f64> = cx.iter().map(|v| v + 0.1).collect();
+    let mut by = cy.clone();
+    let norm = bx.iter().chain(&by).map(|v| v * v).sum::<f64>().sqrt();
+    bx.iter_mut().for_each(|v| *v /= norm);
+    by.iter_mut().for_each(|v| *v /= norm);
+    let u = 0.02;
+    let drive = |px: &[f64], py: &[f64]| {
+        let mut p = p0.clone();
+        for i in 0..n {
+            p.sx[i] += u * px[i];
+            p.sy[i] += u * py[i];
+        }
+        let mut ff = ForceField::new(Potential::Hertz, 0.25);
+        let st = fire(1e-12).minimize(&mut p, &mut ff, Some((px, py)), None);
+        assert_eq!(st.termination, Termination::Converged);
+        (st.evaluation.energy, p)
+    };
+    let (e_biased, p_biased) = drive(&bx, &by);
+    let (e_clean, _) = drive(&cx, &cy);
+    // Mean-free pattern: the work ½ μ_AQRD-like stiffness × u² stays stored.
+    assert!(e_clean - e0 > 1e-6, "mean-free pattern stores energy: ΔE = {}", e_clean - e0);
+    // Biased pattern: back to the inherent-state energy (to the FIRE tolerance).
+    assert!((e_biased - e0).abs() < 1e-12, "biased pattern relaxes away: ΔE = {}", e_biased - e0);
+    // ... by a rigid translation: every particle moved by the same vector.
+    let mean_dx = (0..n).map(|i| p_biased.sx[i] - p0.sx[i]).sum::<f64>() / n as f64;
+    let mean_dy = (0..n).map(|i| p_biased.sy[i] - p0.sy[i]).sum::<f64>() / n as f64;
+    let mut dev = 0.0f64;
+    for i in 0..n {
+        dev = dev.max((p_biased.sx[i] - p0.sx[i] - mean_dx).abs()).max((p_biased.sy[i] - p0.sy[i] - mean_dy).abs());
+    }
+    assert!(dev < 1e-8, "relaxation is a rigid translation (max deviation {dev:e})");
+    assert!(mean_dx.abs() > 1e-3, "the packing translated: ⟨Δx⟩ = {mean_dx}");
+}
+
+/// FIRE reports non-convergence as a typed termination, never a silent pass.
+#[test]
+fn fire_reports_max_iterations_and_non_finite() {
+    let fix = load("forces_unminimized_N64.json");
+    let mut p = packing(&fix, "positions_reduced", 0.0);
+    let mut ff = ForceField::new(Potential::Hertz, 0.25);
+    let mut fr = fire(1e-12);
+    fr.params.max_iterations = 10;
+    let st = fr.minimize(&mut p, &mut ff, None, None);
+    assert_eq!(st.termination, Termination::MaxIterations);
+    assert_eq!(st.iterations, 10);
+    assert!(st.max_force > 1e-3);
+    let mut q: Packing = packing(&fix, "positions_reduced", 0.0);
+    q.sx[3] = f64::NAN;
+    let st = fire(1e-12).minimize(&mut q, &mut ForceField::new(Potential::Hertz, 0.25), None, None);
+    assert_eq!(st.termination, Termination::NonFinite);
+}
+
+/// The Hessian-route μ_AQRD of a pattern, cross-checked on its own pattern type (Pattern).
+#[test]
+fn pattern_type_is_unit_norm() {
+    let fix = load("packing_N64.json");
+    let (cx, cy) = cols(&fix["pattern"]["c"]);
+    let c = Pattern { cx, cy };
+    assert!((c.norm2() - 1.0).abs() < 1e-14);
+}
