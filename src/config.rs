@@ -36,7 +36,7 @@ pub struct Config {
 
 /// §1–§2: system size, packing fraction and potential exponent.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
+#[serde(deny_unknown_fields, default)]
 pub struct System {
     /// Number of particles N (even, ≥ 4; 50:50 bidisperse).
     pub n: usize,
@@ -58,7 +58,7 @@ impl Default for System {
 
 /// Verlet list parameters.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
+#[serde(deny_unknown_fields, default)]
 pub struct Neighbors {
     /// Verlet skin (units of the small diameter). Larger: fewer rebuilds, longer lists.
     pub skin: f64,
@@ -72,7 +72,7 @@ impl Default for Neighbors {
 
 /// §5: FIRE 2.0 (Guénolé et al. 2020) parameters and the convergence criterion.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
+#[serde(deny_unknown_fields, default)]
 pub struct Minimizer {
     /// Convergence: max_i |F_i| < ftol (projected force for AQRD).
     pub ftol: f64,
@@ -120,7 +120,7 @@ impl Default for Minimizer {
 
 /// §4: the quench of the random initial positions to the inherent state.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
+#[serde(deny_unknown_fields, default)]
 pub struct Quench {
     /// Iteration budget of the quench from uniform random positions (slow: it starts far away).
     pub max_iterations: u64,
@@ -136,7 +136,7 @@ impl Default for Quench {
 
 /// §6–§8: step sizes, number of cycles and the field grid.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
+#[serde(deny_unknown_fields, default)]
 pub struct Drive {
     /// AQS strain step Δγ.
     pub strain_step: f64,
@@ -161,7 +161,7 @@ impl Default for Drive {
 
 /// §9: exact linear-response moduli.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
+#[serde(deny_unknown_fields, default)]
 pub struct Moduli {
     /// Compute μ, κ and 𝔉 at the initial state and the last snapshot.
     pub enabled: bool,
@@ -183,7 +183,7 @@ impl Default for Moduli {
 
 /// What a task records besides its summaries.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
+#[serde(deny_unknown_fields, default)]
 pub struct Record {
     /// Store positions at +A after the ramp and after each cycle (needed for MSD anyway; this
     /// only decides whether they are kept in the output).

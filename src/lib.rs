@@ -15,6 +15,7 @@ pub mod model;
 pub mod rng;
 pub mod simulate;
 pub mod store;
+pub mod sweep;
 pub mod commands;
 
 pub use config::Config;

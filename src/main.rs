@@ -66,6 +66,55 @@ enum Command {
         #[arg(long, short)]
         quiet: bool,
     },
+    /// Run a job's tasks (MPI master/worker under mpirun/srun, or on one rank) into one HDF5
+    /// file; rerunning the same command resumes it. Without JOB runs the embedded quick job.
+    Sweep {
+        /// Job file (jobs/*.toml); default: the embedded jobs/quick.toml.
+        job: Option<PathBuf>,
+        /// Output HDF5 file (created, or resumed if it holds this job).
+        #[arg(short, long, default_value = "quick.h5")]
+        output: PathBuf,
+        /// Run only the tasks with id ≡ i (mod K), for job arrays: i/K.
+        #[arg(long)]
+        shard: Option<String>,
+        /// If the output holds another job (or is unreadable): move it aside and start afresh.
+        #[arg(long)]
+        force: bool,
+        /// Also rerun tasks that failed.
+        #[arg(long)]
+        retry_failed: bool,
+        /// Seconds in-flight tasks may continue after SIGTERM/SIGINT before they are abandoned.
+        #[arg(long, default_value_t = 0.0)]
+        grace: f64,
+        /// Rank 0 only schedules (by default it also runs tasks on a thread).
+        #[arg(long)]
+        dedicated_master: bool,
+        /// No progress output.
+        #[arg(long, short)]
+        quiet: bool,
+    },
+    /// Counts by status per protocol and ξ, and the failures (no MPI needed).
+    Status {
+        /// A sweep, shard, merged or run file.
+        file: PathBuf,
+    },
+    /// Task count, total steps and estimated core-hours of a job.
+    Plan {
+        /// Job file; default: the embedded quick job.
+        job: Option<PathBuf>,
+        /// Measure the cost per step on this machine (a short run at the job's N).
+        #[arg(long)]
+        measure: bool,
+    },
+    /// Merge the shard files of one job into one file.
+    Merge {
+        /// Shard files (all K of them).
+        #[arg(required = true)]
+        inputs: Vec<PathBuf>,
+        /// Output file (must not exist).
+        #[arg(short, long)]
+        output: PathBuf,
+    },
 }
 
 fn main() {
@@ -105,9 +154,24 @@ fn main() {
             json,
             quiet,
         }),
+        Command::Sweep { job, output, shard, force, retry_failed, grace, dedicated_master, quiet } => {
+            commands::sweep::sweep(&commands::sweep::SweepArgs { job, output, shard, force, retry_failed, grace, quiet, dedicated_master }).map(|_| ())
+        }
+        Command::Status { file } => commands::status::status(&file).map(|r| print!("{}", r.text)),
+        Command::Plan { job, measure } => commands::sweep::load_job(job.as_deref())
+            .map_err(CommandError::from)
+            .and_then(|j| {
+                let measured = if measure { Some(commands::plan::measure(&j)?) } else { None };
+                let (ms, src) = measured.map_or((None, String::new()), |(m, s)| (Some(m), s));
+                commands::plan::plan(&j, ms, &src)
+            })
+            .map(|r| print!("{}", r.text)),
+        Command::Merge { inputs, output } => commands::merge::merge(&inputs, &output).map(|n| println!("merged {} tasks from {} shards into {}", n, inputs.len(), output.display())),
     };
     if let Err(e) = result {
-        eprintln!("memsweep: error: {e}");
+        if !commands::sweep::SUPPRESS_ERRORS.load(std::sync::atomic::Ordering::Relaxed) {
+            eprintln!("memsweep: error: {e}");
+        }
         std::process::exit(e.exit_code());
     }
 }

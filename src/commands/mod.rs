@@ -2,7 +2,11 @@
 //! [`CommandError`], whose exit code is 2 for bad input, 3 for an interrupted run and 1 for
 //! anything else.
 
+pub mod merge;
+pub mod plan;
 pub mod run;
+pub mod status;
+pub mod sweep;
 
 use crate::error::{InputError, SimError};
 use crate::store::StoreError;

@@ -1,0 +1,100 @@
+//! `memsweep status OUT.h5`: counts by status per protocol and ξ, and the failures with their
+//! errors. Serial read (no MPI); works while a sweep is writing the file.
+
+use super::CommandError;
+use crate::simulate::Protocol;
+use crate::store::{Status, SweepFile};
+use std::collections::BTreeMap;
+use std::fmt::Write as _;
+use std::path::Path;
+
+/// Counts per status.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct Counts {
+    pub pending: usize,
+    pub running: usize,
+    pub done: usize,
+    pub failed: usize,
+}
+
+impl Counts {
+    fn add(&mut self, s: Status) {
+        match s {
+            Status::Pending => self.pending += 1,
+            Status::Running => self.running += 1,
+            Status::Done => self.done += 1,
+            Status::Failed => self.failed += 1,
+        }
+    }
+    pub fn total(&self) -> usize {
+        self.pending + self.running + self.done + self.failed
+    }
+}
+
+/// The status report of a file.
+pub struct StatusReport {
+    pub total: Counts,
+    /// (protocol, ξ as text) → counts.
+    pub groups: BTreeMap<(Protocol, String), Counts>,
+    /// (task label, attempts, error).
+    pub failures: Vec<(String, u32, String)>,
+    pub text: String,
+}
+
+pub fn status(path: &Path) -> Result<StatusReport, CommandError> {
+    let f = SweepFile::open_read(path)?;
+    let st = f.statuses()?;
+    let attempts = f.attempts()?;
+    let errors = f.errors()?;
+    let wall = f.wall_seconds()?;
+    let mut total = Counts::default();
+    let mut groups: BTreeMap<(Protocol, String), Counts> = BTreeMap::new();
+    let mut failures = Vec::new();
+    for (r, t) in f.layout.tasks.iter().enumerate() {
+        total.add(st[r]);
+        let xi = t.xi.map_or("-".to_string(), |x| x.to_string());
+        groups.entry((t.protocol, xi)).or_default().add(st[r]);
+        if st[r] == Status::Failed {
+            failures.push((super::sweep::task_label(t), attempts[r], errors[r].clone()));
+        }
+    }
+    let p = &f.provenance;
+    let mut s = String::new();
+    let _ = writeln!(
+        s,
+        "{}: {} file of job '{}'{}, created {}, memsweep {} ({})",
+        path.display(),
+        p.kind,
+        p.job_name,
+        if p.shard.is_empty() { String::new() } else { format!(", shard {}", p.shard) },
+        p.created,
+        p.memsweep_version,
+        p.git_commit
+    );
+    let done_wall: f64 = wall.iter().zip(&st).filter(|(_, s)| **s == Status::Done).map(|(w, _)| *w).sum();
+    let _ = writeln!(
+        s,
+        "tasks: {} — done {}, failed {}, running {}, pending {} ({:.1}% finished; {:.2} core-hours in finished tasks)",
+        total.total(),
+        total.done,
+        total.failed,
+        total.running,
+        total.pending,
+        100.0 * (total.done + total.failed) as f64 / total.total().max(1) as f64,
+        done_wall / 3600.0
+    );
+    let _ = writeln!(s, "{:<9}{:>8}{:>8}{:>8}{:>9}{:>9}", "protocol", "xi", "done", "failed", "running", "pending");
+    for ((proto, xi), c) in &groups {
+        let _ = writeln!(s, "{:<9}{:>8}{:>8}{:>8}{:>9}{:>9}", proto.name(), xi, c.done, c.failed, c.running, c.pending);
+    }
+    if total.running > 0 {
+        let _ = writeln!(s, "('running' tasks are unfinished: if no sweep is writing this file now, they run again on resume)");
+    }
+    if !failures.is_empty() {
+        let _ = writeln!(s, "failures ({}; rerun them with --retry-failed):", failures.len());
+        for (label, a, e) in &failures {
+            let _ = writeln!(s, "  {label}, attempt {a}: {e}");
+        }
+    }
+    Ok(StatusReport { total, groups, failures, text: s })
+}

@@ -1,0 +1,406 @@
+//! `memsweep sweep [JOB] -o OUT.h5 [--shard i/K]`: runs a job's tasks over MPI into one file,
+//! resuming an existing file of the same job (only unfinished tasks run).
+
+use super::{utc_now, CommandError};
+use crate::error::{InputError, SimError};
+use crate::simulate::{simulate_with, RunOptions, Task, TaskResult};
+use crate::store::{Layout, Provenance, Status, SweepFile};
+use crate::sweep::job::LoadedJob;
+use crate::sweep::progress::Progress;
+use crate::sweep::scheduler::{self, Compute, MasterOptions, Outcome, Plan, Report, Store};
+use mpi::topology::Communicator;
+use mpi::traits::*;
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+use std::time::Duration;
+
+/// Arguments of `memsweep sweep`.
+#[derive(Debug, Clone)]
+pub struct SweepArgs {
+    /// Job file; `None` runs the embedded quick job.
+    pub job: Option<PathBuf>,
+    pub output: PathBuf,
+    /// "i/K": run only tasks with id ≡ i (mod K).
+    pub shard: Option<String>,
+    pub force: bool,
+    pub retry_failed: bool,
+    /// Seconds in-flight tasks may go on after SIGTERM/SIGINT before they are abandoned.
+    pub grace: f64,
+    pub quiet: bool,
+    /// Rank 0 only schedules (no local worker thread).
+    pub dedicated_master: bool,
+}
+
+/// What a finished (or stopped) sweep did.
+#[derive(Debug, Clone, Default)]
+pub struct SweepSummary {
+    pub rows: usize,
+    pub done_now: usize,
+    pub failed_now: usize,
+    pub finished_before: usize,
+    pub remaining: usize,
+}
+
+/// Set on ranks ≠ 0 so that only rank 0 prints errors.
+pub static SUPPRESS_ERRORS: AtomicBool = AtomicBool::new(false);
+
+const CLI: &str = "command line";
+
+/// Parses "i/K".
+pub fn parse_shard(s: &str) -> Result<(u64, u64), InputError> {
+    let bad = || InputError::new(CLI, "--shard", format!("must be i/K with 0 ≤ i < K, e.g. 0/4 (got '{s}')"));
+    let (a, b) = s.split_once('/').ok_or_else(bad)?;
+    let i: u64 = a.trim().parse().map_err(|_| bad())?;
+    let k: u64 = b.trim().parse().map_err(|_| bad())?;
+    if k == 0 || i >= k {
+        return Err(bad());
+    }
+    Ok((i, k))
+}
+
+/// Loads the job named on the command line (or the embedded quick job).
+pub fn load_job(job: Option<&Path>) -> Result<LoadedJob, InputError> {
+    match job {
+        Some(p) => LoadedJob::load(p),
+        None => LoadedJob::quick(),
+    }
+}
+
+/// The rows of a job (or shard) and the file layout.
+pub fn layout_for(job: &LoadedJob, shard: Option<(u64, u64)>) -> Layout {
+    let (tasks, k): (Vec<Task>, Vec<usize>) = job
+        .tasks
+        .iter()
+        .zip(&job.k)
+        .filter(|(t, _)| shard.is_none_or(|(i, kk)| t.id % kk == i))
+        .map(|(t, &k)| (*t, k))
+        .unzip();
+    Layout::new(tasks, k, job.config.drive.cycles, job.config.system.n, job.config.record.curve, job.config.record.snapshots)
+}
+
+/// Provenance of a new file of this job.
+pub fn provenance_for(job: &LoadedJob, shard: Option<(u64, u64)>, created: String) -> Provenance {
+    Provenance {
+        kind: if shard.is_some() { "shard".into() } else { "sweep".into() },
+        job_name: job.name.clone(),
+        job_text: job.job_text.clone(),
+        config_text: job.config.to_toml(),
+        job_hash: job.job_hash(),
+        config_hash: job.config_hash(),
+        memsweep_version: crate::VERSION.into(),
+        git_commit: crate::GIT_COMMIT.into(),
+        created,
+        shard: shard.map_or(String::new(), |(i, k)| format!("{i}/{k}")),
+        job_tasks: job.tasks.len() as u64,
+    }
+}
+
+/// Free bytes on the filesystem holding `path`'s directory.
+fn free_bytes(path: &Path) -> Option<u64> {
+    let dir = path.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
+    let c = std::ffi::CString::new(dir.as_os_str().to_string_lossy().as_bytes()).ok()?;
+    let mut st: libc::statvfs = unsafe { std::mem::zeroed() };
+    // SAFETY: c is a valid NUL-terminated path and st a properly sized out-parameter.
+    let rc = unsafe { libc::statvfs(c.as_ptr(), &mut st) };
+    (rc == 0).then(|| st.f_bavail as u64 * st.f_frsize as u64)
+}
+
+/// Decision of rank 0 about the output file.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Action {
+    Create = 0,
+    Resume = 1,
+    Refuse = 2,
+}
+
+/// Rank 0's check of an existing output: same job → resume; otherwise refuse, or with --force
+/// move it aside (never delete) and create.
+fn decide(args: &SweepArgs, job: &LoadedJob, shard: Option<(u64, u64)>, layout: &Layout) -> Result<Action, CommandError> {
+    let out = &args.output;
+    let shown = out.display().to_string();
+    if let Some(parent) = out.parent().filter(|p| !p.as_os_str().is_empty()) {
+        if !parent.is_dir() {
+            return Err(InputError::new(shown, "-o", format!("cannot be written: directory '{}' does not exist", parent.display())).into());
+        }
+    }
+    if out.is_dir() {
+        return Err(InputError::new(shown, "-o", "is a directory; give a file name").into());
+    }
+    let create_checked = || -> Result<Action, CommandError> {
+        if let Some(free) = free_bytes(out) {
+            let need = layout.bytes();
+            if need > free {
+                return Err(InputError::new(
+                    shown.clone(),
+                    "-o",
+                    format!("needs {:.2} GB for this job, but only {:.2} GB are free there (disable [record] snapshots, or shard the job)", need as f64 / 1e9, free as f64 / 1e9),
+                )
+                .into());
+            }
+        }
+        Ok(Action::Create)
+    };
+    if !out.exists() {
+        return create_checked();
+    }
+    let mismatch = match SweepFile::open_read(out) {
+        Err(e) => Some(e.to_string()),
+        Ok(f) => {
+            let p = &f.provenance;
+            let want_shard = shard.map_or(String::new(), |(i, k)| format!("{i}/{k}"));
+            if p.job_hash != job.job_hash() {
+                Some(format!("{shown} belongs to another job ('{}', job hash {}…; this job '{}' has {}…)", p.job_name, &p.job_hash[..12.min(p.job_hash.len())], job.name, &job.job_hash()[..12]))
+            } else if p.config_hash != job.config_hash() {
+                Some(format!("{shown} was written with another config (config hash {}…; now {}…)", &p.config_hash[..12.min(p.config_hash.len())], &job.config_hash()[..12]))
+            } else if p.shard != want_shard {
+                Some(format!("{shown} holds shard '{}' but this run is shard '{want_shard}'", p.shard))
+            } else if p.kind == "merged" || p.kind == "run" {
+                Some(format!("{shown} is a '{}' file, not a sweep file to resume", p.kind))
+            } else if f.layout.tasks != layout.tasks {
+                Some(format!("{shown} lists other tasks than this job"))
+            } else {
+                None
+            }
+        }
+    };
+    match mismatch {
+        None => Ok(Action::Resume),
+        Some(why) if args.force => {
+            let aside = PathBuf::from(format!("{}.replaced-{}", out.display(), utc_now().replace(':', "")));
+            std::fs::rename(out, &aside).map_err(|e| CommandError::Other(format!("{shown}: cannot move it aside: {e}")))?;
+            eprintln!("memsweep sweep: --force: {why}; moved the old file to {} (nothing deleted)", aside.display());
+            create_checked()
+        }
+        Some(why) => Err(InputError::whole(
+            shown,
+            format!("cannot be resumed: {why}. Nothing was changed; use another -o, or --force to move the old file aside and start afresh"),
+        )
+        .into()),
+    }
+}
+
+/// The pure part: simulate one row.
+struct SweepCompute {
+    config: crate::config::Config,
+    tasks: Vec<Task>,
+}
+
+enum TaskOutput {
+    Ok(Box<TaskResult>),
+    Failed(String),
+    Interrupted,
+}
+
+impl Compute for SweepCompute {
+    type Output = TaskOutput;
+    fn compute(&self, row: usize, abort: &AtomicBool, check: &dyn Fn()) -> TaskOutput {
+        let task = self.tasks[row];
+        let progress = |_: usize, _: usize| check();
+        let run = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+            simulate_with(&self.config, &task, RunOptions { stop: Some(abort), progress: Some(&progress), initial: None })
+        }));
+        match run {
+            Ok(Ok(r)) => TaskOutput::Ok(Box::new(r)),
+            Ok(Err(SimError::Interrupted)) => TaskOutput::Interrupted,
+            Ok(Err(e)) => TaskOutput::Failed(e.to_string()),
+            Err(p) => {
+                let msg = p.downcast_ref::<String>().cloned().or_else(|| p.downcast_ref::<&str>().map(|s| s.to_string())).unwrap_or_default();
+                TaskOutput::Failed(format!("internal error (panic): {msg}"))
+            }
+        }
+    }
+}
+
+struct SweepStore<'a> {
+    file: &'a SweepFile,
+}
+
+impl Store<TaskOutput> for SweepStore<'_> {
+    fn start(&mut self, row: usize, attempt: u32) {
+        // Best effort: a failed mark only loses the "running" hint.
+        let _ = self.file.mark_running(row, attempt);
+    }
+    fn store(&mut self, row: usize, attempt: u32, out: TaskOutput, wall: f64) -> Outcome {
+        let written = match &out {
+            TaskOutput::Ok(r) => self.file.write_result(row, r, wall, attempt),
+            TaskOutput::Failed(m) => self.file.write_failure(row, m, wall, attempt),
+            TaskOutput::Interrupted => return Outcome::Interrupted,
+        };
+        match (written, out) {
+            (Err(e), _) => Outcome::Fatal(format!("task row {row}: {e}")),
+            (Ok(()), TaskOutput::Ok(_)) => Outcome::Done,
+            (Ok(()), TaskOutput::Failed(m)) => Outcome::Failed(m),
+            (Ok(()), TaskOutput::Interrupted) => Outcome::Interrupted,
+        }
+    }
+}
+
+/// A short label of a task for logs.
+pub fn task_label(t: &Task) -> String {
+    match t.xi {
+        Some(xi) => format!("task {} ({} ξ={} A={} seed {})", t.id, t.protocol, xi, t.amplitude, t.seed),
+        None => format!("task {} ({} A={} seed {})", t.id, t.protocol, t.amplitude, t.seed),
+    }
+}
+
+fn broadcast_string(root: &mpi::topology::Process<'_>, s: &mut String) {
+    let mut len = [s.len() as u64];
+    root.broadcast_into(&mut len[..]);
+    let mut buf = s.clone().into_bytes();
+    buf.resize(len[0] as usize, 0);
+    root.broadcast_into(&mut buf[..]);
+    *s = String::from_utf8(buf).unwrap_or_default();
+}
+
+/// Runs `memsweep sweep` on every rank.
+pub fn sweep(args: &SweepArgs) -> Result<SweepSummary, CommandError> {
+    let (universe, _threading) = mpi::initialize_with_threading(mpi::Threading::Funneled)
+        .ok_or_else(|| CommandError::Other("MPI was already initialized".into()))?;
+    let world = universe.world();
+    let rank = world.rank();
+    if rank != 0 {
+        SUPPRESS_ERRORS.store(true, Ordering::Relaxed);
+    }
+    let root = world.process_at_rank(0);
+
+    let term = Arc::new(AtomicBool::new(false));
+    for sig in [signal_hook::consts::SIGTERM, signal_hook::consts::SIGINT] {
+        // A second signal while stopping exits at once.
+        let _ = signal_hook::flag::register_conditional_shutdown(sig, 130, Arc::clone(&term));
+        let _ = signal_hook::flag::register(sig, Arc::clone(&term));
+    }
+
+    // Every rank loads and validates the job (same files, same answer).
+    let shard = args.shard.as_deref().map(parse_shard).transpose()?;
+    let job = load_job(args.job.as_deref())?;
+    if !(args.grace.is_finite() && args.grace >= 0.0) {
+        return Err(InputError::new(CLI, "--grace", format!("must be ≥ 0 seconds (got {})", args.grace)).into());
+    }
+    let layout = layout_for(&job, shard);
+    if layout.rows() == 0 {
+        return Err(InputError::new(CLI, "--shard", format!("selects no task of the {} tasks of job '{}'", job.tasks.len(), job.name)).into());
+    }
+
+    // Rank 0 decides about the output; everyone follows.
+    let mut decision = [Action::Refuse as u8];
+    let mut err: Option<CommandError> = None;
+    if rank == 0 {
+        match decide(args, &job, shard, &layout) {
+            Ok(a) => decision[0] = a as u8,
+            Err(e) => err = Some(e),
+        }
+    }
+    root.broadcast_into(&mut decision[..]);
+    if decision[0] == Action::Refuse as u8 {
+        return Err(err.unwrap_or_else(|| InputError::whole(args.output.display().to_string(), "refused by rank 0").into()));
+    }
+    let comm = Some(world.as_raw());
+    let file = if decision[0] == Action::Create as u8 {
+        let mut created = if rank == 0 { utc_now() } else { String::new() };
+        broadcast_string(&root, &mut created);
+        SweepFile::create(&args.output, layout.clone(), provenance_for(&job, shard, created), comm, rank == 0)?
+    } else {
+        SweepFile::open_rw(&args.output, comm)?
+    };
+
+    let compute = Arc::new(SweepCompute { config: job.config.clone(), tasks: file.layout.tasks.clone() });
+    let mut store = SweepStore { file: &file };
+    let grace = Duration::from_secs_f64(args.grace);
+    let mut summary = SweepSummary { rows: file.layout.rows(), ..Default::default() };
+    let mut run_result: Result<(), CommandError> = Ok(());
+    if rank == 0 {
+        let statuses = file.statuses()?;
+        let attempts = file.attempts()?;
+        let mut queue: Vec<usize> = (0..statuses.len())
+            .filter(|&r| matches!(statuses[r], Status::Pending | Status::Running) || (args.retry_failed && statuses[r] == Status::Failed))
+            .collect();
+        let cost = |r: usize| file.layout.k[r] * (1 + 4 * file.layout.cycles);
+        queue.sort_by(|&a, &b| cost(b).cmp(&cost(a)).then(a.cmp(&b)));
+        summary.finished_before = statuses.iter().filter(|s| matches!(s, Status::Done | Status::Failed)).count()
+            - if args.retry_failed { statuses.iter().filter(|&&s| s == Status::Failed).count() } else { 0 };
+        let mut progress = Progress::new(summary.rows, summary.finished_before, args.quiet);
+        if !args.quiet {
+            progress.note(&format!(
+                "memsweep sweep: job '{}' ({}), {} of {} tasks to run on {} rank(s){} → {}",
+                job.name,
+                job.source,
+                queue.len(),
+                summary.rows,
+                world.size(),
+                if args.dedicated_master && world.size() > 1 { " (rank 0 schedules only)" } else { "" },
+                args.output.display()
+            ));
+        }
+        let plan = Plan { queue, attempt: attempts.iter().map(|a| a + 1).collect() };
+        let tasks = file.layout.tasks.clone();
+        let mut on_report = |rep: &Report| {
+            let label = task_label(&tasks[rep.row]);
+            match &rep.outcome {
+                Outcome::Done => progress.finished(&label, true, rep.wall_seconds, None),
+                Outcome::Failed(m) => progress.finished(&label, false, rep.wall_seconds, Some(m)),
+                Outcome::Interrupted => progress.note(&format!("{label}: abandoned (stop request); it will run again on resume")),
+                Outcome::Fatal(m) => progress.note(&format!("{label}: cannot store the result: {m}")),
+            }
+        };
+        let quiet = args.quiet;
+        let grace_s = args.grace;
+        let mut on_drain = |busy: usize| {
+            if !quiet {
+                eprintln!("memsweep sweep: stop requested: handing out no more tasks; {busy} in flight (grace {grace_s} s)");
+            }
+        };
+        let tally = scheduler::master(
+            &world,
+            plan,
+            Arc::clone(&compute),
+            &mut store,
+            MasterOptions { master_computes: !args.dedicated_master, term: &term, grace, on_report: &mut on_report, on_drain: &mut on_drain },
+        );
+        progress.finish();
+        summary.done_now = tally.done;
+        summary.failed_now = tally.failed;
+        summary.remaining = tally.interrupted + tally.not_started;
+        if let Some(m) = tally.fatal {
+            run_result = Err(CommandError::Other(format!("stopped: {m}")));
+        } else if tally.stopped_by_request && summary.remaining > 0 {
+            run_result = Err(CommandError::Interrupted(format!(
+                "stopped on request: {} tasks finished now, {} left unfinished; {} is consistent. Resume with the same command: {}",
+                tally.done + tally.failed,
+                summary.remaining,
+                args.output.display(),
+                resume_command(args)
+            )));
+        }
+    } else {
+        scheduler::worker(&world, compute.as_ref(), &mut store, &term, grace);
+    }
+    drop(store);
+    file.close()?;
+    run_result?;
+    if rank == 0 && !args.quiet {
+        let failed_total = summary.failed_now;
+        eprintln!(
+            "memsweep sweep: finished: {} done, {} failed this run ({} finished before) → {}{}",
+            summary.done_now,
+            failed_total,
+            summary.finished_before,
+            args.output.display(),
+            if failed_total > 0 { format!("; see `memsweep status {}` for the errors", args.output.display()) } else { String::new() }
+        );
+    }
+    Ok(summary)
+}
+
+/// The command line that resumes this sweep.
+pub fn resume_command(args: &SweepArgs) -> String {
+    let mut s = String::from("memsweep sweep");
+    if let Some(j) = &args.job {
+        s += &format!(" {}", j.display());
+    }
+    s += &format!(" -o {}", args.output.display());
+    if let Some(sh) = &args.shard {
+        s += &format!(" --shard {sh}");
+    }
+    s
+}

@@ -1,0 +1,319 @@
+//! Job files (`jobs/*.toml`): what to simulate. Typed (`deny_unknown_fields`), validated with
+//! errors that name file, key and allowed range, and expanded into tasks in a fixed order so
+//! task ids are stable:
+//!
+//! 1. AQS: for each amplitude (file order), for each seed (ascending) → ids 0, 1, …
+//! 2. AQRD: for each ξ (file order), for each amplitude (file order, skipping exclusions), for each
+//!    seed (ascending) → the following ids.
+//!
+//! ```toml
+//! name = "paper"                      # optional, default: file stem
+//! config = "../configs/paper.toml"    # relative to the job file
+//! job_seed = 0                        # base of the random streams (§10)
+//! cycles = 10                         # optional: overrides [drive] cycles
+//! [seeds]
+//! first = 0
+//! count = 30
+//! [aqs]
+//! amplitudes = [0.0025, 0.005]        # γmax
+//! [aqrd]
+//! xi = [1.0, 2.0]
+//! amplitudes = [0.0025, 0.15]         # ũmax/L
+//! exclude = [{ xi = 1.0, amplitudes = [0.15] }]
+//! ```
+
+use crate::config::{read_text, toml_error, Config};
+use crate::drive::Schedule;
+use crate::error::InputError;
+use crate::simulate::{Protocol, Task};
+use crate::store::schema::sha256_hex;
+use serde::{Deserialize, Serialize};
+use std::path::{Path, PathBuf};
+
+/// The quick demo job and its config, embedded so `memsweep sweep` works without files.
+pub const QUICK_JOB: &str = include_str!("../../jobs/quick.toml");
+pub const QUICK_JOB_SOURCE: &str = "jobs/quick.toml (embedded)";
+/// Configs the embedded job may name, by the path written in it.
+pub const EMBEDDED_CONFIGS: &[(&str, &str)] = &[
+    ("../configs/small.toml", include_str!("../../configs/small.toml")),
+    ("../configs/paper.toml", include_str!("../../configs/paper.toml")),
+];
+
+/// Largest seed index accepted (seed indices are u64 internally; this keeps first + count sane).
+pub const MAX_SEED: u64 = 1 << 48;
+/// Largest number of tasks of one job.
+pub const MAX_TASKS: usize = 10_000_000;
+/// Relative tolerance for duplicate amplitudes / ξ values.
+const DUPLICATE_RTOL: f64 = 1e-12;
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Seeds {
+    pub first: u64,
+    pub count: u64,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct AqsSpec {
+    /// γmax values.
+    pub amplitudes: Vec<f64>,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Exclusion {
+    pub xi: f64,
+    pub amplitudes: Vec<f64>,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct AqrdSpec {
+    pub xi: Vec<f64>,
+    /// ũmax/L values.
+    pub amplitudes: Vec<f64>,
+    #[serde(default)]
+    pub exclude: Vec<Exclusion>,
+}
+
+/// A job file.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Job {
+    #[serde(default)]
+    pub name: Option<String>,
+    pub config: String,
+    #[serde(default)]
+    pub job_seed: u64,
+    #[serde(default)]
+    pub cycles: Option<usize>,
+    pub seeds: Seeds,
+    #[serde(default)]
+    pub aqs: Option<AqsSpec>,
+    #[serde(default)]
+    pub aqrd: Option<AqrdSpec>,
+}
+
+/// A validated job with its effective config and task list.
+#[derive(Debug, Clone)]
+pub struct LoadedJob {
+    pub job: Job,
+    pub name: String,
+    /// Where the job came from (path or "embedded").
+    pub source: String,
+    pub job_text: String,
+    /// The effective config (with the job's `cycles` applied).
+    pub config: Config,
+    pub config_source: String,
+    pub tasks: Vec<Task>,
+    /// Steps per amplitude K of each task.
+    pub k: Vec<usize>,
+}
+
+fn same(a: f64, b: f64) -> bool {
+    (a - b).abs() <= DUPLICATE_RTOL * a.abs().max(b.abs())
+}
+
+fn check_list(source: &str, key: &str, values: &[f64], what: &str) -> Result<(), InputError> {
+    if values.is_empty() {
+        return Err(InputError::new(source, key, format!("must list at least one {what}")));
+    }
+    for (i, &v) in values.iter().enumerate() {
+        if !(v.is_finite() && v > 0.0) {
+            return Err(InputError::new(source, format!("{key}[{i}]"), format!("must be a finite number > 0 (got {v})")));
+        }
+        if let Some(j) = values[..i].iter().position(|&u| same(u, v)) {
+            return Err(InputError::new(source, format!("{key}[{i}]"), format!("duplicates {key}[{j}] = {}", values[j])));
+        }
+    }
+    Ok(())
+}
+
+impl Job {
+    /// Parses the TOML text of a job (no cross-checks with the config yet).
+    pub fn parse(text: &str, source: &str) -> Result<Job, InputError> {
+        toml::from_str(text).map_err(|e| toml_error(source, &e))
+    }
+
+    /// Canonical text (every key spelled out), hashed to recognise a job on resume.
+    pub fn canonical(&self) -> String {
+        toml::to_string(self).expect("a Job always serializes")
+    }
+}
+
+impl LoadedJob {
+    /// Loads a job file (and its config, relative to the job file's directory).
+    pub fn load(path: &Path) -> Result<LoadedJob, InputError> {
+        let source = path.display().to_string();
+        let text = read_text(path)?;
+        let job = Job::parse(&text, &source)?;
+        let config_path = resolve(path, &job.config);
+        let config_source = config_path.display().to_string();
+        let config_text = read_text(&config_path).map_err(|e| InputError::new(&source, "config", format!("names {}: {}", e.source, e.message)))?;
+        Self::build(job, text, source, &config_text, config_source, default_name(path))
+    }
+
+    /// The embedded quick job (`memsweep sweep` without a job file).
+    pub fn quick() -> Result<LoadedJob, InputError> {
+        let job = Job::parse(QUICK_JOB, QUICK_JOB_SOURCE)?;
+        let (cfg_path, cfg_text) = EMBEDDED_CONFIGS
+            .iter()
+            .find(|(p, _)| *p == job.config)
+            .ok_or_else(|| InputError::new(QUICK_JOB_SOURCE, "config", format!("names '{}', which is not embedded", job.config)))?;
+        Self::build(job, QUICK_JOB.to_string(), QUICK_JOB_SOURCE.into(), cfg_text, format!("configs/{} (embedded)", cfg_path.trim_start_matches("../configs/")), "quick".into())
+    }
+
+    fn build(job: Job, job_text: String, source: String, config_text: &str, config_source: String, default_name: String) -> Result<LoadedJob, InputError> {
+        let mut config = Config::from_toml_str(config_text, &config_source)?;
+        let src = source.as_str();
+        if let Some(c) = job.cycles {
+            if c == 0 || c > 10_000 {
+                return Err(InputError::new(src, "cycles", format!("must be in [1, 10000] (got {c})")));
+            }
+            config.drive.cycles = c;
+        }
+        if let Some(name) = &job.name {
+            if name.trim().is_empty() || name.len() > 200 {
+                return Err(InputError::new(src, "name", "must be a non-empty string of at most 200 characters"));
+            }
+        }
+        if job.seeds.count == 0 {
+            return Err(InputError::new(src, "[seeds] count", "must be ≥ 1 (got 0)"));
+        }
+        if job.seeds.first > MAX_SEED || job.seeds.count > MAX_SEED - job.seeds.first.min(MAX_SEED) {
+            return Err(InputError::new(
+                src,
+                "[seeds]",
+                format!("first + count must be ≤ 2^48 = {MAX_SEED} (got first = {}, count = {})", job.seeds.first, job.seeds.count),
+            ));
+        }
+        if job.aqs.is_none() && job.aqrd.is_none() {
+            return Err(InputError::whole(src, "names no protocol: add an [aqs] and/or an [aqrd] table"));
+        }
+        let mut tasks = Vec::new();
+        let mut k = Vec::new();
+        let seeds: Vec<u64> = (job.seeds.first..job.seeds.first + job.seeds.count).collect();
+        let step_error = |key: String, m: String, step_key: &str, step: f64| {
+            InputError::new(src, key, format!("{m}; the step is {step_key} = {step} in {config_source}"))
+        };
+        let mut count = 0usize;
+        if let Some(aqs) = &job.aqs {
+            check_list(src, "[aqs] amplitudes", &aqs.amplitudes, "amplitude")?;
+            count += aqs.amplitudes.len();
+        }
+        if let Some(aqrd) = &job.aqrd {
+            check_list(src, "[aqrd] xi", &aqrd.xi, "ξ")?;
+            check_list(src, "[aqrd] amplitudes", &aqrd.amplitudes, "amplitude")?;
+            for (i, ex) in aqrd.exclude.iter().enumerate() {
+                if !aqrd.xi.iter().any(|&x| same(x, ex.xi)) {
+                    return Err(InputError::new(src, format!("[aqrd] exclude[{i}].xi"), format!("= {} is not in [aqrd] xi", ex.xi)));
+                }
+                for (j, &a) in ex.amplitudes.iter().enumerate() {
+                    if !aqrd.amplitudes.iter().any(|&b| same(a, b)) {
+                        return Err(InputError::new(src, format!("[aqrd] exclude[{i}].amplitudes[{j}]"), format!("= {a} is not in [aqrd] amplitudes")));
+                    }
+                }
+            }
+            count += aqrd.xi.len() * aqrd.amplitudes.len();
+        }
+        let total = (count as u128) * (seeds.len() as u128);
+        if total > MAX_TASKS as u128 {
+            return Err(InputError::new(src, "[seeds] count", format!("gives {total} tasks; at most {MAX_TASKS} are allowed per job (use shards or several jobs)")));
+        }
+        let mut id = 0u64;
+        if let Some(aqs) = &job.aqs {
+            for (i, &a) in aqs.amplitudes.iter().enumerate() {
+                let kk = Schedule::steps_per_amplitude(a, config.drive.strain_step)
+                    .map_err(|m| step_error(format!("[aqs] amplitudes[{i}]"), m, "[drive] strain_step", config.drive.strain_step))?;
+                for &seed in &seeds {
+                    tasks.push(Task { id, protocol: Protocol::Aqs, xi: None, amplitude: a, seed, job_seed: job.job_seed });
+                    k.push(kk);
+                    id += 1;
+                }
+            }
+        }
+        if let Some(aqrd) = &job.aqrd {
+            for &xi in &aqrd.xi {
+                for (i, &a) in aqrd.amplitudes.iter().enumerate() {
+                    let excluded = aqrd.exclude.iter().any(|ex| same(ex.xi, xi) && ex.amplitudes.iter().any(|&b| same(a, b)));
+                    if excluded {
+                        continue;
+                    }
+                    let kk = Schedule::steps_per_amplitude(a, config.drive.displacement_step)
+                        .map_err(|m| step_error(format!("[aqrd] amplitudes[{i}]"), m, "[drive] displacement_step", config.drive.displacement_step))?;
+                    for &seed in &seeds {
+                        tasks.push(Task { id, protocol: Protocol::Aqrd, xi: Some(xi), amplitude: a, seed, job_seed: job.job_seed });
+                        k.push(kk);
+                        id += 1;
+                    }
+                }
+            }
+        }
+        let name = job.name.clone().unwrap_or(default_name);
+        Ok(LoadedJob { job, name, source, job_text, config, config_source, tasks, k })
+    }
+
+    /// Number of quasistatic steps of task i: K (ramp) + 4KT (cycles).
+    pub fn steps(&self, i: usize) -> u64 {
+        (self.k[i] + 4 * self.k[i] * self.config.drive.cycles) as u64
+    }
+
+    /// Total steps of the job.
+    pub fn total_steps(&self) -> u64 {
+        (0..self.tasks.len()).map(|i| self.steps(i)).sum()
+    }
+
+    /// SHA-256 of the canonical job (what to simulate).
+    pub fn job_hash(&self) -> String {
+        sha256_hex(&self.job.canonical())
+    }
+
+    /// SHA-256 of the canonical effective config (how to simulate).
+    pub fn config_hash(&self) -> String {
+        sha256_hex(&self.config.to_toml())
+    }
+}
+
+fn resolve(job_path: &Path, config: &str) -> PathBuf {
+    let p = Path::new(config);
+    if p.is_absolute() {
+        p.to_path_buf()
+    } else {
+        job_path.parent().unwrap_or(Path::new(".")).join(p)
+    }
+}
+
+fn default_name(path: &Path) -> String {
+    path.file_stem().map(|s| s.to_string_lossy().to_string()).unwrap_or_else(|| "job".into())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn paper_job_has_the_studys_3270_tasks() {
+        let j = LoadedJob::load(&PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("jobs/paper.toml")).unwrap();
+        // 16 AQS amplitudes + 6×16 − 3 AQRD combinations, times 30 seeds (PHYSICS.md §11).
+        assert_eq!(j.tasks.len(), (16 + 6 * 16 - 3) * 30);
+        assert_eq!(j.tasks.len(), 3270);
+        // Ids are the positions in the list.
+        assert!(j.tasks.iter().enumerate().all(|(i, t)| t.id == i as u64));
+        // The first AQRD task follows the 16 × 30 AQS tasks.
+        assert_eq!(j.tasks[480].protocol, Protocol::Aqrd);
+        assert_eq!(j.tasks[479].protocol, Protocol::Aqs);
+        // ũmax/L = 0.15 is omitted at ξ = 1, 2, 9.5 and present at 3.5, 5.5, 7.5.
+        for (xi, present) in [(1.0, false), (2.0, false), (3.5, true), (5.5, true), (7.5, true), (9.5, false)] {
+            let n = j.tasks.iter().filter(|t| t.xi == Some(xi) && same(t.amplitude, 0.15)).count();
+            assert_eq!(n, if present { 30 } else { 0 }, "ξ = {xi}");
+        }
+    }
+
+    #[test]
+    fn quick_job_is_embedded_and_valid() {
+        let j = LoadedJob::quick().unwrap();
+        assert!(!j.tasks.is_empty());
+        assert_eq!(j.name, "quick");
+    }
+}

@@ -1,0 +1,328 @@
+//! Distribution of tasks: a dynamic master/worker over MPI. Rank 0 hands out one task at a time
+//! to whichever worker asks, longest expected task first; workers run it, write its rows to the
+//! shared file themselves (independent MPI-IO) and report back a small message. Rank 0 also runs
+//! tasks on a local worker thread (that thread only computes; rank 0's main thread does all MPI
+//! and HDF5 calls, so MPI_THREAD_FUNNELED suffices). With one rank (a singleton, no mpirun) the
+//! same code path runs with no remote workers.
+//!
+//! Waiting never spins a core: Open MPI's blocking calls busy-poll, so every wait here is a
+//! non-blocking probe followed by a sleep that backs off from 20 µs to 10 ms.
+//!
+//! Stopping (SIGTERM/SIGINT, `term` flag): the master hands out nothing more; after the grace
+//! period it sends ABORT to busy workers (and aborts its local task), which stop at their next
+//! step and report `Interrupted`; then every worker gets STOP and all ranks close the file.
+
+use mpi::point_to_point::{Destination, MatchedReceiveVec, Source};
+use mpi::topology::{Communicator, SimpleCommunicator};
+use serde::{Deserialize, Serialize};
+use std::collections::VecDeque;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{mpsc, Arc};
+use std::time::{Duration, Instant};
+
+const TAG_READY: i32 = 1;
+const TAG_RESULT: i32 = 2;
+const TAG_TASK: i32 = 10;
+const TAG_STOP: i32 = 11;
+const TAG_ABORT: i32 = 12;
+
+const BACKOFF_MIN: Duration = Duration::from_micros(20);
+const BACKOFF_MAX: Duration = Duration::from_millis(10);
+
+/// How one task ended, as reported to the master.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub enum Outcome {
+    Done,
+    /// The task failed (its error is recorded in the file); the sweep goes on.
+    Failed(String),
+    /// Stopped by a stop request; the task stays unfinished.
+    Interrupted,
+    /// The rank could not store its result (I/O): the sweep must stop.
+    Fatal(String),
+}
+
+/// A worker's report.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Report {
+    pub row: usize,
+    pub outcome: Outcome,
+    pub wall_seconds: f64,
+}
+
+#[derive(Debug, Clone, Copy, Serialize, Deserialize)]
+struct Assignment {
+    row: usize,
+    attempt: u32,
+}
+
+/// The pure part of a task: runs on any thread. `check` is called regularly (every step) on the
+/// computing thread; `abort` set means stop as soon as possible.
+pub trait Compute: Sync + Send {
+    type Output: Send + 'static;
+    fn compute(&self, row: usize, abort: &AtomicBool, check: &dyn Fn()) -> Self::Output;
+}
+
+/// Storing results: only ever called on a rank's main thread.
+pub trait Store<O> {
+    /// Called before a task starts on this rank.
+    fn start(&mut self, row: usize, attempt: u32);
+    /// Stores the output and says how the task ended.
+    fn store(&mut self, row: usize, attempt: u32, output: O, wall_seconds: f64) -> Outcome;
+}
+
+/// What the master knows about the work.
+pub struct Plan {
+    /// Rows to run, in hand-out order (longest first).
+    pub queue: Vec<usize>,
+    /// Attempt number to use for each row (indexed by row).
+    pub attempt: Vec<u32>,
+}
+
+/// Master-side options.
+pub struct MasterOptions<'a> {
+    /// Run tasks on rank 0 too (a local worker thread).
+    pub master_computes: bool,
+    /// Stop request (signal).
+    pub term: &'a AtomicBool,
+    /// Seconds in-flight tasks may continue after a stop request before they are aborted.
+    pub grace: Duration,
+    /// Called for every finished report.
+    pub on_report: &'a mut dyn FnMut(&Report),
+    /// Called when draining begins.
+    pub on_drain: &'a mut dyn FnMut(usize),
+}
+
+/// The master's tally.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Tally {
+    pub done: usize,
+    pub failed: usize,
+    pub interrupted: usize,
+    /// Rows never handed out (left in the queue by a stop).
+    pub not_started: usize,
+    pub fatal: Option<String>,
+    pub stopped_by_request: bool,
+}
+
+struct LocalWorker<O> {
+    tx: mpsc::Sender<Assignment>,
+    rx: mpsc::Receiver<(Assignment, O, f64)>,
+    abort: Arc<AtomicBool>,
+    busy: Option<Assignment>,
+    handle: Option<std::thread::JoinHandle<()>>,
+}
+
+fn spawn_local<C: Compute + 'static>(compute: Arc<C>) -> LocalWorker<C::Output> {
+    let (tx, task_rx) = mpsc::channel::<Assignment>();
+    let (res_tx, rx) = mpsc::channel();
+    let abort = Arc::new(AtomicBool::new(false));
+    let ab = Arc::clone(&abort);
+    let handle = std::thread::Builder::new()
+        .name("memsweep-local-worker".into())
+        .spawn(move || {
+            for a in task_rx {
+                let t0 = Instant::now();
+                let out = compute.compute(a.row, &ab, &|| {});
+                if res_tx.send((a, out, t0.elapsed().as_secs_f64())).is_err() {
+                    break;
+                }
+            }
+        })
+        .expect("spawn the local worker thread");
+    LocalWorker { tx, rx, abort, busy: None, handle: Some(handle) }
+}
+
+fn encode<T: Serialize>(v: &T) -> Vec<u8> {
+    postcard::to_allocvec(v).expect("scheduler messages serialize")
+}
+
+fn decode<'a, T: Deserialize<'a>>(b: &'a [u8]) -> T {
+    postcard::from_bytes(b).expect("scheduler messages from memsweep ranks decode")
+}
+
+/// Runs the master on rank 0. Returns when every rank has been told to stop.
+pub fn master<C: Compute + 'static, S: Store<C::Output>>(
+    world: &SimpleCommunicator,
+    plan: Plan,
+    compute: Arc<C>,
+    store: &mut S,
+    opts: MasterOptions<'_>,
+) -> Tally {
+    let size = world.size() as usize;
+    let mut queue: VecDeque<usize> = plan.queue.into_iter().collect();
+    let mut busy: Vec<Option<Assignment>> = vec![None; size];
+    let mut remote_stopped = 0usize;
+    let mut tally = Tally::default();
+    let mut local = if opts.master_computes || size == 1 { Some(spawn_local(compute)) } else { None };
+    let mut draining = false;
+    let mut drain_started = Instant::now();
+    let mut abort_sent = false;
+    let mut backoff = BACKOFF_MIN;
+    let next = |queue: &mut VecDeque<usize>, draining: bool| -> Option<Assignment> {
+        if draining {
+            None
+        } else {
+            queue.pop_front().map(|row| Assignment { row, attempt: plan.attempt[row] })
+        }
+    };
+    let mut record = |tally: &mut Tally, rep: &Report| {
+        match &rep.outcome {
+            Outcome::Done => tally.done += 1,
+            Outcome::Failed(_) => tally.failed += 1,
+            Outcome::Interrupted => tally.interrupted += 1,
+            Outcome::Fatal(m) => tally.fatal = Some(m.clone()),
+        }
+        (opts.on_report)(rep);
+    };
+    loop {
+        let mut active = false;
+        let stop_now = opts.term.load(Ordering::Relaxed) || tally.fatal.is_some();
+        if stop_now && !draining {
+            draining = true;
+            drain_started = Instant::now();
+            tally.stopped_by_request = tally.fatal.is_none();
+            (opts.on_drain)(busy.iter().filter(|b| b.is_some()).count() + local.as_ref().map_or(0, |l| l.busy.is_some() as usize));
+        }
+        if draining && !abort_sent && (drain_started.elapsed() >= opts.grace || tally.fatal.is_some()) {
+            for (r, b) in busy.iter().enumerate() {
+                if b.is_some() {
+                    world.process_at_rank(r as i32).send_with_tag(&[0u8][..], TAG_ABORT);
+                }
+            }
+            if let Some(l) = &local {
+                l.abort.store(true, Ordering::Relaxed);
+            }
+            abort_sent = true;
+        }
+        // Remote messages.
+        while let Some((msg, status)) = world.any_process().immediate_matched_probe() {
+            active = true;
+            let src = status.source_rank() as usize;
+            let (bytes, _) = (msg, status).matched_receive_vec::<u8>();
+            if status.tag() == TAG_RESULT {
+                let rep: Report = decode(&bytes);
+                busy[src] = None;
+                if rep.outcome == Outcome::Interrupted && !draining {
+                    // A worker stopped on its own signal: stop the whole sweep.
+                    opts.term.store(true, Ordering::Relaxed);
+                }
+                record(&mut tally, &rep);
+            }
+            // READY, or a RESULT (which means ready for more).
+            let stop = opts.term.load(Ordering::Relaxed) || tally.fatal.is_some();
+            match next(&mut queue, draining || stop) {
+                Some(a) => {
+                    world.process_at_rank(src as i32).send_with_tag(&encode(&a)[..], TAG_TASK);
+                    busy[src] = Some(a);
+                }
+                None => {
+                    world.process_at_rank(src as i32).send_with_tag(&[0u8][..], TAG_STOP);
+                    remote_stopped += 1;
+                }
+            }
+        }
+        // The local worker.
+        if let Some(l) = local.as_mut() {
+            if let Ok((a, out, wall)) = l.rx.try_recv() {
+                active = true;
+                l.busy = None;
+                let outcome = store.store(a.row, a.attempt, out, wall);
+                if outcome == Outcome::Interrupted && !draining {
+                    opts.term.store(true, Ordering::Relaxed);
+                }
+                record(&mut tally, &Report { row: a.row, outcome, wall_seconds: wall });
+            }
+            let stop = draining || opts.term.load(Ordering::Relaxed) || tally.fatal.is_some();
+            if l.busy.is_none() {
+                if let Some(a) = next(&mut queue, stop) {
+                    store.start(a.row, a.attempt);
+                    l.busy = Some(a);
+                    l.tx.send(a).expect("local worker alive");
+                    active = true;
+                }
+            }
+        }
+        let local_idle = local.as_ref().is_none_or(|l| l.busy.is_none());
+        let nothing_left = queue.is_empty() || draining;
+        if remote_stopped == size - 1 && local_idle && nothing_left {
+            break;
+        }
+        if active {
+            backoff = BACKOFF_MIN;
+        } else {
+            std::thread::sleep(backoff);
+            backoff = (backoff * 2).min(BACKOFF_MAX);
+        }
+    }
+    if let Some(mut l) = local.take() {
+        drop(l.tx);
+        if let Some(h) = l.handle.take() {
+            let _ = h.join();
+        }
+    }
+    tally.not_started = queue.len();
+    tally
+}
+
+/// Runs a worker (rank ≥ 1) until the master says STOP.
+pub fn worker<C: Compute, S: Store<C::Output>>(world: &SimpleCommunicator, compute: &C, store: &mut S, term: &AtomicBool, grace: Duration) {
+    let master = world.process_at_rank(0);
+    master.send_with_tag(&[0u8][..], TAG_READY);
+    let abort = AtomicBool::new(false);
+    let mut backoff = BACKOFF_MIN;
+    loop {
+        let Some((msg, status)) = master.immediate_matched_probe() else {
+            std::thread::sleep(backoff);
+            backoff = (backoff * 2).min(BACKOFF_MAX);
+            continue;
+        };
+        backoff = BACKOFF_MIN;
+        let (bytes, _) = (msg, status).matched_receive_vec::<u8>();
+        match status.tag() {
+            TAG_STOP => return,
+            TAG_ABORT => continue, // arrived after the task finished
+            TAG_TASK => {
+                let a: Assignment = decode(&bytes);
+                abort.store(false, Ordering::Relaxed);
+                store.start(a.row, a.attempt);
+                let t0 = Instant::now();
+                let check = || {
+                    if master.immediate_probe_with_tag(TAG_ABORT).is_some() {
+                        abort.store(true, Ordering::Relaxed);
+                    }
+                };
+                // Own signal: abort after the grace period (the master, told by mpirun/srun too,
+                // normally sends ABORT itself).
+                let wrapped = TermWatch { term, grace, abort: &abort, since: std::cell::Cell::new(None) };
+                let out = compute.compute(a.row, &abort, &|| {
+                    check();
+                    wrapped.poll();
+                });
+                let wall = t0.elapsed().as_secs_f64();
+                let outcome = store.store(a.row, a.attempt, out, wall);
+                master.send_with_tag(&encode(&Report { row: a.row, outcome, wall_seconds: wall })[..], TAG_RESULT);
+            }
+            _ => {}
+        }
+    }
+}
+
+/// Turns a local stop request into an abort after the grace period.
+struct TermWatch<'a> {
+    term: &'a AtomicBool,
+    grace: Duration,
+    abort: &'a AtomicBool,
+    since: std::cell::Cell<Option<Instant>>,
+}
+
+impl TermWatch<'_> {
+    fn poll(&self) {
+        if self.term.load(Ordering::Relaxed) {
+            let since = self.since.get().unwrap_or_else(Instant::now);
+            self.since.set(Some(since));
+            if since.elapsed() >= self.grace {
+                self.abort.store(true, Ordering::Relaxed);
+            }
+        }
+    }
+}
