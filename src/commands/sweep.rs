@@ -225,7 +225,11 @@ impl Store<TaskOutput> for SweepStore<'_> {
         let written = match &out {
             TaskOutput::Ok(r) => self.file.write_result(row, r, wall, attempt),
             TaskOutput::Failed(m) => self.file.write_failure(row, m, wall, attempt),
-            TaskOutput::Interrupted => return Outcome::Interrupted,
+            TaskOutput::Interrupted => {
+                // Abandoned: back to pending (best effort; "running" would also resume).
+                let _ = self.file.mark_pending(row);
+                return Outcome::Interrupted;
+            }
         };
         match (written, out) {
             (Err(e), _) => Outcome::Fatal(format!("task row {row}: {e}")),
@@ -265,9 +269,11 @@ pub fn sweep(args: &SweepArgs) -> Result<SweepSummary, CommandError> {
     let root = world.process_at_rank(0);
 
     let term = Arc::new(AtomicBool::new(false));
-    for sig in [signal_hook::consts::SIGTERM, signal_hook::consts::SIGINT] {
-        // A second signal while stopping exits at once.
-        let _ = signal_hook::flag::register_conditional_shutdown(sig, 130, Arc::clone(&term));
+    // A second Ctrl-C while stopping exits at once. SIGTERM may legitimately arrive twice
+    // (mpirun forwards it, then its daemon sends it again while tearing the job down), so it
+    // only ever requests the drain.
+    let _ = signal_hook::flag::register_conditional_shutdown(signal_hook::consts::SIGINT, 130, Arc::clone(&term));
+    for sig in [signal_hook::consts::SIGTERM, signal_hook::consts::SIGINT, signal_hook::consts::SIGUSR1] {
         let _ = signal_hook::flag::register(sig, Arc::clone(&term));
     }
 
@@ -334,20 +340,24 @@ pub fn sweep(args: &SweepArgs) -> Result<SweepSummary, CommandError> {
         }
         let plan = Plan { queue, attempt: attempts.iter().map(|a| a + 1).collect() };
         let tasks = file.layout.tasks.clone();
+        let quiet = args.quiet;
         let mut on_report = |rep: &Report| {
             let label = task_label(&tasks[rep.row]);
             match &rep.outcome {
                 Outcome::Done => progress.finished(&label, true, rep.wall_seconds, None),
                 Outcome::Failed(m) => progress.finished(&label, false, rep.wall_seconds, Some(m)),
-                Outcome::Interrupted => progress.note(&format!("{label}: abandoned (stop request); it will run again on resume")),
+                Outcome::Interrupted if !quiet => progress.note(&format!("{label}: abandoned (stop request); it will run again on resume")),
+                Outcome::Interrupted => {}
                 Outcome::Fatal(m) => progress.note(&format!("{label}: cannot store the result: {m}")),
             }
         };
-        let quiet = args.quiet;
         let grace_s = args.grace;
+        let resume = resume_command(args);
         let mut on_drain = |busy: usize| {
-            if !quiet {
-                eprintln!("memsweep sweep: stop requested: handing out no more tasks; {busy} in flight (grace {grace_s} s)");
+            // Said at once (even with --quiet): under mpirun a SIGTERM tears the job down a
+            // second later.
+            {
+                eprintln!("memsweep sweep: stop requested: handing out no more tasks, {busy} in flight (grace {grace_s} s); the file stays consistent. Resume with the same command: {resume}");
             }
         };
         let tally = scheduler::master(
@@ -364,13 +374,18 @@ pub fn sweep(args: &SweepArgs) -> Result<SweepSummary, CommandError> {
         if let Some(m) = tally.fatal {
             run_result = Err(CommandError::Other(format!("stopped: {m}")));
         } else if tally.stopped_by_request && summary.remaining > 0 {
-            run_result = Err(CommandError::Interrupted(format!(
+            let msg = format!(
                 "stopped on request: {} tasks finished now, {} left unfinished; {} is consistent. Resume with the same command: {}",
                 tally.done + tally.failed,
                 summary.remaining,
                 args.output.display(),
                 resume_command(args)
-            )));
+            );
+            // Said now, before the collective close: under `mpirun`, a SIGTERM also makes mpirun
+            // tear the job down about a second later (the file is consistent either way, since
+            // every finished task's rows and status are already written).
+            eprintln!("memsweep sweep: {msg}");
+            run_result = Err(CommandError::Interrupted(msg));
         }
     } else {
         scheduler::worker(&world, compute.as_ref(), &mut store, &term, grace);

@@ -394,6 +394,11 @@ impl SweepFile {
         self.ds("tasks/status")?.write_slice(&[Status::Running as u8][..], row..row + 1).map_err(self.e())
     }
 
+    /// Marks an abandoned row as pending again.
+    pub fn mark_pending(&self, row: usize) -> Result<()> {
+        self.ds("tasks/status")?.write_slice(&[Status::Pending as u8][..], row..row + 1).map_err(self.e())
+    }
+
     /// Writes a finished task's rows, then its status (done).
     pub fn write_result(&self, row: usize, r: &TaskResult, wall_seconds: f64, attempt: u32) -> Result<()> {
         let e = self.e();

@@ -3,6 +3,7 @@
 //! is flushed, then each task's rows are written independently as it finishes, its status flag
 //! last. See `schema` for the layout and README.md ("Output files") for the documentation.
 
+pub mod compare;
 pub mod file;
 pub mod merge;
 pub mod schema;

@@ -55,3 +55,49 @@ pub fn assert_rel(got: f64, want: f64, tol: f64, what: &str) {
     let r = rel(got, want);
     assert!(r <= tol, "{what}: got {got:e}, want {want:e}, relative deviation {r:e} > {tol:e}");
 }
+
+/// The memsweep binary under test.
+pub fn memsweep_bin() -> PathBuf {
+    PathBuf::from(env!("CARGO_BIN_EXE_memsweep"))
+}
+
+/// A `memsweep` command.
+pub fn memsweep() -> std::process::Command {
+    let mut c = std::process::Command::new(memsweep_bin());
+    c.current_dir(env!("CARGO_MANIFEST_DIR"));
+    c
+}
+
+/// `mpirun -n K memsweep ...`, as root and oversubscribed (CI runs as root on 2 cores).
+pub fn mpirun(ranks: usize) -> std::process::Command {
+    let mut c = std::process::Command::new("mpirun");
+    c.current_dir(env!("CARGO_MANIFEST_DIR"))
+        .env("OMPI_ALLOW_RUN_AS_ROOT", "1")
+        .env("OMPI_ALLOW_RUN_AS_ROOT_CONFIRM", "1")
+        .env("OMPI_MCA_rmaps_base_oversubscribe", "1")
+        .args(["--oversubscribe", "-n", &ranks.to_string()])
+        .arg(memsweep_bin());
+    c
+}
+
+/// Output of a finished command, with stdout/stderr shown on failure.
+#[track_caller]
+pub fn run_ok(cmd: &mut std::process::Command) -> std::process::Output {
+    let out = cmd.output().expect("command starts");
+    assert!(
+        out.status.success(),
+        "command failed ({:?}): {:?}\nstdout:\n{}\nstderr:\n{}",
+        out.status,
+        cmd,
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    out
+}
+
+/// Serializes the tests that start MPI jobs (2 cores; concurrent mpiruns only slow each other).
+pub static MPI_LOCK: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
+pub fn mpi_lock() -> std::sync::MutexGuard<'static, ()> {
+    MPI_LOCK.lock().unwrap_or_else(|e| e.into_inner())
+}
