@@ -206,7 +206,15 @@ fn err(source: &str, key: &str, message: String) -> InputError {
 }
 
 /// Checks `lo < v < hi` style ranges and finiteness with one message shape.
-fn check_range(source: &str, key: &str, v: f64, lo: f64, hi: f64, open_lo: bool, open_hi: bool) -> Result<(), InputError> {
+fn check_range(
+    source: &str,
+    key: &str,
+    v: f64,
+    lo: f64,
+    hi: f64,
+    open_lo: bool,
+    open_hi: bool,
+) -> Result<(), InputError> {
     let lo_ok = if open_lo { v > lo } else { v >= lo };
     let hi_ok = if open_hi { v < hi } else { v <= hi };
     if v.is_finite() && lo_ok && hi_ok {
@@ -214,8 +222,16 @@ fn check_range(source: &str, key: &str, v: f64, lo: f64, hi: f64, open_lo: bool,
     }
     let l = if open_lo { "(" } else { "[" };
     let h = if open_hi { ")" } else { "]" };
-    let hs = if hi.is_infinite() { "inf".to_string() } else { format!("{hi}") };
-    Err(err(source, key, format!("must be in {l}{lo}, {hs}{h} (got {v})")))
+    let hs = if hi.is_infinite() {
+        "inf".to_string()
+    } else {
+        format!("{hi}")
+    };
+    Err(err(
+        source,
+        key,
+        format!("must be in {l}{lo}, {hs}{h} (got {v})"),
+    ))
 }
 
 impl Config {
@@ -241,50 +257,146 @@ impl Config {
             return Err(err(
                 source,
                 "[system] n",
-                format!("must be an even integer in [4, {MAX_PARTICLES}] (got {})", s.n),
+                format!(
+                    "must be an even integer in [4, {MAX_PARTICLES}] (got {})",
+                    s.n
+                ),
             ));
         }
         check_range(source, "[system] phi", s.phi, 0.0, 1.0, true, true)?;
         check_range(source, "[system] alpha", s.alpha, 1.0, 10.0, true, false)?;
-        check_range(source, "[neighbors] skin", self.neighbors.skin, 0.0, 2.0, true, false)?;
+        check_range(
+            source,
+            "[neighbors] skin",
+            self.neighbors.skin,
+            0.0,
+            2.0,
+            true,
+            false,
+        )?;
         let m = &self.minimizer;
         check_range(source, "[minimizer] ftol", m.ftol, 0.0, 1.0, true, true)?;
         if m.max_iterations == 0 {
-            return Err(err(source, "[minimizer] max_iterations", "must be ≥ 1 (got 0)".into()));
+            return Err(err(
+                source,
+                "[minimizer] max_iterations",
+                "must be ≥ 1 (got 0)".into(),
+            ));
         }
         check_range(source, "[minimizer] dt0", m.dt0, 0.0, 10.0, true, false)?;
-        check_range(source, "[minimizer] dt_max", m.dt_max, m.dt0, 10.0, false, false)
-            .map_err(|e| InputError { message: format!("{} (dt_max must be ≥ dt0 = {})", e.message, m.dt0), ..e })?;
-        check_range(source, "[minimizer] dt_min", m.dt_min, 0.0, m.dt0, false, false)
-            .map_err(|e| InputError { message: format!("{} (dt_min must be ≤ dt0 = {})", e.message, m.dt0), ..e })?;
+        check_range(
+            source,
+            "[minimizer] dt_max",
+            m.dt_max,
+            m.dt0,
+            10.0,
+            false,
+            false,
+        )
+        .map_err(|e| InputError {
+            message: format!("{} (dt_max must be ≥ dt0 = {})", e.message, m.dt0),
+            ..e
+        })?;
+        check_range(
+            source,
+            "[minimizer] dt_min",
+            m.dt_min,
+            0.0,
+            m.dt0,
+            false,
+            false,
+        )
+        .map_err(|e| InputError {
+            message: format!("{} (dt_min must be ≤ dt0 = {})", e.message, m.dt0),
+            ..e
+        })?;
         if m.n_delay > 10_000 {
-            return Err(err(source, "[minimizer] n_delay", format!("must be in [0, 10000] (got {})", m.n_delay)));
+            return Err(err(
+                source,
+                "[minimizer] n_delay",
+                format!("must be in [0, 10000] (got {})", m.n_delay),
+            ));
         }
         check_range(source, "[minimizer] f_inc", m.f_inc, 1.0, 2.0, true, false)?;
         check_range(source, "[minimizer] f_dec", m.f_dec, 0.0, 1.0, true, true)?;
         check_range(source, "[minimizer] alpha0", m.alpha0, 0.0, 1.0, true, true)?;
-        check_range(source, "[minimizer] f_alpha", m.f_alpha, 0.0, 1.0, true, false)?;
-        check_range(source, "[minimizer] polish_below", m.polish_below, 0.0, 1.0, false, true)?;
+        check_range(
+            source,
+            "[minimizer] f_alpha",
+            m.f_alpha,
+            0.0,
+            1.0,
+            true,
+            false,
+        )?;
+        check_range(
+            source,
+            "[minimizer] polish_below",
+            m.polish_below,
+            0.0,
+            1.0,
+            false,
+            true,
+        )?;
         if self.quench.max_iterations == 0 {
-            return Err(err(source, "[quench] max_iterations", "must be ≥ 1 (got 0)".into()));
+            return Err(err(
+                source,
+                "[quench] max_iterations",
+                "must be ≥ 1 (got 0)".into(),
+            ));
         }
         let d = &self.drive;
-        check_range(source, "[drive] strain_step", d.strain_step, 0.0, 0.01, true, false)?;
-        check_range(source, "[drive] displacement_step", d.displacement_step, 0.0, 0.01, true, false)?;
+        check_range(
+            source,
+            "[drive] strain_step",
+            d.strain_step,
+            0.0,
+            0.01,
+            true,
+            false,
+        )?;
+        check_range(
+            source,
+            "[drive] displacement_step",
+            d.displacement_step,
+            0.0,
+            0.01,
+            true,
+            false,
+        )?;
         if d.cycles == 0 || d.cycles > 10_000 {
-            return Err(err(source, "[drive] cycles", format!("must be in [1, 10000] (got {})", d.cycles)));
+            return Err(err(
+                source,
+                "[drive] cycles",
+                format!("must be in [1, 10000] (got {})", d.cycles),
+            ));
         }
         if d.field_grid != 0 && !(4..=4096).contains(&d.field_grid) {
             return Err(err(
                 source,
                 "[drive] field_grid",
-                format!("must be 0 (M = round(L)) or in [4, 4096] (got {})", d.field_grid),
+                format!(
+                    "must be 0 (M = round(L)) or in [4, 4096] (got {})",
+                    d.field_grid
+                ),
             ));
         }
         let mo = &self.moduli;
-        check_range(source, "[moduli] cg_rtol", mo.cg_rtol, 0.0, 1e-3, true, false)?;
+        check_range(
+            source,
+            "[moduli] cg_rtol",
+            mo.cg_rtol,
+            0.0,
+            1e-3,
+            true,
+            false,
+        )?;
         if mo.cg_max_iterations == 0 {
-            return Err(err(source, "[moduli] cg_max_iterations", "must be ≥ 1 (got 0)".into()));
+            return Err(err(
+                source,
+                "[moduli] cg_max_iterations",
+                "must be ≥ 1 (got 0)".into(),
+            ));
         }
         Ok(())
     }
@@ -313,8 +425,12 @@ impl Config {
 pub fn read_text(path: &Path) -> Result<String, InputError> {
     let source = path.display().to_string();
     match std::fs::read(path) {
-        Ok(bytes) => String::from_utf8(bytes).map_err(|_| InputError::whole(source, "is not UTF-8 text")),
-        Err(e) if e.kind() == std::io::ErrorKind::NotFound => Err(InputError::whole(source, "no such file")),
+        Ok(bytes) => {
+            String::from_utf8(bytes).map_err(|_| InputError::whole(source, "is not UTF-8 text"))
+        }
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
+            Err(InputError::whole(source, "no such file"))
+        }
         Err(e) => Err(InputError::whole(source, format!("cannot be read: {e}"))),
     }
 }
@@ -327,10 +443,19 @@ pub fn toml_error(source: &str, e: &toml::de::Error) -> InputError {
             // toml's Display carries "TOML parse error at line L, column C" plus a snippet; keep
             // the first line only for a one-paragraph message.
             let full = e.to_string();
-            full.lines().next().unwrap_or("").trim().trim_end_matches(':').to_string()
+            full.lines()
+                .next()
+                .unwrap_or("")
+                .trim()
+                .trim_end_matches(':')
+                .to_string()
         }
         None => String::new(),
     };
-    let message = if location.is_empty() { msg } else { format!("{location}: {msg}") };
+    let message = if location.is_empty() {
+        msg
+    } else {
+        format!("{location}: {msg}")
+    };
     InputError::whole(source, message.replace('\n', " "))
 }

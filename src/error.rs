@@ -17,7 +17,11 @@ pub struct InputError {
 }
 
 impl InputError {
-    pub fn new(source: impl Into<String>, key: impl Into<String>, message: impl Into<String>) -> Self {
+    pub fn new(
+        source: impl Into<String>,
+        key: impl Into<String>,
+        message: impl Into<String>,
+    ) -> Self {
         InputError {
             source: source.into(),
             key: key.into(),

@@ -6,6 +6,11 @@
 //! `config` → `simulate` (built from `model`, `minimize`, `drive`, `measure`) → `sweep`/`store`
 //! → `report`. Physics modules never import `sweep`, `store` or `mpi`.
 
+// Numerical kernels index several parallel arrays (positions, forces, pattern) with one index;
+// iterator chains over zipped slices would hide that structure.
+#![allow(clippy::needless_range_loop)]
+
+pub mod commands;
 pub mod config;
 pub mod drive;
 pub mod error;
@@ -16,7 +21,6 @@ pub mod rng;
 pub mod simulate;
 pub mod store;
 pub mod sweep;
-pub mod commands;
 
 pub use config::Config;
 pub use error::{InputError, SimError};

@@ -7,7 +7,11 @@ use memsweep::simulate::Protocol;
 use std::path::PathBuf;
 
 #[derive(Parser)]
-#[command(name = "memsweep", version, about = "Memory formation in dense persistent active matter: AQS/AQRD oscillatory sweeps")]
+#[command(
+    name = "memsweep",
+    version,
+    about = "Memory formation in dense persistent active matter: AQS/AQRD oscillatory sweeps"
+)]
 struct Cli {
     #[command(subcommand)]
     command: Command,
@@ -154,19 +158,47 @@ fn main() {
             json,
             quiet,
         }),
-        Command::Sweep { job, output, shard, force, retry_failed, grace, dedicated_master, quiet } => {
-            commands::sweep::sweep(&commands::sweep::SweepArgs { job, output, shard, force, retry_failed, grace, quiet, dedicated_master }).map(|_| ())
-        }
+        Command::Sweep {
+            job,
+            output,
+            shard,
+            force,
+            retry_failed,
+            grace,
+            dedicated_master,
+            quiet,
+        } => commands::sweep::sweep(&commands::sweep::SweepArgs {
+            job,
+            output,
+            shard,
+            force,
+            retry_failed,
+            grace,
+            quiet,
+            dedicated_master,
+        })
+        .map(|_| ()),
         Command::Status { file } => commands::status::status(&file).map(|r| print!("{}", r.text)),
         Command::Plan { job, measure } => commands::sweep::load_job(job.as_deref())
             .map_err(CommandError::from)
             .and_then(|j| {
-                let measured = if measure { Some(commands::plan::measure(&j)?) } else { None };
+                let measured = if measure {
+                    Some(commands::plan::measure(&j)?)
+                } else {
+                    None
+                };
                 let (ms, src) = measured.map_or((None, String::new()), |(m, s)| (Some(m), s));
                 commands::plan::plan(&j, ms, &src)
             })
             .map(|r| print!("{}", r.text)),
-        Command::Merge { inputs, output } => commands::merge::merge(&inputs, &output).map(|n| println!("merged {} tasks from {} shards into {}", n, inputs.len(), output.display())),
+        Command::Merge { inputs, output } => commands::merge::merge(&inputs, &output).map(|n| {
+            println!(
+                "merged {} tasks from {} shards into {}",
+                n,
+                inputs.len(),
+                output.display()
+            )
+        }),
     };
     if let Err(e) = result {
         if !commands::sweep::SUPPRESS_ERRORS.load(std::sync::atomic::Ordering::Relaxed) {

@@ -95,7 +95,8 @@ impl Curve {
         self.strain.push(r.strain);
         self.stress.push(r.stress);
         self.energy.push(r.energy);
-        self.iterations.push(r.iterations.min(u32::MAX as u64) as u32);
+        self.iterations
+            .push(r.iterations.min(u32::MAX as u64) as u32);
     }
 }
 
@@ -193,12 +194,20 @@ fn fire_for(config: &Config) -> Fire {
 }
 
 fn force_field(config: &Config) -> ForceField {
-    ForceField::new(Potential::from_alpha(config.system.alpha), config.neighbors.skin)
+    ForceField::new(
+        Potential::from_alpha(config.system.alpha),
+        config.neighbors.skin,
+    )
 }
 
 /// The inherent state of a seed (§4): uniform random positions from the packing stream, then
 /// FIRE at fixed box to ftol. Returns the state and the quench's iterations.
-pub fn initial_state(config: &Config, job_seed: u64, seed: u64, stop: Option<&AtomicBool>) -> Result<(Packing, u64), SimError> {
+pub fn initial_state(
+    config: &Config,
+    job_seed: u64,
+    seed: u64,
+    stop: Option<&AtomicBool>,
+) -> Result<(Packing, u64), SimError> {
     let mut rng = stream(job_seed, seed, Stream::Packing);
     let mut p = Packing::random(config.system.n, config.system.phi, &mut rng);
     let mut fire = fire_for(config);
@@ -206,13 +215,23 @@ pub fn initial_state(config: &Config, job_seed: u64, seed: u64, stop: Option<&At
     let mut ff = force_field(config);
     let stats = fire.minimize(&mut p, &mut ff, None, stop);
     if stats.termination != Termination::Converged {
-        return Err(minimization_error("the quench to the initial state", 0, &stats, config.minimizer.ftol));
+        return Err(minimization_error(
+            "the quench to the initial state",
+            0,
+            &stats,
+            config.minimizer.ftol,
+        ));
     }
     Ok((p, stats.iterations))
 }
 
 /// The pattern of an AQRD task on its initial state (§7).
-pub fn task_pattern(config: &Config, task: &Task, initial: &Packing, ff: &mut ForceField) -> Pattern {
+pub fn task_pattern(
+    config: &Config,
+    task: &Task,
+    initial: &Packing,
+    ff: &mut ForceField,
+) -> Pattern {
     let xi = task.xi.expect("AQRD tasks carry ξ");
     let m = if config.drive.field_grid == 0 {
         (initial.box_l.round() as usize).max(4)
@@ -233,7 +252,12 @@ fn summarize_state(p: &Packing, ff: &mut ForceField) -> StateSummary {
     let ev = ff.compute(p, &mut fx, &mut fy);
     let contacts = ff.contacts(p);
     let r = rattlers(p.n(), &contacts);
-    let max_force = fx.iter().zip(&fy).map(|(a, b)| a * a + b * b).fold(0.0, f64::max).sqrt();
+    let max_force = fx
+        .iter()
+        .zip(&fy)
+        .map(|(a, b)| a * a + b * b)
+        .fold(0.0, f64::max)
+        .sqrt();
     StateSummary {
         energy_per_particle: ev.energy / p.n() as f64,
         pressure: ev.pressure(p.box_l),
@@ -244,7 +268,12 @@ fn summarize_state(p: &Packing, ff: &mut ForceField) -> StateSummary {
     }
 }
 
-fn response(config: &Config, p: &Packing, ff: &mut ForceField, pattern: Option<&Pattern>) -> Result<LinearResponse, SimError> {
+fn response(
+    config: &Config,
+    p: &Packing,
+    ff: &mut ForceField,
+    pattern: Option<&Pattern>,
+) -> Result<LinearResponse, SimError> {
     if !config.moduli.enabled {
         return Ok(LinearResponse {
             mu_born: f64::NAN,
@@ -261,7 +290,13 @@ fn response(config: &Config, p: &Packing, ff: &mut ForceField, pattern: Option<&
         rtol: config.moduli.cg_rtol,
         max_iterations: config.moduli.cg_max_iterations,
     };
-    linear_response(ff.potential, p, &contacts, pattern.map(|c| (&c.cx[..], &c.cy[..])), opts)
+    linear_response(
+        ff.potential,
+        p,
+        &contacts,
+        pattern.map(|c| (&c.cx[..], &c.cy[..])),
+        opts,
+    )
 }
 
 /// Runs one task (pure and deterministic).
@@ -270,12 +305,19 @@ pub fn simulate(config: &Config, task: &Task) -> Result<TaskResult, SimError> {
 }
 
 /// [`simulate`] with a stop flag, progress callback or explicit initial state.
-pub fn simulate_with(config: &Config, task: &Task, opts: RunOptions<'_>) -> Result<TaskResult, SimError> {
+pub fn simulate_with(
+    config: &Config,
+    task: &Task,
+    opts: RunOptions<'_>,
+) -> Result<TaskResult, SimError> {
     let step = protocol_step(config, task.protocol);
     let k = Schedule::steps_per_amplitude(task.amplitude, step)
         .map_err(|m| SimError::Input(format!("task {}: amplitude {m}", task.id)))?;
     if task.protocol == Protocol::Aqrd && !task.xi.is_some_and(|x| x.is_finite() && x > 0.0) {
-        return Err(SimError::Input(format!("task {}: AQRD needs ξ > 0 (got {:?})", task.id, task.xi)));
+        return Err(SimError::Input(format!(
+            "task {}: AQRD needs ξ > 0 (got {:?})",
+            task.id, task.xi
+        )));
     }
     let schedule = Schedule::new(k, config.drive.cycles);
     let ftol = config.minimizer.ftol;
@@ -289,7 +331,12 @@ pub fn simulate_with(config: &Config, task: &Task, opts: RunOptions<'_>) -> Resu
             fire.params.max_iterations = config.quench.max_iterations;
             let stats = fire.minimize(&mut p, &mut ff, None, opts.stop);
             if stats.termination != Termination::Converged {
-                return Err(minimization_error("the minimization of the given initial state", 0, &stats, ftol));
+                return Err(minimization_error(
+                    "the minimization of the given initial state",
+                    0,
+                    &stats,
+                    ftol,
+                ));
             }
             (p, stats.iterations)
         }
@@ -315,7 +362,13 @@ pub fn simulate_with(config: &Config, task: &Task, opts: RunOptions<'_>) -> Resu
         ),
         Protocol::Aqrd => {
             let c = task_pattern(config, task, &initial, &mut ff);
-            (Mode::Aqrd { pattern: c.clone(), step: step * box_l }, Some(c))
+            (
+                Mode::Aqrd {
+                    pattern: c.clone(),
+                    step: step * box_l,
+                },
+                Some(c),
+            )
         }
     };
     let response0 = response(config, &initial, &mut ff, pattern.as_ref())?;
@@ -374,13 +427,28 @@ pub fn simulate_with(config: &Config, task: &Task, opts: RunOptions<'_>) -> Resu
         quench_iterations,
         fire_iterations,
         max_residual_force: max_residual,
-        curve: if config.record.curve { curve } else { Curve::default() },
-        initial_positions: if record_snapshots { initial.real_positions_wrapped() } else { Vec::new() },
-        snapshots: if record_snapshots {
-            snapshots.iter().map(|p| p.real_positions_wrapped()).collect()
+        curve: if config.record.curve {
+            curve
+        } else {
+            Curve::default()
+        },
+        initial_positions: if record_snapshots {
+            initial.real_positions_wrapped()
         } else {
             Vec::new()
         },
-        radius: if record_snapshots { initial.radius.clone() } else { Vec::new() },
+        snapshots: if record_snapshots {
+            snapshots
+                .iter()
+                .map(|p| p.real_positions_wrapped())
+                .collect()
+        } else {
+            Vec::new()
+        },
+        radius: if record_snapshots {
+            initial.radius.clone()
+        } else {
+            Vec::new()
+        },
     })
 }

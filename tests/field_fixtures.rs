@@ -2,6 +2,8 @@
 //! interpolated field → c of packing_N64.json, and the statistics of our own generated fields
 //! against field_grid_check.json.
 
+#![allow(clippy::needless_range_loop)]
+
 mod common;
 use common::*;
 use memsweep::drive::field::{grid_field, interpolate, spectrum, Pattern, WhiteNoise};
@@ -21,25 +23,40 @@ fn stored_noise_reproduces_grid_field_and_pattern() {
         let m = pat["grid_M"].as_u64().unwrap() as usize;
         let l = f(&fix["L"]);
         let xi = f(&pat["xi"]);
-        let noise = WhiteNoise { m, re: grid(&pat["white_noise_re"]), im: grid(&pat["white_noise_im"]) };
+        let noise = WhiteNoise {
+            m,
+            re: grid(&pat["white_noise_re"]),
+            im: grid(&pat["white_noise_im"]),
+        };
         let s = spectrum(m, l, xi);
         let s_ref = grid(&pat["spectrum_S"]);
         for k in 0..m * m {
             // exp of an argument rounded differently: a few ulps.
-            assert!((s[k] - s_ref[k]).abs() <= 1e-14 * s_ref[k].abs(), "S[{k}]: {} vs {}", s[k], s_ref[k]);
+            assert!(
+                (s[k] - s_ref[k]).abs() <= 1e-14 * s_ref[k].abs(),
+                "S[{k}]: {} vs {}",
+                s[k],
+                s_ref[k]
+            );
         }
         let (gx, gy) = grid_field(&noise, &s);
         let (rx, ry) = (grid(&pat["grid_field_x"]), grid(&pat["grid_field_y"]));
         let scale = rx.iter().chain(&ry).fold(0.0f64, |a, v| a.max(v.abs()));
         for k in 0..m * m {
-            assert!((gx[k] - rx[k]).abs() < 1e-12 * scale && (gy[k] - ry[k]).abs() < 1e-12 * scale, "{name} grid[{k}]");
+            assert!(
+                (gx[k] - rx[k]).abs() < 1e-12 * scale && (gy[k] - ry[k]).abs() < 1e-12 * scale,
+                "{name} grid[{k}]"
+            );
         }
         let p = packing(&fix, "positions", 0.0);
         let positions = p.real_positions_wrapped();
         let (fx, fy) = Pattern::raw_field(&gx, &gy, m, l, &positions);
         let (ix, iy) = cols(&pat["interpolated_field_raw"]);
         for i in 0..p.n() {
-            assert!((fx[i] - ix[i]).abs() < 1e-12 * scale && (fy[i] - iy[i]).abs() < 1e-12 * scale, "{name} field[{i}]");
+            assert!(
+                (fx[i] - ix[i]).abs() < 1e-12 * scale && (fy[i] - iy[i]).abs() < 1e-12 * scale,
+                "{name} field[{i}]"
+            );
         }
         let mut ff = ForceField::new(Potential::Hertz, 0.3);
         let contacts = ff.contacts(&p);
@@ -47,7 +64,10 @@ fn stored_noise_reproduces_grid_field_and_pattern() {
         let c = Pattern::generate(&noise, l, xi, &positions, &r);
         let (cx, cy) = cols(&pat["c"]);
         for i in 0..p.n() {
-            assert!((c.cx[i] - cx[i]).abs() < 1e-12 && (c.cy[i] - cy[i]).abs() < 1e-12, "{name} c[{i}]");
+            assert!(
+                (c.cx[i] - cx[i]).abs() < 1e-12 && (c.cy[i] - cy[i]).abs() < 1e-12,
+                "{name} c[{i}]"
+            );
         }
         assert!((c.norm2() - 1.0).abs() < 1e-14);
         let keep: Vec<bool> = r.iter().map(|&b| !b).collect();
@@ -55,7 +75,11 @@ fn stored_noise_reproduces_grid_field_and_pattern() {
         assert!(mx.abs() < 1e-15 && my.abs() < 1e-15);
         for i in 0..p.n() {
             if r[i] {
-                assert_eq!((c.cx[i], c.cy[i]), (0.0, 0.0), "rattler {i} must not be driven");
+                assert_eq!(
+                    (c.cx[i], c.cy[i]),
+                    (0.0, 0.0),
+                    "rattler {i} must not be driven"
+                );
             }
         }
     }
@@ -94,7 +118,8 @@ fn generated_field_correlator_matches_expectation() {
                 let th = pts.random::<f64>() * 2.0 * std::f64::consts::PI;
                 for (ri, &r) in rs.iter().enumerate() {
                     let (x2, y2) = (x + r * th.cos(), y + r * th.sin());
-                    num[ri][k] += ax * interpolate(&gx, m, l, x2, y2) + ay * interpolate(&gy, m, l, x2, y2);
+                    num[ri][k] +=
+                        ax * interpolate(&gx, m, l, x2, y2) + ay * interpolate(&gy, m, l, x2, y2);
                 }
             }
         }
@@ -102,11 +127,17 @@ fn generated_field_correlator_matches_expectation() {
         let dbar = dsum / realizations as f64;
         for (ri, &r) in rs.iter().enumerate() {
             let est = num[ri].iter().sum::<f64>() / dsum;
-            let var: f64 = (0..realizations).map(|k| (num[ri][k] - est * den[k]).powi(2)).sum::<f64>()
+            let var: f64 = (0..realizations)
+                .map(|k| (num[ri][k] - est * den[k]).powi(2))
+                .sum::<f64>()
                 / ((realizations * (realizations - 1)) as f64 * dbar * dbar);
             let se = var.sqrt();
             let z = (est - exact[ri]) / se;
-            assert!(z.abs() < 3.0, "ξ={xi} r={r}: ρ = {est:.5} ± {se:.5}, exact {:.5}, z = {z:.2}", exact[ri]);
+            assert!(
+                z.abs() < 3.0,
+                "ξ={xi} r={r}: ρ = {est:.5} ± {se:.5}, exact {:.5}, z = {z:.2}",
+                exact[ri]
+            );
         }
     }
 }
@@ -142,7 +173,10 @@ fn pattern_variance_and_kappa_means_match_reference() {
             &p,
             &contacts,
             Some((&c.cx, &c.cy)),
-            SolveOptions { rtol: 1e-10, max_iterations: 100_000 },
+            SolveOptions {
+                rtol: 1e-10,
+                max_iterations: 100_000,
+            },
         )
         .unwrap();
         ks.push(lr.kappa);
@@ -157,6 +191,12 @@ fn pattern_variance_and_kappa_means_match_reference() {
     let (km, kse) = stats(&ks);
     let (ft, fts) = (f(&entry["F_mean"]), f(&entry["F_se"]));
     let (kt, kts) = (f(&entry["kappa_mean"]), f(&entry["kappa_se"]));
-    assert!((fm - ft).abs() < 4.0 * (fse * fse + fts * fts).sqrt(), "E[𝔉] = {fm} ± {fse}, reference {ft} ± {fts}");
-    assert!((km - kt).abs() < 4.0 * (kse * kse + kts * kts).sqrt(), "E[κ] = {km} ± {kse}, reference {kt} ± {kts}");
+    assert!(
+        (fm - ft).abs() < 4.0 * (fse * fse + fts * fts).sqrt(),
+        "E[𝔉] = {fm} ± {fse}, reference {ft} ± {fts}"
+    );
+    assert!(
+        (km - kt).abs() < 4.0 * (kse * kse + kts * kts).sqrt(),
+        "E[κ] = {km} ± {kse}, reference {kt} ± {kts}"
+    );
 }

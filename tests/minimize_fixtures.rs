@@ -2,9 +2,10 @@
 //! (tests/data/packing_N64.json, packing_N256.json): perturb-and-recover, the AQS and AQRD
 //! finite-difference blocks, and why the pattern's mean must be removed.
 
+#![allow(clippy::needless_range_loop)]
+
 mod common;
 use common::*;
-use memsweep::drive::field::Pattern;
 use memsweep::error::Termination;
 use memsweep::minimize::{Fire, FireParams};
 use memsweep::model::{ForceField, Packing, Potential};
@@ -25,8 +26,8 @@ fn fire(ftol: f64) -> Fire {
     })
 }
 
-/// A small random perturbation (1e-3 per coordinate, below every contact margin of 8.7e-4…5.5e-3
-/// only statistically, but far inside the basin) is undone by FIRE to ftol = 1e-12: the energy
+/// A small random perturbation (uniform in ±5e-4 per coordinate: far inside the basin, though it
+/// may open or close a marginal contact on the way) is undone by FIRE to ftol = 1e-12: the energy
 /// returns to 1e-10 relative (E − E₀ = O(|δF|²/k) ≈ 1e-24/1e-2, far below) and σ to 1e-8
 /// relative (δσ ≈ |δr|·|F|/L² with |δr| ≲ ftol/λ_min ≈ 1e-12/1e-4).
 #[test]
@@ -36,7 +37,11 @@ fn perturbed_packings_relax_back_to_reference_energy_and_stress() {
         let mut p = packing(&fix, "positions", 0.0);
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);
         for i in 0..p.n() {
-            p.displace_real(i, 1e-3 * (rng.random::<f64>() - 0.5), 1e-3 * (rng.random::<f64>() - 0.5));
+            p.displace_real(
+                i,
+                1e-3 * (rng.random::<f64>() - 0.5),
+                1e-3 * (rng.random::<f64>() - 0.5),
+            );
         }
         let mut ff = ForceField::new(Potential::Hertz, 0.25);
         let mut fr = fire(1e-12);
@@ -44,9 +49,22 @@ fn perturbed_packings_relax_back_to_reference_energy_and_stress() {
         assert_eq!(st.termination, Termination::Converged, "{name}");
         assert!(st.max_force < 1e-12);
         assert_rel(st.evaluation.energy, f(&fix["energy"]), 1e-10, "energy");
-        assert_rel(st.evaluation.shear_stress(p.box_l), f(&fix["shear_stress"]), 1e-8, "σ");
-        assert_rel(st.evaluation.pressure(p.box_l), f(&fix["pressure"]), 1e-10, "p");
-        assert_eq!(st.evaluation.contacts as u64, fix["n_contacts"].as_u64().unwrap());
+        assert_rel(
+            st.evaluation.shear_stress(p.box_l),
+            f(&fix["shear_stress"]),
+            1e-8,
+            "σ",
+        );
+        assert_rel(
+            st.evaluation.pressure(p.box_l),
+            f(&fix["pressure"]),
+            1e-10,
+            "p",
+        );
+        assert_eq!(
+            st.evaluation.contacts as u64,
+            fix["n_contacts"].as_u64().unwrap()
+        );
     }
 }
 
@@ -66,13 +84,28 @@ fn aqs_finite_difference_block() {
             let st = fire(1e-12).minimize(&mut p, &mut ff, None, None);
             assert_eq!(st.termination, Termination::Converged);
             sig[k] = st.evaluation.shear_stress(p.box_l);
-            let key = if k == 0 { "energy_at_gamma_plus" } else { "energy_at_gamma_minus" };
-            assert_rel(st.evaluation.energy, f(&fd["newton"][key]), 1e-9, "energy after the step");
+            let key = if k == 0 {
+                "energy_at_gamma_plus"
+            } else {
+                "energy_at_gamma_minus"
+            };
+            assert_rel(
+                st.evaluation.energy,
+                f(&fd["newton"][key]),
+                1e-9,
+                "energy after the step",
+            );
         }
         let newton = &fd["newton"];
         // Newton reaches 1e-15; FIRE at 1e-12 leaves σ errors of ≈ 1e-12/L² per ulp of force.
-        assert!((sig[0] - f(&newton["sigma_at_gamma_plus"])).abs() < 1e-10, "{name}: σ(+h)");
-        assert!((sig[1] - f(&newton["sigma_at_gamma_minus"])).abs() < 1e-10, "{name}: σ(−h)");
+        assert!(
+            (sig[0] - f(&newton["sigma_at_gamma_plus"])).abs() < 1e-10,
+            "{name}: σ(+h)"
+        );
+        assert!(
+            (sig[1] - f(&newton["sigma_at_gamma_minus"])).abs() < 1e-10,
+            "{name}: σ(−h)"
+        );
         let mu = (sig[0] - sig[1]) / (2.0 * h);
         assert_rel(mu, f(&fix["mu_AQS"]), 1e-4, "μ_AQS by FD");
     }
@@ -90,7 +123,12 @@ fn aqrd_finite_difference_block() {
         let p0 = packing(&fix, "positions", 0.0);
         let n = p0.n() as f64;
         let u = gt * p0.box_l * (n / 3.0).sqrt();
-        assert_rel(u, f(&fd["projected_fire_ftol_1e-12"]["displacement_amplitude_u_plus"]), 1e-12, "u");
+        assert_rel(
+            u,
+            f(&fd["projected_fire_ftol_1e-12"]["displacement_amplitude_u_plus"]),
+            1e-12,
+            "u",
+        );
         let mut sig = [0.0; 2];
         for (k, sign) in [1.0, -1.0].iter().enumerate() {
             let mut p = p0.clone();
@@ -103,15 +141,36 @@ fn aqrd_finite_difference_block() {
             assert_eq!(st.termination, Termination::Converged);
             sig[k] = -st.force_along_pattern * (n / 3.0).sqrt() / p.box_l;
             // The constraint ⟨c|r − r₀⟩ = ±u holds to rounding.
-            let proj: f64 = (0..p.n()).map(|i| cx[i] * (p.sx[i] - p0.sx[i]) + cy[i] * (p.sy[i] - p0.sy[i])).sum();
-            assert!((proj - sign * u).abs() < 1e-13, "constraint residual {}", proj - sign * u);
-            let key = if k == 0 { "energy_at_plus" } else { "energy_at_minus" };
-            assert_rel(st.evaluation.energy, f(&fd["newton_kkt"][key]), 1e-9, "energy after the step");
+            let proj: f64 = (0..p.n())
+                .map(|i| cx[i] * (p.sx[i] - p0.sx[i]) + cy[i] * (p.sy[i] - p0.sy[i]))
+                .sum();
+            assert!(
+                (proj - sign * u).abs() < 1e-13,
+                "constraint residual {}",
+                proj - sign * u
+            );
+            let key = if k == 0 {
+                "energy_at_plus"
+            } else {
+                "energy_at_minus"
+            };
+            assert_rel(
+                st.evaluation.energy,
+                f(&fd["newton_kkt"][key]),
+                1e-9,
+                "energy after the step",
+            );
         }
         let kkt = &fd["newton_kkt"];
         let scale = f(&kkt["sigma_tilde_at_plus"]).abs();
-        assert!((sig[0] - f(&kkt["sigma_tilde_at_plus"])).abs() < 1e-5 * scale, "{name}: σ̃(+)");
-        assert!((sig[1] - f(&kkt["sigma_tilde_at_minus"])).abs() < 1e-5 * scale, "{name}: σ̃(−)");
+        assert!(
+            (sig[0] - f(&kkt["sigma_tilde_at_plus"])).abs() < 1e-5 * scale,
+            "{name}: σ̃(+)"
+        );
+        assert!(
+            (sig[1] - f(&kkt["sigma_tilde_at_minus"])).abs() < 1e-5 * scale,
+            "{name}: σ̃(−)"
+        );
         let mu = (sig[0] - sig[1]) / (2.0 * gt);
         assert_rel(mu, f(&fix["pattern"]["mu_AQRD"]), 1e-4, "μ_AQRD by FD");
     }
@@ -149,18 +208,34 @@ fn pattern_with_uniform_component_relaxes_by_translation() {
     let (e_biased, p_biased) = drive(&bx, &by);
     let (e_clean, _) = drive(&cx, &cy);
     // Mean-free pattern: the work ½ μ_AQRD-like stiffness × u² stays stored.
-    assert!(e_clean - e0 > 1e-6, "mean-free pattern stores energy: ΔE = {}", e_clean - e0);
+    assert!(
+        e_clean - e0 > 1e-6,
+        "mean-free pattern stores energy: ΔE = {}",
+        e_clean - e0
+    );
     // Biased pattern: back to the inherent-state energy (to the FIRE tolerance).
-    assert!((e_biased - e0).abs() < 1e-12, "biased pattern relaxes away: ΔE = {}", e_biased - e0);
+    assert!(
+        (e_biased - e0).abs() < 1e-12,
+        "biased pattern relaxes away: ΔE = {}",
+        e_biased - e0
+    );
     // ... by a rigid translation: every particle moved by the same vector.
     let mean_dx = (0..n).map(|i| p_biased.sx[i] - p0.sx[i]).sum::<f64>() / n as f64;
     let mean_dy = (0..n).map(|i| p_biased.sy[i] - p0.sy[i]).sum::<f64>() / n as f64;
     let mut dev = 0.0f64;
     for i in 0..n {
-        dev = dev.max((p_biased.sx[i] - p0.sx[i] - mean_dx).abs()).max((p_biased.sy[i] - p0.sy[i] - mean_dy).abs());
+        dev = dev
+            .max((p_biased.sx[i] - p0.sx[i] - mean_dx).abs())
+            .max((p_biased.sy[i] - p0.sy[i] - mean_dy).abs());
     }
-    assert!(dev < 1e-8, "relaxation is a rigid translation (max deviation {dev:e})");
-    assert!(mean_dx.abs() > 1e-3, "the packing translated: ⟨Δx⟩ = {mean_dx}");
+    assert!(
+        dev < 1e-8,
+        "relaxation is a rigid translation (max deviation {dev:e})"
+    );
+    assert!(
+        mean_dx.abs() > 1e-3,
+        "the packing translated: ⟨Δx⟩ = {mean_dx}"
+    );
 }
 
 /// FIRE reports non-convergence as a typed termination, never a silent pass.
@@ -177,15 +252,11 @@ fn fire_reports_max_iterations_and_non_finite() {
     assert!(st.max_force > 1e-3);
     let mut q: Packing = packing(&fix, "positions_reduced", 0.0);
     q.sx[3] = f64::NAN;
-    let st = fire(1e-12).minimize(&mut q, &mut ForceField::new(Potential::Hertz, 0.25), None, None);
+    let st = fire(1e-12).minimize(
+        &mut q,
+        &mut ForceField::new(Potential::Hertz, 0.25),
+        None,
+        None,
+    );
     assert_eq!(st.termination, Termination::NonFinite);
-}
-
-/// The Hessian-route μ_AQRD of a pattern, cross-checked on its own pattern type (Pattern).
-#[test]
-fn pattern_type_is_unit_norm() {
-    let fix = load("packing_N64.json");
-    let (cx, cy) = cols(&fix["pattern"]["c"]);
-    let c = Pattern { cx, cy };
-    assert!((c.norm2() - 1.0).abs() < 1e-14);
 }

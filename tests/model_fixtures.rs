@@ -3,6 +3,8 @@
 //! −∂U/∂r by finite differences; σ as (1/L²) ∂U/∂γ; Lees-Edwards invariance under γ → γ ± 1;
 //! the Verlet list against brute force while particles move and the strain changes.
 
+#![allow(clippy::needless_range_loop)]
+
 mod common;
 use common::*;
 use memsweep::model::{ForceField, Packing, Potential};
@@ -28,8 +30,17 @@ fn energy_forces_stress_pressure_match_reference_at_both_strains() {
         let ev = ff.compute(&p, &mut fx, &mut fy);
         let l = p.box_l;
         assert_rel(ev.energy, f(&st["energy"]), TOL, "energy");
-        assert_eq!(ev.contacts as u64, st["n_contacts"].as_u64().unwrap(), "contacts at γ={gamma}");
-        assert_rel(ev.shear_stress(l), f(&st["shear_stress"]), TOL, "shear stress");
+        assert_eq!(
+            ev.contacts as u64,
+            st["n_contacts"].as_u64().unwrap(),
+            "contacts at γ={gamma}"
+        );
+        assert_rel(
+            ev.shear_stress(l),
+            f(&st["shear_stress"]),
+            TOL,
+            "shear stress",
+        );
         assert_rel(ev.pressure(l), f(&st["pressure"]), TOL, "pressure");
         let t = &st["virial_tensor"];
         assert_rel(ev.virial_xx / (l * l), f(&t[0][0]), TOL, "T_xx");
@@ -38,19 +49,38 @@ fn energy_forces_stress_pressure_match_reference_at_both_strains() {
         let (rfx, rfy) = cols(&st["forces_real"]);
         let scale = f(&st["max_abs_force_component"]);
         for i in 0..p.n() {
-            assert!((fx[i] - rfx[i]).abs() <= TOL * scale, "F_x[{i}] at γ={gamma}: {} vs {}", fx[i], rfx[i]);
-            assert!((fy[i] - rfy[i]).abs() <= TOL * scale, "F_y[{i}] at γ={gamma}: {} vs {}", fy[i], rfy[i]);
+            assert!(
+                (fx[i] - rfx[i]).abs() <= TOL * scale,
+                "F_x[{i}] at γ={gamma}: {} vs {}",
+                fx[i],
+                rfx[i]
+            );
+            assert!(
+                (fy[i] - rfy[i]).abs() <= TOL * scale,
+                "F_y[{i}] at γ={gamma}: {} vs {}",
+                fy[i],
+                rfy[i]
+            );
         }
         // Contact set, pair by pair, including the separation vector (from i to j).
         let contacts = ff.contacts(&p);
         let rows = st["contacts"]["rows"].as_array().unwrap();
         assert_eq!(contacts.len(), rows.len());
-        let mut ours: Vec<_> = contacts.iter().map(|c| (c.i.min(c.j), c.i.max(c.j), c)).collect();
+        let mut ours: Vec<_> = contacts
+            .iter()
+            .map(|c| (c.i.min(c.j), c.i.max(c.j), c))
+            .collect();
         ours.sort_by_key(|&(i, j, _)| (i, j));
         for ((i, j, c), row) in ours.iter().zip(rows) {
-            assert_eq!((*i as u64, *j as u64), (row[0].as_u64().unwrap(), row[1].as_u64().unwrap()));
+            assert_eq!(
+                (*i as u64, *j as u64),
+                (row[0].as_u64().unwrap(), row[1].as_u64().unwrap())
+            );
             let sign = if c.i == *i { 1.0 } else { -1.0 };
-            assert!((sign * c.dx - f(&row[4])).abs() < 1e-12 && (sign * c.dy - f(&row[5])).abs() < 1e-12);
+            assert!(
+                (sign * c.dx - f(&row[4])).abs() < 1e-12
+                    && (sign * c.dy - f(&row[5])).abs() < 1e-12
+            );
         }
         // Contacts per particle.
         let mut z = vec![0u64; p.n()];
@@ -58,7 +88,12 @@ fn energy_forces_stress_pressure_match_reference_at_both_strains() {
             z[c.i] += 1;
             z[c.j] += 1;
         }
-        let zref: Vec<u64> = st["contact_numbers"].as_array().unwrap().iter().map(|v| v.as_u64().unwrap()).collect();
+        let zref: Vec<u64> = st["contact_numbers"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|v| v.as_u64().unwrap())
+            .collect();
         assert_eq!(z, zref);
     }
 }
@@ -87,7 +122,10 @@ fn forces_are_minus_energy_gradient() {
                 let down = e(&q, &mut ff);
                 let fd = -(up - down) / (2.0 * h);
                 let an = if axis == 0 { fx[i] } else { fy[i] };
-                assert!((fd - an).abs() < 1e-7 * fmax, "γ={gamma} i={i} axis={axis}: fd {fd} vs {an}");
+                assert!(
+                    (fd - an).abs() < 1e-7 * fmax,
+                    "γ={gamma} i={i} axis={axis}: fd {fd} vs {an}"
+                );
             }
         }
     }
@@ -135,7 +173,9 @@ fn lees_edwards_invariance_under_unit_strain_shift() {
         let b = ff2.compute(&q, &mut gx, &mut gy);
         assert_eq!(a.contacts, b.contacts);
         assert_rel(b.energy, a.energy, 1e-12, "energy");
-        assert!((b.shear_stress(p.box_l) - a.shear_stress(p.box_l)).abs() < 1e-12 * a.pressure(p.box_l));
+        assert!(
+            (b.shear_stress(p.box_l) - a.shear_stress(p.box_l)).abs() < 1e-12 * a.pressure(p.box_l)
+        );
         for i in 0..p.n() {
             assert!((fx[i] - gx[i]).abs() < 1e-12 && (fy[i] - gy[i]).abs() < 1e-12);
         }
@@ -183,7 +223,11 @@ fn verlet_list_exact_under_motion_and_large_strain() {
     let steps = 400;
     for step in 0..steps {
         for i in 0..n {
-            p.displace_real(i, 0.01 * (rng.random::<f64>() - 0.5), 0.01 * (rng.random::<f64>() - 0.5));
+            p.displace_real(
+                i,
+                0.01 * (rng.random::<f64>() - 0.5),
+                0.01 * (rng.random::<f64>() - 0.5),
+            );
         }
         p.strain = 0.6 * (step as f64 / steps as f64 * 2.0 * std::f64::consts::PI).sin();
         let ev = ff.evaluate(&p);

@@ -6,16 +6,23 @@
 //! sparse LU and agrees with a dense pinv to 2e-14; our CG stops at a relative residual of 1e-10,
 //! whose error in a quadratic form is second order (≲ 1e-12).
 
+#![allow(clippy::needless_range_loop)]
+
 mod common;
 use common::*;
-use memsweep::measure::moduli::{affine_terms, linear_response, pattern_variance, Hessian, SolveOptions};
+use memsweep::measure::moduli::{
+    affine_terms, linear_response, pattern_variance, Hessian, SolveOptions,
+};
 use memsweep::measure::structure::rattlers;
 use memsweep::model::{ForceField, Potential};
 
 const HESSIAN_TOL: f64 = 1e-8;
 
 fn opts() -> SolveOptions {
-    SolveOptions { rtol: 1e-10, max_iterations: 100_000 }
+    SolveOptions {
+        rtol: 1e-10,
+        max_iterations: 100_000,
+    }
 }
 
 #[test]
@@ -36,14 +43,26 @@ fn hessian_product_born_term_and_xi_match_reference() {
     let (hx, hy) = cols(&ex["hessian_times_v"]);
     let scale = hx.iter().chain(&hy).fold(0.0f64, |m, x| m.max(x.abs()));
     for i in 0..n {
-        assert!((hv[2 * i] - hx[i]).abs() < 1e-12 * scale && (hv[2 * i + 1] - hy[i]).abs() < 1e-12 * scale, "Hv[{i}]");
+        assert!(
+            (hv[2 * i] - hx[i]).abs() < 1e-12 * scale
+                && (hv[2 * i + 1] - hy[i]).abs() < 1e-12 * scale,
+            "Hv[{i}]"
+        );
     }
     let (ugg, xi) = affine_terms(Potential::Hertz, n, &contacts);
     assert_rel(ugg, f(&ex["d2U_dgamma2_affine"]), 1e-12, "U_γγ");
     let (xx, xy) = cols(&ex["Xi_d2U_dgamma_dr"]);
     let scale = xx.iter().chain(&xy).fold(0.0f64, |m, x| m.max(x.abs()));
     for i in 0..n {
-        assert!((xi[2 * i] - xx[i]).abs() < 1e-12 * scale && (xi[2 * i + 1] - xy[i]).abs() < 1e-12 * scale, "Ξ[{i}]: ({}, {}) vs ({}, {})", xi[2*i], xi[2*i+1], xx[i], xy[i]);
+        assert!(
+            (xi[2 * i] - xx[i]).abs() < 1e-12 * scale
+                && (xi[2 * i + 1] - xy[i]).abs() < 1e-12 * scale,
+            "Ξ[{i}]: ({}, {}) vs ({}, {})",
+            xi[2 * i],
+            xi[2 * i + 1],
+            xx[i],
+            xy[i]
+        );
     }
 }
 
@@ -52,9 +71,18 @@ fn check_packing(name: &str) {
     let p = packing(&fix, "positions", 0.0);
     let mut ff = ForceField::new(Potential::Hertz, 0.3);
     let contacts = ff.contacts(&p);
-    assert_eq!(contacts.len() as u64, fix["n_contacts"].as_u64().unwrap(), "{name}: contacts");
+    assert_eq!(
+        contacts.len() as u64,
+        fix["n_contacts"].as_u64().unwrap(),
+        "{name}: contacts"
+    );
     let r = rattlers(p.n(), &contacts);
-    let want: Vec<usize> = fix["rattlers"].as_array().unwrap().iter().map(|v| v.as_u64().unwrap() as usize).collect();
+    let want: Vec<usize> = fix["rattlers"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| v.as_u64().unwrap() as usize)
+        .collect();
     let got: Vec<usize> = (0..p.n()).filter(|&i| r[i]).collect();
     assert_eq!(got, want, "{name}: rattlers");
     let pat = &fix["pattern"];
@@ -66,7 +94,12 @@ fn check_packing(name: &str) {
     assert_rel(lr.kappa, f(&pat["kappa"]), HESSIAN_TOL, "κ");
     // 𝔉 is a plain sum over contacts: rounding only.
     assert_rel(lr.pattern_variance, f(&pat["F"]), 1e-12, "𝔉(c)");
-    assert_rel(pattern_variance(&contacts, &cx, &cy), f(&pat["F"]), 1e-12, "𝔉(c)");
+    assert_rel(
+        pattern_variance(&contacts, &cx, &cy),
+        f(&pat["F"]),
+        1e-12,
+        "𝔉(c)",
+    );
     assert_rel(
         lr.pattern_variance_aqs,
         f(&fix["F_AQS"]["centered_norm_sqrt_sum_y_minus_ybar_2"]),

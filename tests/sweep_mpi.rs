@@ -4,6 +4,8 @@
 //! failing tasks are recorded while the rest finish; a file of another job is refused; the
 //! README's h5py snippet reads the file.
 
+#![allow(clippy::needless_range_loop)]
+
 mod common;
 use common::*;
 use memsweep::store::compare::differing_datasets;
@@ -17,17 +19,31 @@ fn tmp() -> tempfile::TempDir {
 }
 
 fn sweep_args(job: &str, out: &Path) -> Vec<String> {
-    vec!["sweep".into(), job.into(), "-o".into(), out.display().to_string(), "-q".into()]
+    vec![
+        "sweep".into(),
+        job.into(),
+        "-o".into(),
+        out.display().to_string(),
+        "-q".into(),
+    ]
 }
 
 fn statuses(p: &Path) -> Vec<Status> {
-    SweepFile::open_read(p).expect("file opens").statuses().unwrap()
+    SweepFile::open_read(p)
+        .expect("file opens")
+        .statuses()
+        .unwrap()
 }
 
 #[track_caller]
 fn assert_identical(a: &Path, b: &Path) {
     let d = differing_datasets(a, b).expect("both files readable");
-    assert!(d.is_empty(), "{} and {} differ in {d:?}", a.display(), b.display());
+    assert!(
+        d.is_empty(),
+        "{} and {} differ in {d:?}",
+        a.display(),
+        b.display()
+    );
 }
 
 /// The reference: the tiny job on a single rank without mpirun.
@@ -75,8 +91,20 @@ fn same_results_on_1_2_3_ranks_and_as_merged_shards() {
     assert_identical(&r, &merged);
     // An incomplete set of shards is refused (exit 2) and writes nothing.
     let bad = d.path().join("bad.h5");
-    let out = memsweep().arg("merge").arg(&shards[0]).arg(&shards[2]).arg("-o").arg(&bad).output().unwrap();
-    assert_eq!(out.status.code(), Some(2), "{}", String::from_utf8_lossy(&out.stderr));
+    let out = memsweep()
+        .arg("merge")
+        .arg(&shards[0])
+        .arg(&shards[2])
+        .arg("-o")
+        .arg(&bad)
+        .output()
+        .unwrap();
+    assert_eq!(
+        out.status.code(),
+        Some(2),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     assert!(String::from_utf8_lossy(&out.stderr).contains("shard 1/3 is missing"));
     assert!(!bad.exists());
 }
@@ -84,12 +112,17 @@ fn same_results_on_1_2_3_ranks_and_as_merged_shards() {
 /// Starts an mpirun in its own process group (so that every rank can be killed at once).
 fn spawn_group(mut cmd: Command) -> std::process::Child {
     use std::os::unix::process::CommandExt;
-    cmd.process_group(0).stdout(std::process::Stdio::null()).stderr(std::process::Stdio::piped());
+    cmd.process_group(0)
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::piped());
     cmd.spawn().expect("mpirun starts")
 }
 
 fn done_count(p: &Path) -> Option<usize> {
-    SweepFile::open_read(p).ok().and_then(|f| f.statuses().ok()).map(|s| s.iter().filter(|&&x| x == Status::Done).count())
+    SweepFile::open_read(p)
+        .ok()
+        .and_then(|f| f.statuses().ok())
+        .map(|s| s.iter().filter(|&&x| x == Status::Done).count())
 }
 
 /// Waits until at least `n` tasks are done in the file (read serially while the job writes).
@@ -117,7 +150,10 @@ fn sigkill_mid_run_loses_nothing_and_resumes_to_identical_results() {
     let mut cmd = mpirun(3);
     cmd.args(sweep_args("tests/jobs/kill.toml", &out));
     let mut child = spawn_group(cmd);
-    assert!(wait_for_done(&out, 10, &mut child), "the sweep made progress");
+    assert!(
+        wait_for_done(&out, 10, &mut child),
+        "the sweep made progress"
+    );
     let before: Vec<Status> = statuses(&out);
     // SIGKILL to mpirun and every rank.
     unsafe {
@@ -128,13 +164,19 @@ fn sigkill_mid_run_loses_nothing_and_resumes_to_identical_results() {
     let after = statuses(&out);
     let done_before = before.iter().filter(|&&s| s == Status::Done).count();
     let done_after = after.iter().filter(|&&s| s == Status::Done).count();
-    assert!(done_after >= done_before, "done before the kill {done_before}, after {done_after}");
+    assert!(
+        done_after >= done_before,
+        "done before the kill {done_before}, after {done_after}"
+    );
     for (i, (&b, &a)) in before.iter().zip(&after).enumerate() {
         if b == Status::Done {
             assert_eq!(a, Status::Done, "row {i} was done before the kill");
         }
     }
-    assert!(done_after < after.len(), "the kill came before the end (done {done_after})");
+    assert!(
+        done_after < after.len(),
+        "the kill came before the end (done {done_after})"
+    );
     // Resume under a different rank count.
     run_ok(mpirun(2).args(sweep_args("tests/jobs/kill.toml", &out)));
     assert!(statuses(&out).iter().all(|&s| s == Status::Done));
@@ -156,7 +198,10 @@ fn drain_with(sig: i32, ranks: usize, dir: &Path) -> Option<i32> {
         c
     };
     let mut child = spawn_group(cmd);
-    assert!(wait_for_done(&out, 3, &mut child), "progress before the signal");
+    assert!(
+        wait_for_done(&out, 3, &mut child),
+        "progress before the signal"
+    );
     let t0 = Instant::now();
     unsafe {
         libc::kill(child.id() as i32, sig);
@@ -166,9 +211,18 @@ fn drain_with(sig: i32, ranks: usize, dir: &Path) -> Option<i32> {
     let stderr = String::from_utf8_lossy(&output.stderr);
     assert!(drained < Duration::from_secs(30), "drained in {drained:?}");
     let st = statuses(&out);
-    assert!(st.iter().any(|&s| s != Status::Done), "the signal came before the end");
-    assert!(stderr.contains("Resume with the same command: memsweep sweep tests/jobs/term.toml -o"), "stderr:\n{stderr}");
-    assert!(st.iter().all(|&s| s != Status::Running), "abandoned tasks are left pending, not running: {st:?}");
+    assert!(
+        st.iter().any(|&s| s != Status::Done),
+        "the signal came before the end"
+    );
+    assert!(
+        stderr.contains("Resume with the same command: memsweep sweep tests/jobs/term.toml -o"),
+        "stderr:\n{stderr}"
+    );
+    assert!(
+        st.iter().all(|&s| s != Status::Running),
+        "abandoned tasks are left pending, not running: {st:?}"
+    );
     run_ok(memsweep().args(sweep_args("tests/jobs/term.toml", &out)));
     assert!(statuses(&out).iter().all(|&s| s == Status::Done));
     output.status.code()
@@ -203,14 +257,26 @@ fn failing_tasks_are_recorded_and_the_rest_finish() {
     // so the seeds above the budget fail in their quench (a MaxIterations termination).
     let cfg_text = std::fs::read_to_string(data_path("../configs/tiny.toml")).unwrap();
     let cfg = memsweep::Config::from_toml_str(&cfg_text, "tiny").unwrap();
-    let iters: Vec<u64> = (0..3).map(|s| memsweep::simulate::initial_state(&cfg, 7, s, None).unwrap().1).collect();
+    let iters: Vec<u64> = (0..3)
+        .map(|s| {
+            memsweep::simulate::initial_state(&cfg, 7, s, None)
+                .unwrap()
+                .1
+        })
+        .collect();
     let (lo, hi) = (*iters.iter().min().unwrap(), *iters.iter().max().unwrap());
     assert!(lo < hi, "seeds differ in quench cost: {iters:?}");
     let budget = (lo + hi) / 2;
     let cfg_path = d.path().join("budget.toml");
-    std::fs::write(&cfg_path, format!("{cfg_text}\n[quench]\nmax_iterations = {budget}\n")).unwrap();
+    std::fs::write(
+        &cfg_path,
+        format!("{cfg_text}\n[quench]\nmax_iterations = {budget}\n"),
+    )
+    .unwrap();
     let job_path = d.path().join("job.toml");
-    let job = std::fs::read_to_string(data_path("../jobs/tiny.toml")).unwrap().replace("../configs/tiny.toml", "budget.toml");
+    let job = std::fs::read_to_string(data_path("../jobs/tiny.toml"))
+        .unwrap()
+        .replace("../configs/tiny.toml", "budget.toml");
     std::fs::write(&job_path, job).unwrap();
     let out = d.path().join("fail.h5");
     run_ok(mpirun(3).args(sweep_args(&job_path.display().to_string(), &out)));
@@ -221,7 +287,11 @@ fn failing_tasks_are_recorded_and_the_rest_finish() {
         let should_fail = iters[t.seed as usize] > budget;
         if should_fail {
             assert_eq!(st[r], Status::Failed, "row {r} (seed {})", t.seed);
-            assert!(errors[r].contains("quench") && errors[r].contains("maximum iterations"), "error text: {}", errors[r]);
+            assert!(
+                errors[r].contains("quench") && errors[r].contains("maximum iterations"),
+                "error text: {}",
+                errors[r]
+            );
         } else {
             assert_eq!(st[r], Status::Done, "row {r}");
             assert!(errors[r].is_empty());
@@ -232,7 +302,15 @@ fn failing_tasks_are_recorded_and_the_rest_finish() {
     assert!(text.contains("failures ("), "{text}");
     // A resume does not rerun failures; --retry-failed does (and they fail again, attempt 2).
     run_ok(memsweep().args(sweep_args(&job_path.display().to_string(), &out)));
-    assert_eq!(SweepFile::open_read(&out).unwrap().attempts().unwrap().iter().max(), Some(&1));
+    assert_eq!(
+        SweepFile::open_read(&out)
+            .unwrap()
+            .attempts()
+            .unwrap()
+            .iter()
+            .max(),
+        Some(&1)
+    );
     let mut a = sweep_args(&job_path.display().to_string(), &out);
     a.push("--retry-failed".into());
     run_ok(memsweep().args(a));
@@ -249,7 +327,10 @@ fn a_file_of_another_job_is_refused_and_force_moves_it_aside() {
     let d = tmp();
     let r = reference(d.path());
     let before = std::fs::read(&r).unwrap();
-    let out = memsweep().args(sweep_args("tests/jobs/kill.toml", &r)).output().unwrap();
+    let out = memsweep()
+        .args(sweep_args("tests/jobs/kill.toml", &r))
+        .output()
+        .unwrap();
     assert_eq!(out.status.code(), Some(2));
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(err.contains("belongs to another job"), "{err}");
@@ -265,7 +346,11 @@ fn a_file_of_another_job_is_refused_and_force_moves_it_aside() {
     let out = run_ok(memsweep().args(a));
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(err.contains("moved the old file to"), "{err}");
-    let aside: Vec<_> = std::fs::read_dir(d.path()).unwrap().filter_map(|e| e.ok()).filter(|e| e.file_name().to_string_lossy().contains(".replaced-")).collect();
+    let aside: Vec<_> = std::fs::read_dir(d.path())
+        .unwrap()
+        .filter_map(|e| e.ok())
+        .filter(|e| e.file_name().to_string_lossy().contains(".replaced-"))
+        .collect();
     assert_eq!(aside.len(), 1);
     assert_eq!(std::fs::read(aside[0].path()).unwrap(), before);
 }
@@ -277,23 +362,45 @@ fn readme_h5py_snippet_reads_the_file() {
     let _g = mpi_lock();
     let d = tmp();
     let r = reference(d.path());
-    let readme = std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("README.md")).unwrap();
-    let start = readme.find("<!-- h5py-snippet -->").expect("README has the h5py snippet marker");
+    let readme =
+        std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("README.md")).unwrap();
+    let start = readme
+        .find("<!-- h5py-snippet -->")
+        .expect("README has the h5py snippet marker");
     let code = &readme[start..];
     let code = &code[code.find("```python").unwrap() + 9..];
     let code = &code[..code.find("```").unwrap()];
     let script = d.path().join("snippet.py");
     std::fs::write(&script, code).unwrap();
     // Debian's python3-h5py lives with /usr/bin/python3 (installed by scripts/bootstrap.sh --test).
-    let python = ["/usr/bin/python3", "python3"].into_iter().find(|p| Command::new(p).args(["-c", "import h5py"]).output().is_ok_and(|o| o.status.success())).expect("a python3 with h5py (scripts/bootstrap.sh --test installs python3-h5py)");
+    let python = ["/usr/bin/python3", "python3"]
+        .into_iter()
+        .find(|p| {
+            Command::new(p)
+                .args(["-c", "import h5py"])
+                .output()
+                .is_ok_and(|o| o.status.success())
+        })
+        .expect("a python3 with h5py (scripts/bootstrap.sh --test installs python3-h5py)");
     let out = run_ok(Command::new(python).arg(&script).arg(&r));
     let text = String::from_utf8_lossy(&out.stdout);
     let f = SweepFile::open_read(&r).unwrap();
     let sm = f.float_column("sigma_max").unwrap();
     // The snippet prints "aqs xi=nan A=0.001 n=3 mean_sigma_max=..." lines.
-    let line = text.lines().find(|l| l.starts_with("aqs") && l.contains("A=0.001 ")).unwrap_or_else(|| panic!("snippet output:\n{text}"));
+    let line = text
+        .lines()
+        .find(|l| l.starts_with("aqs") && l.contains("A=0.001 "))
+        .unwrap_or_else(|| panic!("snippet output:\n{text}"));
     let got: f64 = line.rsplit('=').next().unwrap().trim().parse().unwrap();
-    let rows: Vec<usize> = (0..f.layout.rows()).filter(|&i| f.layout.tasks[i].protocol == memsweep::Protocol::Aqs && f.layout.tasks[i].amplitude == 0.001).collect();
+    let rows: Vec<usize> = (0..f.layout.rows())
+        .filter(|&i| {
+            f.layout.tasks[i].protocol == memsweep::Protocol::Aqs
+                && f.layout.tasks[i].amplitude == 0.001
+        })
+        .collect();
     let want = rows.iter().map(|&i| sm[i]).sum::<f64>() / rows.len() as f64;
-    assert!((got - want).abs() <= 1e-12 * want.abs(), "snippet mean σmax {got} vs {want}");
+    assert!(
+        (got - want).abs() <= 1e-12 * want.abs(),
+        "snippet mean σmax {got} vs {want}"
+    );
 }

@@ -38,7 +38,9 @@ impl CommandError {
             CommandError::Input(_) => EXIT_INPUT,
             CommandError::Store(StoreError::Input { .. }) => EXIT_INPUT,
             CommandError::Sim(SimError::Input(_)) => EXIT_INPUT,
-            CommandError::Interrupted(_) | CommandError::Sim(SimError::Interrupted) => EXIT_INTERRUPTED,
+            CommandError::Interrupted(_) | CommandError::Sim(SimError::Interrupted) => {
+                EXIT_INTERRUPTED
+            }
             _ => 1,
         }
     }
@@ -62,7 +64,12 @@ pub fn utc_now() -> String {
     let d = doy - (153 * mp + 2) / 5 + 1;
     let m = if mp < 10 { mp + 3 } else { mp - 9 };
     let y = if m <= 2 { y + 1 } else { y };
-    format!("{y:04}-{m:02}-{d:02}T{:02}:{:02}:{:02}Z", rem / 3600, rem / 60 % 60, rem % 60)
+    format!(
+        "{y:04}-{m:02}-{d:02}T{:02}:{:02}:{:02}Z",
+        rem / 3600,
+        rem / 60 % 60,
+        rem % 60
+    )
 }
 
 /// Refuses an existing output unless `force` (then says so on stderr).
@@ -70,11 +77,22 @@ pub fn check_output(path: &std::path::Path, force: bool, what: &str) -> Result<(
     let shown = path.display().to_string();
     if let Some(parent) = path.parent().filter(|p| !p.as_os_str().is_empty()) {
         if !parent.is_dir() {
-            return Err(InputError::new(shown, "-o", format!("cannot be written: directory '{}' does not exist", parent.display())));
+            return Err(InputError::new(
+                shown,
+                "-o",
+                format!(
+                    "cannot be written: directory '{}' does not exist",
+                    parent.display()
+                ),
+            ));
         }
     }
     if path.is_dir() {
-        return Err(InputError::new(shown, "-o", "is a directory; give a file name".to_string()));
+        return Err(InputError::new(
+            shown,
+            "-o",
+            "is a directory; give a file name".to_string(),
+        ));
     }
     if path.exists() && !force {
         return Err(InputError::new(

@@ -44,7 +44,9 @@ pub fn load_config(path: &Path, cycles: Option<usize>) -> Result<(Config, String
     let (mut config, text) = Config::load(path)?;
     if let Some(c) = cycles {
         config.drive.cycles = c;
-        config.validate(CLI).map_err(|e| InputError::new(CLI, "--cycles", e.message))?;
+        config
+            .validate(CLI)
+            .map_err(|e| InputError::new(CLI, "--cycles", e.message))?;
     }
     Ok((config, text))
 }
@@ -57,14 +59,37 @@ pub fn task_from_args(args: &RunArgs, config: &Config) -> Result<Task, InputErro
         Protocol::Aqrd => "[drive] displacement_step",
     };
     Schedule::steps_per_amplitude(args.amplitude, step).map_err(|m| {
-        InputError::new(CLI, "--amplitude", format!("{m}; the step is {step_key} = {step} in {}", args.config.display()))
+        InputError::new(
+            CLI,
+            "--amplitude",
+            format!(
+                "{m}; the step is {step_key} = {step} in {}",
+                args.config.display()
+            ),
+        )
     })?;
     match (args.protocol, args.xi) {
-        (Protocol::Aqrd, None) => return Err(InputError::new(CLI, "--xi", "is required for --protocol aqrd (correlation length ξ > 0)")),
-        (Protocol::Aqrd, Some(x)) if !(x.is_finite() && x > 0.0 && x <= 1e4) => {
-            return Err(InputError::new(CLI, "--xi", format!("must be a finite number in (0, 1e4] (got {x})")))
+        (Protocol::Aqrd, None) => {
+            return Err(InputError::new(
+                CLI,
+                "--xi",
+                "is required for --protocol aqrd (correlation length ξ > 0)",
+            ))
         }
-        (Protocol::Aqs, Some(_)) => return Err(InputError::new(CLI, "--xi", "only applies to --protocol aqrd")),
+        (Protocol::Aqrd, Some(x)) if !(x.is_finite() && x > 0.0 && x <= 1e4) => {
+            return Err(InputError::new(
+                CLI,
+                "--xi",
+                format!("must be a finite number in (0, 1e4] (got {x})"),
+            ))
+        }
+        (Protocol::Aqs, Some(_)) => {
+            return Err(InputError::new(
+                CLI,
+                "--xi",
+                "only applies to --protocol aqrd",
+            ))
+        }
         _ => {}
     }
     Ok(Task {
@@ -83,7 +108,16 @@ pub fn load_initial(path: &Path, snapshot: &str, row: usize) -> Result<Packing, 
     let shown = path.display().to_string();
     let is_h5 = std::fs::read(path)
         .map(|b| b.starts_with(b"\x89HDF\r\n\x1a\n"))
-        .map_err(|e| InputError::whole(shown.clone(), if e.kind() == std::io::ErrorKind::NotFound { "no such file".to_string() } else { format!("cannot be read: {e}") }))?;
+        .map_err(|e| {
+            InputError::whole(
+                shown.clone(),
+                if e.kind() == std::io::ErrorKind::NotFound {
+                    "no such file".to_string()
+                } else {
+                    format!("cannot be read: {e}")
+                },
+            )
+        })?;
     if !is_h5 {
         let text = crate::config::read_text(path)?;
         return Ok(parse_text(&text, &shown)?);
@@ -91,13 +125,26 @@ pub fn load_initial(path: &Path, snapshot: &str, row: usize) -> Result<Packing, 
     let f = SweepFile::open_read(path)?;
     let l = &f.layout;
     if row >= l.rows() {
-        return Err(InputError::new(CLI, "--initial-row", format!("must be < {} (rows of {shown}; got {row})", l.rows())).into());
+        return Err(InputError::new(
+            CLI,
+            "--initial-row",
+            format!("must be < {} (rows of {shown}; got {row})", l.rows()),
+        )
+        .into());
     }
     if !l.record_snapshots {
-        return Err(InputError::whole(shown, "holds no snapshots ([record] snapshots = false when it was written)").into());
+        return Err(InputError::whole(
+            shown,
+            "holds no snapshots ([record] snapshots = false when it was written)",
+        )
+        .into());
     }
     if f.statuses()?[row] != crate::store::Status::Done {
-        return Err(InputError::whole(shown, format!("row {row} is not finished; its snapshots are not written")).into());
+        return Err(InputError::whole(
+            shown,
+            format!("row {row} is not finished; its snapshots are not written"),
+        )
+        .into());
     }
     let (ini, pos, radius) = f.snapshots(row)?;
     let n = l.n;
@@ -109,15 +156,30 @@ pub fn load_initial(path: &Path, snapshot: &str, row: usize) -> Result<Packing, 
             .parse()
             .ok()
             .filter(|&t| t <= l.cycles)
-            .ok_or_else(|| InputError::new(CLI, "--initial-snapshot", format!("must be 'initial' or a cycle index in [0, {}] (got '{snapshot}')", l.cycles)))?;
+            .ok_or_else(|| {
+                InputError::new(
+                    CLI,
+                    "--initial-snapshot",
+                    format!(
+                        "must be 'initial' or a cycle index in [0, {}] (got '{snapshot}')",
+                        l.cycles
+                    ),
+                )
+            })?;
         let task = &l.tasks[row];
-        let strain = if task.protocol == Protocol::Aqs { task.amplitude } else { 0.0 };
+        let strain = if task.protocol == Protocol::Aqs {
+            task.amplitude
+        } else {
+            0.0
+        };
         (pos[t * n * 2..(t + 1) * n * 2].to_vec(), strain)
     };
     let p = Packing {
         box_l,
         strain,
-        sx: (0..n).map(|i| flat[2 * i] - strain * flat[2 * i + 1]).collect(),
+        sx: (0..n)
+            .map(|i| flat[2 * i] - strain * flat[2 * i + 1])
+            .collect(),
         sy: (0..n).map(|i| flat[2 * i + 1]).collect(),
         radius,
     };
@@ -135,7 +197,10 @@ pub fn summary_json(r: &TaskResult, wall_seconds: f64) -> Value {
     m.insert("n".into(), json!(r.n));
     m.insert("box_l".into(), json!(r.box_l));
     m.insert("cycles".into(), json!(r.cycles));
-    m.insert("steps".into(), json!(r.steps_per_amplitude * (1 + 4 * r.cycles)));
+    m.insert(
+        "steps".into(),
+        json!(r.steps_per_amplitude * (1 + 4 * r.cycles)),
+    );
     for f in FLOAT_FIELDS {
         m.insert(f.name.into(), json!((f.get)(r)));
     }
@@ -157,20 +222,40 @@ fn fmt(v: f64) -> String {
 
 /// Human-readable summary: the main numbers, then one closing line.
 pub fn summary_text(r: &TaskResult, wall_seconds: f64, output: &Path) -> String {
-    let tilde = if r.task.protocol == Protocol::Aqrd { "~" } else { "" };
+    let tilde = if r.task.protocol == Protocol::Aqrd {
+        "~"
+    } else {
+        ""
+    };
     let what = match r.task.protocol {
         Protocol::Aqs => format!("AQS γmax = {}", r.task.amplitude),
-        Protocol::Aqrd => format!("AQRD ξ = {}, ũmax/L = {} (γ̃max = {:.4e})", r.task.xi.unwrap_or(f64::NAN), r.task.amplitude, r.strain_amplitude),
+        Protocol::Aqrd => format!(
+            "AQRD ξ = {}, ũmax/L = {} (γ̃max = {:.4e})",
+            r.task.xi.unwrap_or(f64::NAN),
+            r.task.amplitude,
+            r.strain_amplitude
+        ),
     };
     let mut s = String::new();
-    s += &format!("{what}, seed {}, N = {}, T = {} cycles\n", r.task.seed, r.n, r.cycles);
+    s += &format!(
+        "{what}, seed {}, N = {}, T = {} cycles\n",
+        r.task.seed, r.n, r.cycles
+    );
     s += &format!(
         "  initial state : U/N = {}, p = {}, σ = {}, contacts = {}, rattlers = {}\n",
-        fmt(r.initial.energy_per_particle), fmt(r.initial.pressure), fmt(r.initial.shear_stress), r.initial.contacts, r.initial.rattlers
+        fmt(r.initial.energy_per_particle),
+        fmt(r.initial.pressure),
+        fmt(r.initial.shear_stress),
+        r.initial.contacts,
+        r.initial.rattlers
     );
     s += &format!(
         "  moduli (t=0)  : μ0 = {}, μ0_AQS = {}, κ0 = {}, 𝔉0 = {}, 𝔉0_AQS = {}\n",
-        fmt(r.mu0()), fmt(r.response0.mu_aqs), fmt(r.response0.kappa), fmt(r.pattern_variance0()), fmt(r.response0.pattern_variance_aqs)
+        fmt(r.mu0()),
+        fmt(r.response0.mu_aqs),
+        fmt(r.response0.kappa),
+        fmt(r.pattern_variance0()),
+        fmt(r.response0.pattern_variance_aqs)
     );
     s += &format!(
         "  last cycle    : σ{tilde}max = {}, γ{tilde}0 = {}, I{tilde} = {} (σ_c = {}, {} stress drops)\n",
@@ -178,7 +263,14 @@ pub fn summary_text(r: &TaskResult, wall_seconds: f64, output: &Path) -> String 
     );
     let msd: Vec<String> = r.msd.iter().map(|&v| format!("{v:.3e}")).collect();
     s += &format!("  MSD(t,t-1)    : {}\n", msd.join(" "));
-    s += &format!("  end           : μ = {}, κ = {}, 𝔉 = {}, contacts = {}, rattlers = {}\n", fmt(r.mu_end()), fmt(r.response_end.kappa), fmt(r.pattern_variance_end()), r.end.contacts, r.end.rattlers);
+    s += &format!(
+        "  end           : μ = {}, κ = {}, 𝔉 = {}, contacts = {}, rattlers = {}\n",
+        fmt(r.mu_end()),
+        fmt(r.response_end.kappa),
+        fmt(r.pattern_variance_end()),
+        r.end.contacts,
+        r.end.rattlers
+    );
     let steps = r.steps_per_amplitude * (1 + 4 * r.cycles);
     s += &format!(
         "done: {steps} steps, {} FIRE iterations ({:.0}/step), max residual |F| = {:.1e}, {:.1} s → {}",
@@ -193,7 +285,10 @@ pub fn summary_text(r: &TaskResult, wall_seconds: f64, output: &Path) -> String 
 
 /// A temporary sibling path for atomic writes.
 pub fn partial_path(output: &Path) -> PathBuf {
-    let name = output.file_name().map(|n| n.to_string_lossy().to_string()).unwrap_or_else(|| "out.h5".into());
+    let name = output
+        .file_name()
+        .map(|n| n.to_string_lossy().to_string())
+        .unwrap_or_else(|| "out.h5".into());
     output.with_file_name(format!(".{name}.partial-{}", std::process::id()))
 }
 
@@ -211,7 +306,12 @@ pub fn run(args: &RunArgs) -> Result<(), CommandError> {
             return Err(InputError::new(
                 args.initial.as_ref().unwrap().display().to_string(),
                 "N",
-                format!("is {} but [system] n = {} in {}; use a config with the same N", p.n(), config.system.n, args.config.display()),
+                format!(
+                    "is {} but [system] n = {} in {}; use a config with the same N",
+                    p.n(),
+                    config.system.n,
+                    args.config.display()
+                ),
             )
             .into());
         }
@@ -220,22 +320,28 @@ pub fn run(args: &RunArgs) -> Result<(), CommandError> {
     for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
         let _ = signal_hook::flag::register(sig, Arc::clone(&stop));
     }
-    let k = Schedule::steps_per_amplitude(task.amplitude, protocol_step(&config, task.protocol)).expect("validated above");
+    let k = Schedule::steps_per_amplitude(task.amplitude, protocol_step(&config, task.protocol))
+        .expect("validated above");
     let total = Schedule::new(k, config.drive.cycles).total_steps();
     let bar = if args.quiet || args.json {
         indicatif::ProgressBar::hidden()
     } else {
         let b = indicatif::ProgressBar::new(total as u64);
         b.set_style(
-            indicatif::ProgressStyle::with_template("{spinner} {msg} [{bar:30}] {pos}/{len} steps, {per_sec}, ETA {eta}")
-                .unwrap()
-                .progress_chars("=> "),
+            indicatif::ProgressStyle::with_template(
+                "{spinner} {msg} [{bar:30}] {pos}/{len} steps, {per_sec}, ETA {eta}",
+            )
+            .unwrap()
+            .progress_chars("=> "),
         );
         b.set_message(format!("{} {}", task.protocol, task.amplitude));
         b
     };
     if !args.quiet && !args.json {
-        eprintln!("memsweep run: preparing the initial state (N = {}) ...", config.system.n);
+        eprintln!(
+            "memsweep run: preparing the initial state (N = {}) ...",
+            config.system.n
+        );
     }
     let start = Instant::now();
     let progress = |s: usize, _t: usize| bar.set_position(s as u64);
@@ -252,7 +358,9 @@ pub fn run(args: &RunArgs) -> Result<(), CommandError> {
     let result = match result {
         Ok(r) => r,
         Err(crate::error::SimError::Interrupted) => {
-            return Err(CommandError::Interrupted("memsweep run: interrupted; no output was written (rerun the same command)".into()))
+            return Err(CommandError::Interrupted(
+                "memsweep run: interrupted; no output was written (rerun the same command)".into(),
+            ))
         }
         Err(e) => return Err(e.into()),
     };
@@ -281,7 +389,14 @@ pub fn run(args: &RunArgs) -> Result<(), CommandError> {
         shard: String::new(),
         job_tasks: 1,
     };
-    let layout = Layout::new(vec![task], vec![k], config.drive.cycles, result.n, config.record.curve, config.record.snapshots);
+    let layout = Layout::new(
+        vec![task],
+        vec![k],
+        config.drive.cycles,
+        result.n,
+        config.record.curve,
+        config.record.snapshots,
+    );
     let tmp = partial_path(&args.output);
     let _ = std::fs::remove_file(&tmp);
     let written = (|| {
@@ -296,7 +411,12 @@ pub fn run(args: &RunArgs) -> Result<(), CommandError> {
     if args.force && args.output.exists() {
         eprintln!("memsweep run: --force: replacing {}", args.output.display());
     }
-    std::fs::rename(&tmp, &args.output).map_err(|e| CommandError::Other(format!("{}: cannot move the finished file into place: {e}", args.output.display())))?;
+    std::fs::rename(&tmp, &args.output).map_err(|e| {
+        CommandError::Other(format!(
+            "{}: cannot move the finished file into place: {e}",
+            args.output.display()
+        ))
+    })?;
     if args.json {
         println!("{}", summary_json(&result, wall));
     } else {

@@ -66,12 +66,21 @@ pub fn status(path: &Path) -> Result<StatusReport, CommandError> {
         path.display(),
         p.kind,
         p.job_name,
-        if p.shard.is_empty() { String::new() } else { format!(", shard {}", p.shard) },
+        if p.shard.is_empty() {
+            String::new()
+        } else {
+            format!(", shard {}", p.shard)
+        },
         p.created,
         p.memsweep_version,
         p.git_commit
     );
-    let done_wall: f64 = wall.iter().zip(&st).filter(|(_, s)| **s == Status::Done).map(|(w, _)| *w).sum();
+    let done_wall: f64 = wall
+        .iter()
+        .zip(&st)
+        .filter(|(_, s)| **s == Status::Done)
+        .map(|(w, _)| *w)
+        .sum();
     let _ = writeln!(
         s,
         "tasks: {} — done {}, failed {}, running {}, pending {} ({:.1}% finished; {:.2} core-hours in finished tasks)",
@@ -83,18 +92,40 @@ pub fn status(path: &Path) -> Result<StatusReport, CommandError> {
         100.0 * (total.done + total.failed) as f64 / total.total().max(1) as f64,
         done_wall / 3600.0
     );
-    let _ = writeln!(s, "{:<9}{:>8}{:>8}{:>8}{:>9}{:>9}", "protocol", "xi", "done", "failed", "running", "pending");
+    let _ = writeln!(
+        s,
+        "{:<9}{:>8}{:>8}{:>8}{:>9}{:>9}",
+        "protocol", "xi", "done", "failed", "running", "pending"
+    );
     for ((proto, xi), c) in &groups {
-        let _ = writeln!(s, "{:<9}{:>8}{:>8}{:>8}{:>9}{:>9}", proto.name(), xi, c.done, c.failed, c.running, c.pending);
+        let _ = writeln!(
+            s,
+            "{:<9}{:>8}{:>8}{:>8}{:>9}{:>9}",
+            proto.name(),
+            xi,
+            c.done,
+            c.failed,
+            c.running,
+            c.pending
+        );
     }
     if total.running > 0 {
         let _ = writeln!(s, "('running' tasks are unfinished: if no sweep is writing this file now, they run again on resume)");
     }
     if !failures.is_empty() {
-        let _ = writeln!(s, "failures ({}; rerun them with --retry-failed):", failures.len());
+        let _ = writeln!(
+            s,
+            "failures ({}; rerun them with --retry-failed):",
+            failures.len()
+        );
         for (label, a, e) in &failures {
             let _ = writeln!(s, "  {label}, attempt {a}: {e}");
         }
     }
-    Ok(StatusReport { total, groups, failures, text: s })
+    Ok(StatusReport {
+        total,
+        groups,
+        failures,
+        text: s,
+    })
 }

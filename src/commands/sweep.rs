@@ -49,7 +49,13 @@ const CLI: &str = "command line";
 
 /// Parses "i/K".
 pub fn parse_shard(s: &str) -> Result<(u64, u64), InputError> {
-    let bad = || InputError::new(CLI, "--shard", format!("must be i/K with 0 ≤ i < K, e.g. 0/4 (got '{s}')"));
+    let bad = || {
+        InputError::new(
+            CLI,
+            "--shard",
+            format!("must be i/K with 0 ≤ i < K, e.g. 0/4 (got '{s}')"),
+        )
+    };
     let (a, b) = s.split_once('/').ok_or_else(bad)?;
     let i: u64 = a.trim().parse().map_err(|_| bad())?;
     let k: u64 = b.trim().parse().map_err(|_| bad())?;
@@ -76,13 +82,24 @@ pub fn layout_for(job: &LoadedJob, shard: Option<(u64, u64)>) -> Layout {
         .filter(|(t, _)| shard.is_none_or(|(i, kk)| t.id % kk == i))
         .map(|(t, &k)| (*t, k))
         .unzip();
-    Layout::new(tasks, k, job.config.drive.cycles, job.config.system.n, job.config.record.curve, job.config.record.snapshots)
+    Layout::new(
+        tasks,
+        k,
+        job.config.drive.cycles,
+        job.config.system.n,
+        job.config.record.curve,
+        job.config.record.snapshots,
+    )
 }
 
 /// Provenance of a new file of this job.
 pub fn provenance_for(job: &LoadedJob, shard: Option<(u64, u64)>, created: String) -> Provenance {
     Provenance {
-        kind: if shard.is_some() { "shard".into() } else { "sweep".into() },
+        kind: if shard.is_some() {
+            "shard".into()
+        } else {
+            "sweep".into()
+        },
         job_name: job.name.clone(),
         job_text: job.job_text.clone(),
         config_text: job.config.to_toml(),
@@ -98,7 +115,10 @@ pub fn provenance_for(job: &LoadedJob, shard: Option<(u64, u64)>, created: Strin
 
 /// Free bytes on the filesystem holding `path`'s directory.
 fn free_bytes(path: &Path) -> Option<u64> {
-    let dir = path.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
+    let dir = path
+        .parent()
+        .filter(|p| !p.as_os_str().is_empty())
+        .unwrap_or(Path::new("."));
     let c = std::ffi::CString::new(dir.as_os_str().to_string_lossy().as_bytes()).ok()?;
     let mut st: libc::statvfs = unsafe { std::mem::zeroed() };
     // SAFETY: c is a valid NUL-terminated path and st a properly sized out-parameter.
@@ -116,12 +136,25 @@ enum Action {
 
 /// Rank 0's check of an existing output: same job → resume; otherwise refuse, or with --force
 /// move it aside (never delete) and create.
-fn decide(args: &SweepArgs, job: &LoadedJob, shard: Option<(u64, u64)>, layout: &Layout) -> Result<Action, CommandError> {
+fn decide(
+    args: &SweepArgs,
+    job: &LoadedJob,
+    shard: Option<(u64, u64)>,
+    layout: &Layout,
+) -> Result<Action, CommandError> {
     let out = &args.output;
     let shown = out.display().to_string();
     if let Some(parent) = out.parent().filter(|p| !p.as_os_str().is_empty()) {
         if !parent.is_dir() {
-            return Err(InputError::new(shown, "-o", format!("cannot be written: directory '{}' does not exist", parent.display())).into());
+            return Err(InputError::new(
+                shown,
+                "-o",
+                format!(
+                    "cannot be written: directory '{}' does not exist",
+                    parent.display()
+                ),
+            )
+            .into());
         }
     }
     if out.is_dir() {
@@ -150,13 +183,29 @@ fn decide(args: &SweepArgs, job: &LoadedJob, shard: Option<(u64, u64)>, layout: 
             let p = &f.provenance;
             let want_shard = shard.map_or(String::new(), |(i, k)| format!("{i}/{k}"));
             if p.job_hash != job.job_hash() {
-                Some(format!("{shown} belongs to another job ('{}', job hash {}…; this job '{}' has {}…)", p.job_name, &p.job_hash[..12.min(p.job_hash.len())], job.name, &job.job_hash()[..12]))
+                Some(format!(
+                    "{shown} belongs to another job ('{}', job hash {}…; this job '{}' has {}…)",
+                    p.job_name,
+                    &p.job_hash[..12.min(p.job_hash.len())],
+                    job.name,
+                    &job.job_hash()[..12]
+                ))
             } else if p.config_hash != job.config_hash() {
-                Some(format!("{shown} was written with another config (config hash {}…; now {}…)", &p.config_hash[..12.min(p.config_hash.len())], &job.config_hash()[..12]))
+                Some(format!(
+                    "{shown} was written with another config (config hash {}…; now {}…)",
+                    &p.config_hash[..12.min(p.config_hash.len())],
+                    &job.config_hash()[..12]
+                ))
             } else if p.shard != want_shard {
-                Some(format!("{shown} holds shard '{}' but this run is shard '{want_shard}'", p.shard))
+                Some(format!(
+                    "{shown} holds shard '{}' but this run is shard '{want_shard}'",
+                    p.shard
+                ))
             } else if p.kind == "merged" || p.kind == "run" {
-                Some(format!("{shown} is a '{}' file, not a sweep file to resume", p.kind))
+                Some(format!(
+                    "{shown} is a '{}' file, not a sweep file to resume",
+                    p.kind
+                ))
             } else if f.layout.tasks != layout.tasks {
                 Some(format!("{shown} lists other tasks than this job"))
             } else {
@@ -198,14 +247,26 @@ impl Compute for SweepCompute {
         let task = self.tasks[row];
         let progress = |_: usize, _: usize| check();
         let run = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
-            simulate_with(&self.config, &task, RunOptions { stop: Some(abort), progress: Some(&progress), initial: None })
+            simulate_with(
+                &self.config,
+                &task,
+                RunOptions {
+                    stop: Some(abort),
+                    progress: Some(&progress),
+                    initial: None,
+                },
+            )
         }));
         match run {
             Ok(Ok(r)) => TaskOutput::Ok(Box::new(r)),
             Ok(Err(SimError::Interrupted)) => TaskOutput::Interrupted,
             Ok(Err(e)) => TaskOutput::Failed(e.to_string()),
             Err(p) => {
-                let msg = p.downcast_ref::<String>().cloned().or_else(|| p.downcast_ref::<&str>().map(|s| s.to_string())).unwrap_or_default();
+                let msg = p
+                    .downcast_ref::<String>()
+                    .cloned()
+                    .or_else(|| p.downcast_ref::<&str>().map(|s| s.to_string()))
+                    .unwrap_or_default();
                 TaskOutput::Failed(format!("internal error (panic): {msg}"))
             }
         }
@@ -243,8 +304,14 @@ impl Store<TaskOutput> for SweepStore<'_> {
 /// A short label of a task for logs.
 pub fn task_label(t: &Task) -> String {
     match t.xi {
-        Some(xi) => format!("task {} ({} ξ={} A={} seed {})", t.id, t.protocol, xi, t.amplitude, t.seed),
-        None => format!("task {} ({} A={} seed {})", t.id, t.protocol, t.amplitude, t.seed),
+        Some(xi) => format!(
+            "task {} ({} ξ={} A={} seed {})",
+            t.id, t.protocol, xi, t.amplitude, t.seed
+        ),
+        None => format!(
+            "task {} ({} A={} seed {})",
+            t.id, t.protocol, t.amplitude, t.seed
+        ),
     }
 }
 
@@ -272,8 +339,16 @@ pub fn sweep(args: &SweepArgs) -> Result<SweepSummary, CommandError> {
     // A second Ctrl-C while stopping exits at once. SIGTERM may legitimately arrive twice
     // (mpirun forwards it, then its daemon sends it again while tearing the job down), so it
     // only ever requests the drain.
-    let _ = signal_hook::flag::register_conditional_shutdown(signal_hook::consts::SIGINT, 130, Arc::clone(&term));
-    for sig in [signal_hook::consts::SIGTERM, signal_hook::consts::SIGINT, signal_hook::consts::SIGUSR1] {
+    let _ = signal_hook::flag::register_conditional_shutdown(
+        signal_hook::consts::SIGINT,
+        130,
+        Arc::clone(&term),
+    );
+    for sig in [
+        signal_hook::consts::SIGTERM,
+        signal_hook::consts::SIGINT,
+        signal_hook::consts::SIGUSR1,
+    ] {
         let _ = signal_hook::flag::register(sig, Arc::clone(&term));
     }
 
@@ -281,11 +356,25 @@ pub fn sweep(args: &SweepArgs) -> Result<SweepSummary, CommandError> {
     let shard = args.shard.as_deref().map(parse_shard).transpose()?;
     let job = load_job(args.job.as_deref())?;
     if !(args.grace.is_finite() && args.grace >= 0.0) {
-        return Err(InputError::new(CLI, "--grace", format!("must be ≥ 0 seconds (got {})", args.grace)).into());
+        return Err(InputError::new(
+            CLI,
+            "--grace",
+            format!("must be ≥ 0 seconds (got {})", args.grace),
+        )
+        .into());
     }
     let layout = layout_for(&job, shard);
     if layout.rows() == 0 {
-        return Err(InputError::new(CLI, "--shard", format!("selects no task of the {} tasks of job '{}'", job.tasks.len(), job.name)).into());
+        return Err(InputError::new(
+            CLI,
+            "--shard",
+            format!(
+                "selects no task of the {} tasks of job '{}'",
+                job.tasks.len(),
+                job.name
+            ),
+        )
+        .into());
     }
 
     // Rank 0 decides about the output; everyone follows.
@@ -299,32 +388,56 @@ pub fn sweep(args: &SweepArgs) -> Result<SweepSummary, CommandError> {
     }
     root.broadcast_into(&mut decision[..]);
     if decision[0] == Action::Refuse as u8 {
-        return Err(err.unwrap_or_else(|| InputError::whole(args.output.display().to_string(), "refused by rank 0").into()));
+        return Err(err.unwrap_or_else(|| {
+            InputError::whole(args.output.display().to_string(), "refused by rank 0").into()
+        }));
     }
     let comm = Some(world.as_raw());
     let file = if decision[0] == Action::Create as u8 {
         let mut created = if rank == 0 { utc_now() } else { String::new() };
         broadcast_string(&root, &mut created);
-        SweepFile::create(&args.output, layout.clone(), provenance_for(&job, shard, created), comm, rank == 0)?
+        SweepFile::create(
+            &args.output,
+            layout.clone(),
+            provenance_for(&job, shard, created),
+            comm,
+            rank == 0,
+        )?
     } else {
         SweepFile::open_rw(&args.output, comm)?
     };
 
-    let compute = Arc::new(SweepCompute { config: job.config.clone(), tasks: file.layout.tasks.clone() });
+    let compute = Arc::new(SweepCompute {
+        config: job.config.clone(),
+        tasks: file.layout.tasks.clone(),
+    });
     let mut store = SweepStore { file: &file };
     let grace = Duration::from_secs_f64(args.grace);
-    let mut summary = SweepSummary { rows: file.layout.rows(), ..Default::default() };
+    let mut summary = SweepSummary {
+        rows: file.layout.rows(),
+        ..Default::default()
+    };
     let mut run_result: Result<(), CommandError> = Ok(());
     if rank == 0 {
         let statuses = file.statuses()?;
         let attempts = file.attempts()?;
         let mut queue: Vec<usize> = (0..statuses.len())
-            .filter(|&r| matches!(statuses[r], Status::Pending | Status::Running) || (args.retry_failed && statuses[r] == Status::Failed))
+            .filter(|&r| {
+                matches!(statuses[r], Status::Pending | Status::Running)
+                    || (args.retry_failed && statuses[r] == Status::Failed)
+            })
             .collect();
         let cost = |r: usize| file.layout.k[r] * (1 + 4 * file.layout.cycles);
         queue.sort_by(|&a, &b| cost(b).cmp(&cost(a)).then(a.cmp(&b)));
-        summary.finished_before = statuses.iter().filter(|s| matches!(s, Status::Done | Status::Failed)).count()
-            - if args.retry_failed { statuses.iter().filter(|&&s| s == Status::Failed).count() } else { 0 };
+        summary.finished_before = statuses
+            .iter()
+            .filter(|s| matches!(s, Status::Done | Status::Failed))
+            .count()
+            - if args.retry_failed {
+                statuses.iter().filter(|&&s| s == Status::Failed).count()
+            } else {
+                0
+            };
         let mut progress = Progress::new(summary.rows, summary.finished_before, args.quiet);
         if !args.quiet {
             progress.note(&format!(
@@ -334,11 +447,18 @@ pub fn sweep(args: &SweepArgs) -> Result<SweepSummary, CommandError> {
                 queue.len(),
                 summary.rows,
                 world.size(),
-                if args.dedicated_master && world.size() > 1 { " (rank 0 schedules only)" } else { "" },
+                if args.dedicated_master && world.size() > 1 {
+                    " (rank 0 schedules only)"
+                } else {
+                    ""
+                },
                 args.output.display()
             ));
         }
-        let plan = Plan { queue, attempt: attempts.iter().map(|a| a + 1).collect() };
+        let plan = Plan {
+            queue,
+            attempt: attempts.iter().map(|a| a + 1).collect(),
+        };
         let tasks = file.layout.tasks.clone();
         let quiet = args.quiet;
         let mut on_report = |rep: &Report| {
@@ -346,9 +466,13 @@ pub fn sweep(args: &SweepArgs) -> Result<SweepSummary, CommandError> {
             match &rep.outcome {
                 Outcome::Done => progress.finished(&label, true, rep.wall_seconds, None),
                 Outcome::Failed(m) => progress.finished(&label, false, rep.wall_seconds, Some(m)),
-                Outcome::Interrupted if !quiet => progress.note(&format!("{label}: abandoned (stop request); it will run again on resume")),
+                Outcome::Interrupted if !quiet => progress.note(&format!(
+                    "{label}: abandoned (stop request); it will run again on resume"
+                )),
                 Outcome::Interrupted => {}
-                Outcome::Fatal(m) => progress.note(&format!("{label}: cannot store the result: {m}")),
+                Outcome::Fatal(m) => {
+                    progress.note(&format!("{label}: cannot store the result: {m}"))
+                }
             }
         };
         let grace_s = args.grace;
@@ -365,7 +489,13 @@ pub fn sweep(args: &SweepArgs) -> Result<SweepSummary, CommandError> {
             plan,
             Arc::clone(&compute),
             &mut store,
-            MasterOptions { master_computes: !args.dedicated_master, term: &term, grace, on_report: &mut on_report, on_drain: &mut on_drain },
+            MasterOptions {
+                master_computes: !args.dedicated_master,
+                term: &term,
+                grace,
+                on_report: &mut on_report,
+                on_drain: &mut on_drain,
+            },
         );
         progress.finish();
         summary.done_now = tally.done;
@@ -390,7 +520,6 @@ pub fn sweep(args: &SweepArgs) -> Result<SweepSummary, CommandError> {
     } else {
         scheduler::worker(&world, compute.as_ref(), &mut store, &term, grace);
     }
-    drop(store);
     file.close()?;
     run_result?;
     if rank == 0 && !args.quiet {
@@ -401,7 +530,14 @@ pub fn sweep(args: &SweepArgs) -> Result<SweepSummary, CommandError> {
             failed_total,
             summary.finished_before,
             args.output.display(),
-            if failed_total > 0 { format!("; see `memsweep status {}` for the errors", args.output.display()) } else { String::new() }
+            if failed_total > 0 {
+                format!(
+                    "; see `memsweep status {}` for the errors",
+                    args.output.display()
+                )
+            } else {
+                String::new()
+            }
         );
     }
     Ok(summary)

@@ -29,7 +29,9 @@ impl Schedule {
             ));
         }
         if k > 1e8 {
-            return Err(format!("needs {k} steps per amplitude; at most 1e8 are allowed"));
+            return Err(format!(
+                "needs {k} steps per amplitude; at most 1e8 are allowed"
+            ));
         }
         Ok(k as usize)
     }
@@ -98,8 +100,13 @@ mod tests {
     fn positions_trace_ramp_and_cycles() {
         let s = Schedule::new(2, 2);
         let pos: Vec<i64> = (0..=s.total_steps()).map(|i| s.position(i)).collect();
-        assert_eq!(pos, vec![0, 1, 2, 1, 0, -1, -2, -1, 0, 1, 2, 1, 0, -1, -2, -1, 0, 1, 2]);
-        let snaps: Vec<(usize, usize)> = (0..=s.total_steps()).filter_map(|i| s.snapshot_index(i).map(|t| (i, t))).collect();
+        assert_eq!(
+            pos,
+            vec![0, 1, 2, 1, 0, -1, -2, -1, 0, 1, 2, 1, 0, -1, -2, -1, 0, 1, 2]
+        );
+        let snaps: Vec<(usize, usize)> = (0..=s.total_steps())
+            .filter_map(|i| s.snapshot_index(i).map(|t| (i, t)))
+            .collect();
         assert_eq!(snaps, vec![(2, 0), (10, 1), (18, 2)]);
         assert_eq!(s.cycle_points(2), (10, 18));
         assert_eq!(s.position(10), 2);

@@ -139,15 +139,33 @@ impl Pattern {
     }
 
     /// The raw field of a configuration: interpolate the grid components at real positions.
-    pub fn raw_field(gx: &[f64], gy: &[f64], m: usize, box_l: f64, positions: &[[f64; 2]]) -> (Vec<f64>, Vec<f64>) {
-        let rx = positions.iter().map(|p| interpolate(gx, m, box_l, p[0], p[1])).collect();
-        let ry = positions.iter().map(|p| interpolate(gy, m, box_l, p[0], p[1])).collect();
+    pub fn raw_field(
+        gx: &[f64],
+        gy: &[f64],
+        m: usize,
+        box_l: f64,
+        positions: &[[f64; 2]],
+    ) -> (Vec<f64>, Vec<f64>) {
+        let rx = positions
+            .iter()
+            .map(|p| interpolate(gx, m, box_l, p[0], p[1]))
+            .collect();
+        let ry = positions
+            .iter()
+            .map(|p| interpolate(gy, m, box_l, p[0], p[1]))
+            .collect();
         (rx, ry)
     }
 
     /// The whole chain for one configuration: noise → grid (for ξ) → field at the positions →
     /// pattern with the given rattlers removed.
-    pub fn generate(noise: &WhiteNoise, box_l: f64, xi: f64, positions: &[[f64; 2]], rattler: &[bool]) -> Pattern {
+    pub fn generate(
+        noise: &WhiteNoise,
+        box_l: f64,
+        xi: f64,
+        positions: &[[f64; 2]],
+        rattler: &[bool],
+    ) -> Pattern {
         let s = spectrum(noise.m, box_l, xi);
         let (gx, gy) = grid_field(noise, &s);
         let (rx, ry) = Self::raw_field(&gx, &gy, noise.m, box_l, positions);
@@ -192,7 +210,12 @@ fn remove_mean_and_normalize(cx: &mut [f64], cy: &mut [f64], over: &[bool]) {
             cy[i] -= my;
         }
     }
-    let norm = cx.iter().chain(cy.iter()).map(|v| v * v).sum::<f64>().sqrt();
+    let norm = cx
+        .iter()
+        .chain(cy.iter())
+        .map(|v| v * v)
+        .sum::<f64>()
+        .sqrt();
     if norm > 0.0 {
         for v in cx.iter_mut().chain(cy.iter_mut()) {
             *v /= norm;
@@ -227,12 +250,16 @@ mod tests {
                 for a in 0..m {
                     for b in 0..m {
                         let amp = (s[a * m + b] / 2.0).sqrt();
-                        let val = Complex64::new(amp * noise.re[a * m + b], amp * noise.im[a * m + b]);
+                        let val =
+                            Complex64::new(amp * noise.re[a * m + b], amp * noise.im[a * m + b]);
                         let ph = 2.0 * std::f64::consts::PI * ((a * p + b * q) as f64) / m as f64;
                         acc += val * Complex64::new(ph.cos(), ph.sin());
                     }
                 }
-                assert!((acc.re - gx[p * m + q]).abs() < 1e-12 && (acc.im - gy[p * m + q]).abs() < 1e-12);
+                assert!(
+                    (acc.re - gx[p * m + q]).abs() < 1e-12
+                        && (acc.im - gy[p * m + q]).abs() < 1e-12
+                );
             }
         }
     }
@@ -242,7 +269,7 @@ mod tests {
         let m = 4;
         let grid: Vec<f64> = (0..16).map(|k| k as f64).collect();
         let l = 8.0; // h = 2
-        assert_eq!(interpolate(&grid, m, l, 2.0, 4.0), grid[1 * 4 + 2]);
+        assert_eq!(interpolate(&grid, m, l, 2.0, 4.0), grid[4 + 2]);
         // Halfway between nodes (1,2) and (2,2) in x.
         assert!((interpolate(&grid, m, l, 3.0, 4.0) - 0.5 * (grid[6] + grid[10])).abs() < 1e-15);
         // Periodic wrap: x = L is node 0.

@@ -16,7 +16,10 @@ use std::sync::atomic::AtomicBool;
 pub enum Mode {
     /// Global shear with strain step Δγ about the initial strain (0 for a seeded task; a given
     /// initial state may start sheared): position n is γ = offset + nΔγ.
-    Aqs { strain_step: f64, strain_offset: f64 },
+    Aqs {
+        strain_step: f64,
+        strain_offset: f64,
+    },
     /// Random displacement along the pattern with absolute step Δũ (= displacement_step · L).
     Aqrd { pattern: Pattern, step: f64 },
 }
@@ -69,7 +72,9 @@ impl Driver {
                 strain_step,
                 strain_offset,
             } => strain_offset + position as f64 * strain_step,
-            Mode::Aqrd { step, .. } => position as f64 * step / (self.packing.box_l * self.root_n3()),
+            Mode::Aqrd { step, .. } => {
+                position as f64 * step / (self.packing.box_l * self.root_n3())
+            }
         }
     }
 
@@ -104,11 +109,16 @@ impl Driver {
             Mode::Aqs { .. } => None,
             Mode::Aqrd { pattern, .. } => Some((&pattern.cx[..], &pattern.cy[..])),
         };
-        self.fire.minimize(&mut self.packing, &mut self.ff, constraint, stop)
+        self.fire
+            .minimize(&mut self.packing, &mut self.ff, constraint, stop)
     }
 
     /// Moves to `position` (one step from the current one, or any jump) and relaxes.
-    pub fn step_to(&mut self, position: i64, stop: Option<&AtomicBool>) -> Result<StepRecord, FireStats> {
+    pub fn step_to(
+        &mut self,
+        position: i64,
+        stop: Option<&AtomicBool>,
+    ) -> Result<StepRecord, FireStats> {
         match &self.mode {
             Mode::Aqs { .. } => {
                 self.packing.strain = self.strain_of(position);

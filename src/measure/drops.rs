@@ -21,7 +21,11 @@ pub fn stress_drops(strain: &[f64], stress: &[f64]) -> Vec<StressDrop> {
         let dg = strain[k] - strain[k - 1];
         let ds = stress[k] - stress[k - 1];
         if dg * ds < 0.0 {
-            out.push(StressDrop { step: k, strain: strain[k], size: ds.abs() });
+            out.push(StressDrop {
+                step: k,
+                strain: strain[k],
+                size: ds.abs(),
+            });
         }
     }
     out

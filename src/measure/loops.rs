@@ -26,7 +26,10 @@ pub struct LoopMeasures {
 /// Measures one cycle. `strain` and `stress` are the 4K + 1 path points (K ≥ 1).
 pub fn measure_cycle(strain: &[f64], stress: &[f64]) -> LoopMeasures {
     let m = strain.len();
-    assert!(m >= 5 && (m - 1) % 4 == 0 && stress.len() == m, "a cycle has 4K+1 points");
+    assert!(
+        m >= 5 && (m - 1) % 4 == 0 && stress.len() == m,
+        "a cycle has 4K+1 points"
+    );
     let half = (m - 1) / 2;
     let s_plus = stress[m - 1];
     let s_minus = stress[half];
@@ -49,7 +52,11 @@ pub fn measure_cycle(strain: &[f64], stress: &[f64]) -> LoopMeasures {
 pub fn crossing(strain: &[f64], stress: &[f64], level: f64, downward: bool) -> f64 {
     for k in 0..strain.len().saturating_sub(1) {
         let (a, b) = (stress[k] - level, stress[k + 1] - level);
-        let crosses = if downward { a > 0.0 && b <= 0.0 } else { a < 0.0 && b >= 0.0 };
+        let crosses = if downward {
+            a > 0.0 && b <= 0.0
+        } else {
+            a < 0.0 && b >= 0.0
+        };
         if crosses {
             let t = a / (a - b);
             return strain[k] + t * (strain[k + 1] - strain[k]);
@@ -106,9 +113,17 @@ mod tests {
         // interpolation and the trapezoid rule are exact up to rounding.
         assert!((m.sigma_max - sy).abs() < 1e-12);
         assert!(m.sigma_center.abs() < 1e-12);
-        assert!((m.gamma_0 - (a - sy / mu)).abs() < 1e-12, "γ0 = {}", m.gamma_0);
+        assert!(
+            (m.gamma_0 - (a - sy / mu)).abs() < 1e-12,
+            "γ0 = {}",
+            m.gamma_0
+        );
         let want = 4.0 * sy * (a - sy / mu);
-        assert!((m.loop_area - want).abs() < 1e-12 * want.max(1.0), "I = {} want {want}", m.loop_area);
+        assert!(
+            (m.loop_area - want).abs() < 1e-12 * want.max(1.0),
+            "I = {} want {want}",
+            m.loop_area
+        );
     }
 
     #[test]
@@ -125,7 +140,10 @@ mod tests {
     fn purely_elastic_loop_has_zero_gamma0_and_area() {
         let g = path(100, 1e-4);
         // Nonlinear but reversible: σ = σ_res + μγ + bγ³.
-        let s: Vec<f64> = g.iter().map(|&x| 3e-4 + 0.5 * x + 40.0 * x * x * x).collect();
+        let s: Vec<f64> = g
+            .iter()
+            .map(|&x| 3e-4 + 0.5 * x + 40.0 * x * x * x)
+            .collect();
         let m = measure_cycle(&g, &s);
         assert!(m.gamma_0.abs() < 1e-15, "γ0 = {}", m.gamma_0);
         assert!(m.loop_area.abs() < 1e-15, "I = {}", m.loop_area);

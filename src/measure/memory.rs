@@ -30,7 +30,13 @@ mod tests {
 
     fn packing(sx: Vec<f64>, sy: Vec<f64>, strain: f64) -> Packing {
         let n = sx.len();
-        Packing { box_l: 10.0, strain, sx, sy, radius: vec![0.5; n] }
+        Packing {
+            box_l: 10.0,
+            strain,
+            sx,
+            sy,
+            radius: vec![0.5; n],
+        }
     }
 
     #[test]

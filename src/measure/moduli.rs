@@ -41,7 +41,10 @@ pub struct Hessian {
 /// (V'(r), V''(r)) of a contact.
 fn derivatives(potential: Potential, c: &Contact) -> (f64, f64) {
     let eps = c.eps();
-    (-potential.g(eps) / c.sigma, potential.g_prime(eps) / (c.sigma * c.sigma))
+    (
+        -potential.g(eps) / c.sigma,
+        potential.g_prime(eps) / (c.sigma * c.sigma),
+    )
 }
 
 /// The pair block K = V'' n̂n̂ᵀ + (V'/r)(I − n̂n̂ᵀ) as (K_xx, K_xy, K_yy).
@@ -49,7 +52,11 @@ fn pair_block(potential: Potential, c: &Contact) -> (f64, f64, f64) {
     let (v1, v2) = derivatives(potential, c);
     let (nx, ny) = (c.dx / c.r, c.dy / c.r);
     let t = v1 / c.r;
-    (v2 * nx * nx + t * (1.0 - nx * nx), (v2 - t) * nx * ny, v2 * ny * ny + t * (1.0 - ny * ny))
+    (
+        v2 * nx * nx + t * (1.0 - nx * nx),
+        (v2 - t) * nx * ny,
+        v2 * ny * ny + t * (1.0 - ny * ny),
+    )
 }
 
 impl Hessian {
@@ -111,8 +118,16 @@ impl Hessian {
                 continue;
             }
             let (ai, aj) = (self.active[i], self.active[j]);
-            let (vix, viy) = if ai { (v[2 * i], v[2 * i + 1]) } else { (0.0, 0.0) };
-            let (vjx, vjy) = if aj { (v[2 * j], v[2 * j + 1]) } else { (0.0, 0.0) };
+            let (vix, viy) = if ai {
+                (v[2 * i], v[2 * i + 1])
+            } else {
+                (0.0, 0.0)
+            };
+            let (vjx, vjy) = if aj {
+                (v[2 * j], v[2 * j + 1])
+            } else {
+                (0.0, 0.0)
+            };
             let (dx, dy) = (vix - vjx, viy - vjy);
             let fx = self.kxx[k] * dx + self.kxy[k] * dy;
             let fy = self.kxy[k] * dx + self.kyy[k] * dy;
@@ -179,7 +194,7 @@ impl Hessian {
             self.apply(&p, &mut q);
             self.project(&mut q);
             let pq = dot(&p, &q);
-            if !(pq > 0.0) {
+            if pq.is_nan() || pq <= 0.0 {
                 // Not positive definite on the subspace (an unstable state) or breakdown.
                 return (x, it, f64::INFINITY);
             }
@@ -204,11 +219,17 @@ impl Hessian {
     }
 
     /// bᵀ H⁺ b for b projected onto the non-rattler, zero-mean subspace.
-    pub fn compliance(&self, b: &[f64], rtol: f64, max_iterations: usize, what: &str) -> Result<(f64, usize), SimError> {
+    pub fn compliance(
+        &self,
+        b: &[f64],
+        rtol: f64,
+        max_iterations: usize,
+        what: &str,
+    ) -> Result<(f64, usize), SimError> {
         let mut bp = b.to_vec();
         self.project(&mut bp);
         let (x, it, res) = self.solve(&bp, rtol, max_iterations);
-        if !(res <= rtol) {
+        if res.is_nan() || res > rtol {
             return Err(SimError::LinearResponse {
                 what: what.to_string(),
                 iterations: it,

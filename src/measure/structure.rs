@@ -61,14 +61,34 @@ mod tests {
     use super::*;
 
     fn c(i: usize, j: usize) -> Contact {
-        Contact { i, j, dx: 1.0, dy: 0.0, r: 1.0, sigma: 1.1 }
+        Contact {
+            i,
+            j,
+            dx: 1.0,
+            dy: 0.0,
+            r: 1.0,
+            sigma: 1.1,
+        }
     }
 
     #[test]
     fn rattler_removal_cascades() {
         // A triangle-rich core 0..4 (each with ≥ 3 contacts), particle 5 with 3 contacts of which
         // one is to particle 6, which has only that one: 6 is a rattler, then 5 has 2 → rattler.
-        let contacts = vec![c(0, 1), c(0, 2), c(0, 3), c(1, 2), c(1, 3), c(2, 3), c(4, 0), c(4, 1), c(4, 2), c(5, 3), c(5, 4), c(5, 6)];
+        let contacts = vec![
+            c(0, 1),
+            c(0, 2),
+            c(0, 3),
+            c(1, 2),
+            c(1, 3),
+            c(2, 3),
+            c(4, 0),
+            c(4, 1),
+            c(4, 2),
+            c(5, 3),
+            c(5, 4),
+            c(5, 6),
+        ];
         let r = rattlers(7, &contacts);
         assert_eq!(r, vec![false, false, false, false, false, true, true]);
     }

@@ -165,7 +165,11 @@ impl Fire {
                 vy[i] += dt * fy[i];
                 vnorm2 += vx[i] * vx[i] + vy[i] * vy[i];
             }
-            let mix = if fnorm2 > 0.0 { alpha * (vnorm2 / fnorm2).sqrt() } else { 0.0 };
+            let mix = if fnorm2 > 0.0 {
+                alpha * (vnorm2 / fnorm2).sqrt()
+            } else {
+                0.0
+            };
             let keep = 1.0 - alpha;
             let g = p.strain;
             for i in 0..n {
@@ -195,7 +199,13 @@ impl Fire {
                 return stats(Termination::Interrupted, it, fmax2, ev, fc);
             }
         }
-        stats(Termination::MaxIterations, prm.max_iterations, fmax2, ev, fc)
+        stats(
+            Termination::MaxIterations,
+            prm.max_iterations,
+            fmax2,
+            ev,
+            fc,
+        )
     }
 }
 
@@ -209,7 +219,11 @@ fn dot(ax: &[f64], ay: &[f64], bx: &[f64], by: &[f64]) -> f64 {
 
 /// Projects F ⊥ c in place when constrained; returns (⟨F|c⟩ of the full force, max_i |F_i|²,
 /// |F|²) of the (projected) force.
-fn project(fx: &mut [f64], fy: &mut [f64], constraint: Option<(&[f64], &[f64])>) -> (f64, f64, f64) {
+fn project(
+    fx: &mut [f64],
+    fy: &mut [f64],
+    constraint: Option<(&[f64], &[f64])>,
+) -> (f64, f64, f64) {
     let n = fx.len();
     let mut fc = 0.0;
     if let Some((cx, cy)) = constraint {

@@ -3,5 +3,5 @@
 
 pub mod fire;
 
-pub use fire::{Fire, FireParams, FireStats};
 pub use crate::error::Termination;
+pub use fire::{Fire, FireParams, FireStats};

@@ -116,7 +116,14 @@ impl ForceField {
                 let r = (dx * dx + dsy * dsy).sqrt();
                 let sigma = p.radius[i] + p.radius[j];
                 if r < sigma {
-                    out.push(Contact { i, j, dx, dy: dsy, r, sigma });
+                    out.push(Contact {
+                        i,
+                        j,
+                        dx,
+                        dy: dsy,
+                        r,
+                        sigma,
+                    });
                 }
             }
         }
@@ -127,7 +134,13 @@ impl ForceField {
 /// The pair loop, monomorphized per law. Branch-free in the contact test: ε is clamped at 0, so
 /// listed non-contacts contribute exact zeros.
 #[inline(never)]
-fn kernel<L: PairLaw>(law: L, p: &Packing, list: &NeighborList, fx: &mut [f64], fy: &mut [f64]) -> Evaluation {
+fn kernel<L: PairLaw>(
+    law: L,
+    p: &Packing,
+    list: &NeighborList,
+    fx: &mut [f64],
+    fy: &mut [f64],
+) -> Evaluation {
     let n = p.n();
     let g = p.strain;
     let (sx, sy) = (&p.sx[..n], &p.sy[..n]);

@@ -207,7 +207,10 @@ impl NeighborList {
                 for ox in [mx - 1, 0, 1] {
                     let nx = (cx + ox) % mx;
                     let nc = ny * mx + nx;
-                    let (a, b) = (self.cell_start[nc] as usize, self.cell_start[nc + 1] as usize);
+                    let (a, b) = (
+                        self.cell_start[nc] as usize,
+                        self.cell_start[nc + 1] as usize,
+                    );
                     for &jj in &self.cell_members[a..b] {
                         let j = jj as usize;
                         if j <= i {

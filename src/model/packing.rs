@@ -56,7 +56,13 @@ impl Packing {
     /// information, and the fixtures use the same rule.
     pub fn bidisperse_radii(n: usize) -> Vec<f64> {
         (0..n)
-            .map(|i| if i < n / 2 { SMALL_RADIUS } else { LARGE_RADIUS })
+            .map(|i| {
+                if i < n / 2 {
+                    SMALL_RADIUS
+                } else {
+                    LARGE_RADIUS
+                }
+            })
             .collect()
     }
 
@@ -88,7 +94,12 @@ impl Packing {
     /// Real minimum-image separation vector from i to j (§3).
     #[inline]
     pub fn separation(&self, i: usize, j: usize) -> (f64, f64) {
-        let (dsx, dsy) = min_image(self.sx[j] - self.sx[i], self.sy[j] - self.sy[i], self.box_l, self.strain);
+        let (dsx, dsy) = min_image(
+            self.sx[j] - self.sx[i],
+            self.sy[j] - self.sy[i],
+            self.box_l,
+            self.strain,
+        );
         (dsx + self.strain * dsy, dsy)
     }
 
@@ -135,7 +146,11 @@ impl Packing {
 
     /// Packing fraction Σ π ρᵢ² / L².
     pub fn packing_fraction(&self) -> f64 {
-        self.radius.iter().map(|r| std::f64::consts::PI * r * r).sum::<f64>() / (self.box_l * self.box_l)
+        self.radius
+            .iter()
+            .map(|r| std::f64::consts::PI * r * r)
+            .sum::<f64>()
+            / (self.box_l * self.box_l)
     }
 
     /// True if every coordinate is finite.

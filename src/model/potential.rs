@@ -135,13 +135,24 @@ mod tests {
     /// round-off ~1e-16/h ≈ 1e-10; tolerance 1e-8 relative).
     #[test]
     fn derivatives_match_finite_differences() {
-        for pot in [Potential::Harmonic, Potential::Hertz, Potential::Power(3.0), Potential::Power(1.7)] {
+        for pot in [
+            Potential::Harmonic,
+            Potential::Hertz,
+            Potential::Power(3.0),
+            Potential::Power(1.7),
+        ] {
             for &eps in &[0.01, 0.1, 0.3, 0.8] {
                 let h = 1e-6;
                 let dv = (pot.energy(eps + h) - pot.energy(eps - h)) / (2.0 * h);
-                assert!((dv - pot.g(eps)).abs() <= 1e-8 * pot.g(eps).abs(), "{pot:?} eps={eps}");
+                assert!(
+                    (dv - pot.g(eps)).abs() <= 1e-8 * pot.g(eps).abs(),
+                    "{pot:?} eps={eps}"
+                );
                 let dg = (pot.g(eps + h) - pot.g(eps - h)) / (2.0 * h);
-                assert!((dg - pot.g_prime(eps)).abs() <= 1e-8 * pot.g_prime(eps).abs(), "{pot:?} eps={eps}");
+                assert!(
+                    (dg - pot.g_prime(eps)).abs() <= 1e-8 * pot.g_prime(eps).abs(),
+                    "{pot:?} eps={eps}"
+                );
             }
         }
     }

@@ -37,13 +37,21 @@ pub fn parse_text(text: &str, source: &str) -> Result<Packing, InputError> {
         let key = fields[0].to_ascii_lowercase();
         if rows.is_empty() && matches!(key.as_str(), "n" | "l" | "gamma") {
             if fields.len() != 2 {
-                return Err(InputError::new(source, at, format!("header '{}' needs exactly one value", fields[0])));
+                return Err(InputError::new(
+                    source,
+                    at,
+                    format!("header '{}' needs exactly one value", fields[0]),
+                ));
             }
             let v = fields[1];
             match key.as_str() {
                 "n" => {
                     n = Some(v.parse().map_err(|_| {
-                        InputError::new(source, at.clone(), format!("N must be a positive integer (got '{v}')"))
+                        InputError::new(
+                            source,
+                            at.clone(),
+                            format!("N must be a positive integer (got '{v}')"),
+                        )
                     })?)
                 }
                 "l" => l = Some(parse_f64(v, source, &at, "L")?),
@@ -55,31 +63,49 @@ pub fn parse_text(text: &str, source: &str) -> Result<Packing, InputError> {
             return Err(InputError::new(
                 source,
                 at,
-                format!("expected 'x y radius' (3 numbers), got {} fields", fields.len()),
+                format!(
+                    "expected 'x y radius' (3 numbers), got {} fields",
+                    fields.len()
+                ),
             ));
         }
         let x = parse_f64(fields[0], source, &at, "x")?;
         let y = parse_f64(fields[1], source, &at, "y")?;
         let r = parse_f64(fields[2], source, &at, "radius")?;
         if r <= 0.0 {
-            return Err(InputError::new(source, at, format!("radius must be > 0 (got {r})")));
+            return Err(InputError::new(
+                source,
+                at,
+                format!("radius must be > 0 (got {r})"),
+            ));
         }
         rows.push((x, y, r));
     }
     let n = n.ok_or_else(|| InputError::new(source, "header N", "is missing"))?;
     let l = l.ok_or_else(|| InputError::new(source, "header L", "is missing"))?;
     let gamma = gamma.unwrap_or(0.0);
-    if !(l > 0.0) {
-        return Err(InputError::new(source, "header L", format!("must be > 0 (got {l})")));
+    if l.is_nan() || l <= 0.0 {
+        return Err(InputError::new(
+            source,
+            "header L",
+            format!("must be > 0 (got {l})"),
+        ));
     }
     if !(-0.5..=0.5).contains(&gamma) {
-        return Err(InputError::new(source, "header gamma", format!("must be in [-0.5, 0.5] (got {gamma})")));
+        return Err(InputError::new(
+            source,
+            "header gamma",
+            format!("must be in [-0.5, 0.5] (got {gamma})"),
+        ));
     }
     if n < 2 || rows.len() != n {
         return Err(InputError::new(
             source,
             "header N",
-            format!("says {n} particles but the file has {} particle lines (need N ≥ 2)", rows.len()),
+            format!(
+                "says {n} particles but the file has {} particle lines (need N ≥ 2)",
+                rows.len()
+            ),
         ));
     }
     let p = Packing {
@@ -95,7 +121,11 @@ pub fn parse_text(text: &str, source: &str) -> Result<Packing, InputError> {
 fn parse_f64(v: &str, source: &str, at: &str, what: &str) -> Result<f64, InputError> {
     match v.parse::<f64>() {
         Ok(x) if x.is_finite() => Ok(x),
-        _ => Err(InputError::new(source, at, format!("{what} must be a finite number (got '{v}')"))),
+        _ => Err(InputError::new(
+            source,
+            at,
+            format!("{what} must be a finite number (got '{v}')"),
+        )),
     }
 }
 

@@ -62,32 +62,45 @@ pub fn differing_datasets(a: &Path, b: &Path) -> Result<Vec<String>, StoreError>
     };
     let io = |p: &Path| {
         let p = p.display().to_string();
-        move |e: hdf5::Error| StoreError::Io { path: p.clone(), message: e.to_string() }
+        move |e: hdf5::Error| StoreError::Io {
+            path: p.clone(),
+            message: e.to_string(),
+        }
     };
     for (name, ty) in datasets() {
-        let (da, db) = (fa.hdf5().dataset(&name).map_err(io(a))?, fb.hdf5().dataset(&name).map_err(io(b))?);
+        let (da, db) = (
+            fa.hdf5().dataset(&name).map_err(io(a))?,
+            fb.hdf5().dataset(&name).map_err(io(b))?,
+        );
         let drops = name.starts_with("drops/");
         let same = match ty {
             "f64" => {
-                let (x, y): (Vec<f64>, Vec<f64>) = (da.read_raw().map_err(io(a))?, db.read_raw().map_err(io(b))?);
-                x.len() == y.len() && (0..x.len()).all(|i| (drops && !used(i)) || x[i].to_bits() == y[i].to_bits())
+                let (x, y): (Vec<f64>, Vec<f64>) =
+                    (da.read_raw().map_err(io(a))?, db.read_raw().map_err(io(b))?);
+                x.len() == y.len()
+                    && (0..x.len()).all(|i| (drops && !used(i)) || x[i].to_bits() == y[i].to_bits())
             }
             "u64" => {
-                let (x, y): (Vec<u64>, Vec<u64>) = (da.read_raw().map_err(io(a))?, db.read_raw().map_err(io(b))?);
+                let (x, y): (Vec<u64>, Vec<u64>) =
+                    (da.read_raw().map_err(io(a))?, db.read_raw().map_err(io(b))?);
                 x == y
             }
             "u32" => {
-                let (x, y): (Vec<u32>, Vec<u32>) = (da.read_raw().map_err(io(a))?, db.read_raw().map_err(io(b))?);
+                let (x, y): (Vec<u32>, Vec<u32>) =
+                    (da.read_raw().map_err(io(a))?, db.read_raw().map_err(io(b))?);
                 x.len() == y.len() && (0..x.len()).all(|i| (drops && !used(i)) || x[i] == y[i])
             }
             "u8" => {
-                let (x, y): (Vec<u8>, Vec<u8>) = (da.read_raw().map_err(io(a))?, db.read_raw().map_err(io(b))?);
+                let (x, y): (Vec<u8>, Vec<u8>) =
+                    (da.read_raw().map_err(io(a))?, db.read_raw().map_err(io(b))?);
                 x == y
             }
             _ => {
                 let x: Vec<FixedUnicode<ERROR_BYTES>> = da.read_raw().map_err(io(a))?;
                 let y: Vec<FixedUnicode<ERROR_BYTES>> = db.read_raw().map_err(io(b))?;
-                x.iter().map(|s| s.as_str()).eq(y.iter().map(|s| s.as_str()))
+                x.iter()
+                    .map(|s| s.as_str())
+                    .eq(y.iter().map(|s| s.as_str()))
             }
         };
         if !same {

@@ -26,7 +26,16 @@ type Result<T> = std::result::Result<T, StoreError>;
 /// The MPI communicator handle HDF5's MPI-IO driver takes.
 pub type RawComm = mpi::ffi::MPI_Comm;
 
-const TASK_U64: &[&str] = &["id", "seed", "job_seed", "steps_per_amplitude", "curve_offset", "curve_length", "drop_offset", "drop_capacity"];
+const TASK_U64: &[&str] = &[
+    "id",
+    "seed",
+    "job_seed",
+    "steps_per_amplitude",
+    "curve_offset",
+    "curve_length",
+    "drop_offset",
+    "drop_capacity",
+];
 
 /// An open sweep file.
 pub struct SweepFile {
@@ -39,20 +48,34 @@ pub struct SweepFile {
 }
 
 fn io_err(path: &Path) -> impl Fn(hdf5::Error) -> StoreError + '_ {
-    move |e| StoreError::Io { path: path.display().to_string(), message: e.to_string() }
+    move |e| StoreError::Io {
+        path: path.display().to_string(),
+        message: e.to_string(),
+    }
 }
 
 fn write_str_attr(file: &File, name: &str, value: &str) -> hdf5::Result<()> {
-    let v = VarLenUnicode::from_str(value).map_err(|e| hdf5::Error::from(e.to_string().as_str()))?;
-    file.new_attr::<VarLenUnicode>().shape(()).create(name)?.write_scalar(&v)
+    let v =
+        VarLenUnicode::from_str(value).map_err(|e| hdf5::Error::from(e.to_string().as_str()))?;
+    file.new_attr::<VarLenUnicode>()
+        .shape(())
+        .create(name)?
+        .write_scalar(&v)
 }
 
 fn read_str_attr(file: &File, name: &str) -> hdf5::Result<String> {
-    Ok(file.attr(name)?.read_scalar::<VarLenUnicode>()?.as_str().to_string())
+    Ok(file
+        .attr(name)?
+        .read_scalar::<VarLenUnicode>()?
+        .as_str()
+        .to_string())
 }
 
 fn write_u64_attr(file: &File, name: &str, value: u64) -> hdf5::Result<()> {
-    file.new_attr::<u64>().shape(()).create(name)?.write_scalar(&value)
+    file.new_attr::<u64>()
+        .shape(())
+        .create(name)?
+        .write_scalar(&value)
 }
 
 fn read_u64_attr(file: &File, name: &str) -> hdf5::Result<u64> {
@@ -72,7 +95,13 @@ impl SweepFile {
     /// Creates a new file (fails if `path` exists: outputs are never overwritten here). With
     /// `comm` every rank of it must call this (collective); only the rank with `writer = true`
     /// writes the static task table.
-    pub fn create(path: &Path, layout: Layout, provenance: Provenance, comm: Option<RawComm>, writer: bool) -> Result<SweepFile> {
+    pub fn create(
+        path: &Path,
+        layout: Layout,
+        provenance: Provenance,
+        comm: Option<RawComm>,
+        writer: bool,
+    ) -> Result<SweepFile> {
         let e = io_err(path);
         let mut builder = File::with_options();
         if let Some(c) = comm {
@@ -119,13 +148,23 @@ impl SweepFile {
             let b = file.new_dataset::<f64>();
             match fill {
                 Some(v) => b.fill_value(v).shape(shape).create(name),
-                None => b.fill_time(hdf5::plist::dataset_create::FillTime::Never).shape(shape).create(name),
+                None => b
+                    .fill_time(hdf5::plist::dataset_create::FillTime::Never)
+                    .shape(shape)
+                    .create(name),
             }
         };
-        fn mk<T: H5Type>(file: &File, name: &str, shape: Vec<usize>, fill_never: bool) -> hdf5::Result<Dataset> {
+        fn mk<T: H5Type>(
+            file: &File,
+            name: &str,
+            shape: Vec<usize>,
+            fill_never: bool,
+        ) -> hdf5::Result<Dataset> {
             let b = file.new_dataset::<T>();
             if fill_never {
-                b.fill_time(hdf5::plist::dataset_create::FillTime::Never).shape(shape).create(name)
+                b.fill_time(hdf5::plist::dataset_create::FillTime::Never)
+                    .shape(shape)
+                    .create(name)
             } else {
                 b.shape(shape).create(name)
             }
@@ -142,11 +181,16 @@ impl SweepFile {
         mk::<FixedUnicode<ERROR_BYTES>>(&file, "tasks/error", vec![rows], false).map_err(&e)?;
         let mut float_ds = Vec::new();
         for fld in FLOAT_FIELDS {
-            float_ds.push(mk_f64(&format!("summary/{}", fld.name), vec![rows], Some(f64::NAN)).map_err(&e)?);
+            float_ds.push(
+                mk_f64(&format!("summary/{}", fld.name), vec![rows], Some(f64::NAN)).map_err(&e)?,
+            );
         }
         let mut int_ds = Vec::new();
         for fld in INT_FIELDS {
-            int_ds.push(mk::<u64>(&file, &format!("summary/{}", fld.name), vec![rows], false).map_err(&e)?);
+            int_ds.push(
+                mk::<u64>(&file, &format!("summary/{}", fld.name), vec![rows], false)
+                    .map_err(&e)?,
+            );
         }
         mk_f64("msd", vec![rows, t], Some(f64::NAN)).map_err(&e)?;
         let ct = layout.curve_total() as usize;
@@ -163,7 +207,14 @@ impl SweepFile {
         mk_f64("snapshots/positions", vec![snap_rows, t + 1, n, 2], None).map_err(&e)?;
         mk_f64("snapshots/radius", vec![snap_rows, n], None).map_err(&e)?;
 
-        let sf = SweepFile { path: path.to_path_buf(), file, layout, provenance, float_ds, int_ds };
+        let sf = SweepFile {
+            path: path.to_path_buf(),
+            file,
+            layout,
+            provenance,
+            float_ds,
+            int_ds,
+        };
         if writer {
             sf.write_task_table().map_err(&e)?;
         }
@@ -199,15 +250,29 @@ impl SweepFile {
     fn open_with(path: &Path, comm: Option<RawComm>, rw: bool) -> Result<SweepFile> {
         let shown = path.display().to_string();
         match std::fs::metadata(path) {
-            Err(_) => return Err(StoreError::Input { path: shown, message: "no such file".into() }),
-            Ok(m) if !m.is_file() => return Err(StoreError::Input { path: shown, message: "is not a regular file".into() }),
+            Err(_) => {
+                return Err(StoreError::Input {
+                    path: shown,
+                    message: "no such file".into(),
+                })
+            }
+            Ok(m) if !m.is_file() => {
+                return Err(StoreError::Input {
+                    path: shown,
+                    message: "is not a regular file".into(),
+                })
+            }
             Ok(_) => {}
         }
         let mut builder = File::with_options();
         if let Some(c) = comm {
             builder.with_fapl(|p| p.mpio(c, None));
         }
-        let opened = if rw { builder.open_rw(path) } else { builder.open(path) };
+        let opened = if rw {
+            builder.open_rw(path)
+        } else {
+            builder.open(path)
+        };
         let file = opened.map_err(|err| StoreError::Input {
             path: shown.clone(),
             message: format!(
@@ -219,15 +284,19 @@ impl SweepFile {
             path: shown.clone(),
             message: format!("is not a memsweep sweep file ({what})"),
         };
-        let format = read_str_attr(&file, "format").map_err(|_| not_ours("no 'format' attribute"))?;
+        let format =
+            read_str_attr(&file, "format").map_err(|_| not_ours("no 'format' attribute"))?;
         if format != FORMAT {
             return Err(not_ours(&format!("format '{format}'")));
         }
-        let version = read_u64_attr(&file, "format_version").map_err(|_| not_ours("no format_version"))?;
+        let version =
+            read_u64_attr(&file, "format_version").map_err(|_| not_ours("no format_version"))?;
         if version != FORMAT_VERSION as u64 {
             return Err(StoreError::Input {
                 path: shown,
-                message: format!("has format version {version}; this memsweep reads version {FORMAT_VERSION}"),
+                message: format!(
+                    "has format version {version}; this memsweep reads version {FORMAT_VERSION}"
+                ),
             });
         }
         let e = io_err(path);
@@ -249,27 +318,52 @@ impl SweepFile {
         let n = read_u64_attr(&file, "n").map_err(&e)? as usize;
         let record_curve = read_u64_attr(&file, "record_curve").map_err(&e)? != 0;
         let record_snapshots = read_u64_attr(&file, "record_snapshots").map_err(&e)? != 0;
-        let u = |name: &str| -> Result<Vec<u64>> { file.dataset(&format!("tasks/{name}")).and_then(|d| d.read_raw::<u64>()).map_err(&e) };
+        let u = |name: &str| -> Result<Vec<u64>> {
+            file.dataset(&format!("tasks/{name}"))
+                .and_then(|d| d.read_raw::<u64>())
+                .map_err(&e)
+        };
         let ids = u("id")?;
         let seeds = u("seed")?;
         let job_seeds = u("job_seed")?;
         let ks = u("steps_per_amplitude")?;
-        let proto: Vec<u8> = file.dataset("tasks/protocol").and_then(|d| d.read_raw()).map_err(&e)?;
-        let xi: Vec<f64> = file.dataset("tasks/xi").and_then(|d| d.read_raw()).map_err(&e)?;
-        let amp: Vec<f64> = file.dataset("tasks/amplitude").and_then(|d| d.read_raw()).map_err(&e)?;
+        let proto: Vec<u8> = file
+            .dataset("tasks/protocol")
+            .and_then(|d| d.read_raw())
+            .map_err(&e)?;
+        let xi: Vec<f64> = file
+            .dataset("tasks/xi")
+            .and_then(|d| d.read_raw())
+            .map_err(&e)?;
+        let amp: Vec<f64> = file
+            .dataset("tasks/amplitude")
+            .and_then(|d| d.read_raw())
+            .map_err(&e)?;
         let mut tasks = Vec::with_capacity(ids.len());
         for r in 0..ids.len() {
-            let protocol = protocol_from_code(proto[r]).ok_or_else(|| not_ours("bad protocol code"))?;
+            let protocol =
+                protocol_from_code(proto[r]).ok_or_else(|| not_ours("bad protocol code"))?;
             tasks.push(Task {
                 id: ids[r],
                 protocol,
-                xi: if protocol == Protocol::Aqrd { Some(xi[r]) } else { None },
+                xi: if protocol == Protocol::Aqrd {
+                    Some(xi[r])
+                } else {
+                    None
+                },
                 amplitude: amp[r],
                 seed: seeds[r],
                 job_seed: job_seeds[r],
             });
         }
-        let layout = Layout::new(tasks, ks.iter().map(|&k| k as usize).collect(), cycles, n, record_curve, record_snapshots);
+        let layout = Layout::new(
+            tasks,
+            ks.iter().map(|&k| k as usize).collect(),
+            cycles,
+            n,
+            record_curve,
+            record_snapshots,
+        );
         if u("curve_offset")? != layout.curve_offset || u("drop_offset")? != layout.drop_offset {
             return Err(not_ours("inconsistent offsets"));
         }
@@ -281,7 +375,14 @@ impl SweepFile {
         for fld in INT_FIELDS {
             int_ds.push(file.dataset(&format!("summary/{}", fld.name)).map_err(&e)?);
         }
-        Ok(SweepFile { path: path.to_path_buf(), file, layout, provenance, float_ds, int_ds })
+        Ok(SweepFile {
+            path: path.to_path_buf(),
+            file,
+            layout,
+            provenance,
+            float_ds,
+            int_ds,
+        })
     }
 
     /// Opens for resuming (collective with `comm`).
@@ -328,7 +429,8 @@ impl SweepFile {
 
     /// Error messages of every row ("" where none).
     pub fn errors(&self) -> Result<Vec<String>> {
-        let v: Vec<FixedUnicode<ERROR_BYTES>> = self.ds("tasks/error")?.read_raw().map_err(self.e())?;
+        let v: Vec<FixedUnicode<ERROR_BYTES>> =
+            self.ds("tasks/error")?.read_raw().map_err(self.e())?;
         Ok(v.iter().map(|s| s.as_str().to_string()).collect())
     }
 
@@ -339,12 +441,16 @@ impl SweepFile {
 
     /// A float summary column by name.
     pub fn float_column(&self, name: &str) -> Result<Vec<f64>> {
-        self.ds(&format!("summary/{name}"))?.read_raw().map_err(self.e())
+        self.ds(&format!("summary/{name}"))?
+            .read_raw()
+            .map_err(self.e())
     }
 
     /// An integer summary column by name.
     pub fn int_column(&self, name: &str) -> Result<Vec<u64>> {
-        self.ds(&format!("summary/{name}"))?.read_raw().map_err(self.e())
+        self.ds(&format!("summary/{name}"))?
+            .read_raw()
+            .map_err(self.e())
     }
 
     /// MSD rows [rows × T], row-major.
@@ -354,15 +460,26 @@ impl SweepFile {
 
     /// The curve of one row.
     pub fn curve(&self, row: usize) -> Result<Curve> {
-        let (o, l) = (self.layout.curve_offset[row] as usize, self.layout.curve_length[row] as usize);
+        let (o, l) = (
+            self.layout.curve_offset[row] as usize,
+            self.layout.curve_length[row] as usize,
+        );
         let rd = |name: &str| -> Result<Vec<f64>> {
-            Ok(self.ds(&format!("curves/{name}"))?.read_slice_1d::<f64, _>(o..o + l).map_err(self.e())?.to_vec())
+            Ok(self
+                .ds(&format!("curves/{name}"))?
+                .read_slice_1d::<f64, _>(o..o + l)
+                .map_err(self.e())?
+                .to_vec())
         };
         Ok(Curve {
             strain: rd("strain")?,
             stress: rd("stress")?,
             energy: rd("energy")?,
-            iterations: self.ds("curves/iterations")?.read_slice_1d::<u32, _>(o..o + l).map_err(self.e())?.to_vec(),
+            iterations: self
+                .ds("curves/iterations")?
+                .read_slice_1d::<u32, _>(o..o + l)
+                .map_err(self.e())?
+                .to_vec(),
         })
     }
 
@@ -371,9 +488,18 @@ impl SweepFile {
         let o = self.layout.drop_offset[row] as usize;
         let count = count.min(self.layout.drop_capacity[row] as usize);
         Ok((
-            self.ds("drops/step")?.read_slice_1d::<u32, _>(o..o + count).map_err(self.e())?.to_vec(),
-            self.ds("drops/strain")?.read_slice_1d::<f64, _>(o..o + count).map_err(self.e())?.to_vec(),
-            self.ds("drops/size")?.read_slice_1d::<f64, _>(o..o + count).map_err(self.e())?.to_vec(),
+            self.ds("drops/step")?
+                .read_slice_1d::<u32, _>(o..o + count)
+                .map_err(self.e())?
+                .to_vec(),
+            self.ds("drops/strain")?
+                .read_slice_1d::<f64, _>(o..o + count)
+                .map_err(self.e())?
+                .to_vec(),
+            self.ds("drops/size")?
+                .read_slice_1d::<f64, _>(o..o + count)
+                .map_err(self.e())?
+                .to_vec(),
         ))
     }
 
@@ -382,53 +508,101 @@ impl SweepFile {
         if !self.layout.record_snapshots {
             return Ok((Vec::new(), Vec::new(), Vec::new()));
         }
-        let ini = self.ds("snapshots/initial")?.read_slice::<f64, _, ndarray::Ix2>(s![row, .., ..]).map_err(self.e())?;
-        let pos = self.ds("snapshots/positions")?.read_slice::<f64, _, ndarray::Ix3>(s![row, .., .., ..]).map_err(self.e())?;
-        let rad = self.ds("snapshots/radius")?.read_slice_1d::<f64, _>(s![row, ..]).map_err(self.e())?;
-        Ok((ini.iter().cloned().collect(), pos.iter().cloned().collect(), rad.to_vec()))
+        let ini = self
+            .ds("snapshots/initial")?
+            .read_slice::<f64, _, ndarray::Ix2>(s![row, .., ..])
+            .map_err(self.e())?;
+        let pos = self
+            .ds("snapshots/positions")?
+            .read_slice::<f64, _, ndarray::Ix3>(s![row, .., .., ..])
+            .map_err(self.e())?;
+        let rad = self
+            .ds("snapshots/radius")?
+            .read_slice_1d::<f64, _>(s![row, ..])
+            .map_err(self.e())?;
+        Ok((
+            ini.iter().cloned().collect(),
+            pos.iter().cloned().collect(),
+            rad.to_vec(),
+        ))
     }
 
     /// Marks a row as started (status running, attempts = `attempt`).
     pub fn mark_running(&self, row: usize, attempt: u32) -> Result<()> {
-        self.ds("tasks/attempts")?.write_slice(&[attempt][..], row..row + 1).map_err(self.e())?;
-        self.ds("tasks/status")?.write_slice(&[Status::Running as u8][..], row..row + 1).map_err(self.e())
+        self.ds("tasks/attempts")?
+            .write_slice(&[attempt][..], row..row + 1)
+            .map_err(self.e())?;
+        self.ds("tasks/status")?
+            .write_slice(&[Status::Running as u8][..], row..row + 1)
+            .map_err(self.e())
     }
 
     /// Marks an abandoned row as pending again.
     pub fn mark_pending(&self, row: usize) -> Result<()> {
-        self.ds("tasks/status")?.write_slice(&[Status::Pending as u8][..], row..row + 1).map_err(self.e())
+        self.ds("tasks/status")?
+            .write_slice(&[Status::Pending as u8][..], row..row + 1)
+            .map_err(self.e())
     }
 
     /// Writes a finished task's rows, then its status (done).
-    pub fn write_result(&self, row: usize, r: &TaskResult, wall_seconds: f64, attempt: u32) -> Result<()> {
+    pub fn write_result(
+        &self,
+        row: usize,
+        r: &TaskResult,
+        wall_seconds: f64,
+        attempt: u32,
+    ) -> Result<()> {
         let e = self.e();
         let l = &self.layout;
-        if r.task.id != l.tasks[row].id || r.n != l.n || r.cycles != l.cycles || r.steps_per_amplitude != l.k[row] {
+        if r.task.id != l.tasks[row].id
+            || r.n != l.n
+            || r.cycles != l.cycles
+            || r.steps_per_amplitude != l.k[row]
+        {
             return Err(StoreError::Io {
                 path: self.path.display().to_string(),
-                message: format!("result of task {} does not fit row {row} (task {})", r.task.id, l.tasks[row].id),
+                message: format!(
+                    "result of task {} does not fit row {row} (task {})",
+                    r.task.id, l.tasks[row].id
+                ),
             });
         }
         for (fld, ds) in FLOAT_FIELDS.iter().zip(&self.float_ds) {
-            ds.write_slice(&[(fld.get)(r)][..], row..row + 1).map_err(&e)?;
+            ds.write_slice(&[(fld.get)(r)][..], row..row + 1)
+                .map_err(&e)?;
         }
         for (fld, ds) in INT_FIELDS.iter().zip(&self.int_ds) {
-            ds.write_slice(&[(fld.get)(r)][..], row..row + 1).map_err(&e)?;
+            ds.write_slice(&[(fld.get)(r)][..], row..row + 1)
+                .map_err(&e)?;
         }
-        self.ds("msd")?.write_slice(&r.msd[..], s![row, ..]).map_err(&e)?;
+        self.ds("msd")?
+            .write_slice(&r.msd[..], s![row, ..])
+            .map_err(&e)?;
         if l.record_curve {
             let (o, len) = (l.curve_offset[row] as usize, l.curve_length[row] as usize);
             let c = &r.curve;
             if c.strain.len() != len {
                 return Err(StoreError::Io {
                     path: self.path.display().to_string(),
-                    message: format!("task {}: curve has {} points, layout expects {len}", r.task.id, c.strain.len()),
+                    message: format!(
+                        "task {}: curve has {} points, layout expects {len}",
+                        r.task.id,
+                        c.strain.len()
+                    ),
                 });
             }
-            self.ds("curves/strain")?.write_slice(&c.strain[..], o..o + len).map_err(&e)?;
-            self.ds("curves/stress")?.write_slice(&c.stress[..], o..o + len).map_err(&e)?;
-            self.ds("curves/energy")?.write_slice(&c.energy[..], o..o + len).map_err(&e)?;
-            self.ds("curves/iterations")?.write_slice(&c.iterations[..], o..o + len).map_err(&e)?;
+            self.ds("curves/strain")?
+                .write_slice(&c.strain[..], o..o + len)
+                .map_err(&e)?;
+            self.ds("curves/stress")?
+                .write_slice(&c.stress[..], o..o + len)
+                .map_err(&e)?;
+            self.ds("curves/energy")?
+                .write_slice(&c.energy[..], o..o + len)
+                .map_err(&e)?;
+            self.ds("curves/iterations")?
+                .write_slice(&c.iterations[..], o..o + len)
+                .map_err(&e)?;
         }
         let nd = r.drops.len().min(l.drop_capacity[row] as usize);
         if nd > 0 {
@@ -436,34 +610,82 @@ impl SweepFile {
             let steps: Vec<u32> = r.drops[..nd].iter().map(|d| d.step as u32).collect();
             let strains: Vec<f64> = r.drops[..nd].iter().map(|d| d.strain).collect();
             let sizes: Vec<f64> = r.drops[..nd].iter().map(|d| d.size).collect();
-            self.ds("drops/step")?.write_slice(&steps[..], o..o + nd).map_err(&e)?;
-            self.ds("drops/strain")?.write_slice(&strains[..], o..o + nd).map_err(&e)?;
-            self.ds("drops/size")?.write_slice(&sizes[..], o..o + nd).map_err(&e)?;
+            self.ds("drops/step")?
+                .write_slice(&steps[..], o..o + nd)
+                .map_err(&e)?;
+            self.ds("drops/strain")?
+                .write_slice(&strains[..], o..o + nd)
+                .map_err(&e)?;
+            self.ds("drops/size")?
+                .write_slice(&sizes[..], o..o + nd)
+                .map_err(&e)?;
         }
         if l.record_snapshots && !r.snapshots.is_empty() {
             let n = l.n;
-            let ini: Vec<f64> = r.initial_positions.iter().flat_map(|p| [p[0], p[1]]).collect();
-            let v = ArrayView2::from_shape((n, 2), &ini).map_err(|x| StoreError::Io { path: self.path.display().to_string(), message: x.to_string() })?;
-            self.ds("snapshots/initial")?.write_slice(v, s![row, .., ..]).map_err(&e)?;
-            let pos: Vec<f64> = r.snapshots.iter().flat_map(|s| s.iter().flat_map(|p| [p[0], p[1]])).collect();
-            let v = ArrayView3::from_shape((l.cycles + 1, n, 2), &pos).map_err(|x| StoreError::Io { path: self.path.display().to_string(), message: x.to_string() })?;
-            self.ds("snapshots/positions")?.write_slice(v, s![row, .., .., ..]).map_err(&e)?;
-            self.ds("snapshots/radius")?.write_slice(&r.radius[..], s![row, ..]).map_err(&e)?;
+            let ini: Vec<f64> = r
+                .initial_positions
+                .iter()
+                .flat_map(|p| [p[0], p[1]])
+                .collect();
+            let v = ArrayView2::from_shape((n, 2), &ini).map_err(|x| StoreError::Io {
+                path: self.path.display().to_string(),
+                message: x.to_string(),
+            })?;
+            self.ds("snapshots/initial")?
+                .write_slice(v, s![row, .., ..])
+                .map_err(&e)?;
+            let pos: Vec<f64> = r
+                .snapshots
+                .iter()
+                .flat_map(|s| s.iter().flat_map(|p| [p[0], p[1]]))
+                .collect();
+            let v =
+                ArrayView3::from_shape((l.cycles + 1, n, 2), &pos).map_err(|x| StoreError::Io {
+                    path: self.path.display().to_string(),
+                    message: x.to_string(),
+                })?;
+            self.ds("snapshots/positions")?
+                .write_slice(v, s![row, .., .., ..])
+                .map_err(&e)?;
+            self.ds("snapshots/radius")?
+                .write_slice(&r.radius[..], s![row, ..])
+                .map_err(&e)?;
         }
         self.finish(row, Status::Done, "", wall_seconds, attempt)
     }
 
     /// Records a failed task: its error, then status failed.
-    pub fn write_failure(&self, row: usize, message: &str, wall_seconds: f64, attempt: u32) -> Result<()> {
+    pub fn write_failure(
+        &self,
+        row: usize,
+        message: &str,
+        wall_seconds: f64,
+        attempt: u32,
+    ) -> Result<()> {
         self.finish(row, Status::Failed, message, wall_seconds, attempt)
     }
 
-    fn finish(&self, row: usize, status: Status, message: &str, wall_seconds: f64, attempt: u32) -> Result<()> {
+    fn finish(
+        &self,
+        row: usize,
+        status: Status,
+        message: &str,
+        wall_seconds: f64,
+        attempt: u32,
+    ) -> Result<()> {
         let e = self.e();
-        self.ds("tasks/error")?.write_slice(&[error_text(message)][..], row..row + 1).map_err(&e)?;
-        self.ds("tasks/wall_seconds")?.write_slice(&[wall_seconds][..], row..row + 1).map_err(&e)?;
-        self.ds("tasks/attempts")?.write_slice(&[attempt][..], row..row + 1).map_err(&e)?;
-        self.ds("tasks/status")?.write_slice(&[status as u8][..], row..row + 1).map_err(&e)
+        self.ds("tasks/error")?
+            .write_slice(&[error_text(message)][..], row..row + 1)
+            .map_err(&e)?;
+        self.ds("tasks/wall_seconds")?
+            .write_slice(&[wall_seconds][..], row..row + 1)
+            .map_err(&e)?;
+        self.ds("tasks/attempts")?
+            .write_slice(&[attempt][..], row..row + 1)
+            .map_err(&e)?;
+        self.ds("tasks/status")?
+            .write_slice(&[status as u8][..], row..row + 1)
+            .map_err(&e)
     }
 
     /// Raw access for merge and tests.

@@ -8,7 +8,10 @@ use ndarray::s;
 use std::path::Path;
 
 fn input(path: &Path, message: String) -> StoreError {
-    StoreError::Input { path: path.display().to_string(), message }
+    StoreError::Input {
+        path: path.display().to_string(),
+        message,
+    }
 }
 
 /// Merges `shards` into a new file `output` (which must not exist).
@@ -16,7 +19,10 @@ pub fn merge(shards: &[&Path], output: &Path, created: String) -> Result<usize, 
     if shards.is_empty() {
         return Err(input(output, "merge needs at least one shard file".into()));
     }
-    let files: Vec<SweepFile> = shards.iter().map(|p| SweepFile::open_read(p)).collect::<Result<_, _>>()?;
+    let files: Vec<SweepFile> = shards
+        .iter()
+        .map(|p| SweepFile::open_read(p))
+        .collect::<Result<_, _>>()?;
     let first = &files[0];
     let p0 = &first.provenance;
     let (_, k0) = parse_shard(&first.path, &p0.shard)?;
@@ -24,27 +30,58 @@ pub fn merge(shards: &[&Path], output: &Path, created: String) -> Result<usize, 
     for f in &files {
         let p = &f.provenance;
         if p.kind != "shard" {
-            return Err(input(&f.path, format!("is a '{}' file, not a shard (written by --shard i/K)", p.kind)));
+            return Err(input(
+                &f.path,
+                format!(
+                    "is a '{}' file, not a shard (written by --shard i/K)",
+                    p.kind
+                ),
+            ));
         }
         if p.job_hash != p0.job_hash || p.config_hash != p0.config_hash {
-            return Err(input(&f.path, format!("comes from another job or config than {} (job '{}' vs '{}')", first.path.display(), p.job_name, p0.job_name)));
+            return Err(input(
+                &f.path,
+                format!(
+                    "comes from another job or config than {} (job '{}' vs '{}')",
+                    first.path.display(),
+                    p.job_name,
+                    p0.job_name
+                ),
+            ));
         }
         let (i, k) = parse_shard(&f.path, &p.shard)?;
         if k != k0 {
-            return Err(input(&f.path, format!("is shard {i}/{k}, but {} is one of {k0} shards", first.path.display())));
+            return Err(input(
+                &f.path,
+                format!(
+                    "is shard {i}/{k}, but {} is one of {k0} shards",
+                    first.path.display()
+                ),
+            ));
         }
         if seen[i as usize] {
             return Err(input(&f.path, format!("shard {i}/{k} is given twice")));
         }
         seen[i as usize] = true;
         let st = f.statuses()?;
-        let unfinished = st.iter().filter(|s| matches!(s, Status::Pending | Status::Running)).count();
+        let unfinished = st
+            .iter()
+            .filter(|s| matches!(s, Status::Pending | Status::Running))
+            .count();
         if unfinished > 0 {
-            return Err(input(&f.path, format!("has {unfinished} unfinished tasks; finish (resume) the shard before merging")));
+            return Err(input(
+                &f.path,
+                format!(
+                    "has {unfinished} unfinished tasks; finish (resume) the shard before merging"
+                ),
+            ));
         }
     }
     if let Some(missing) = seen.iter().position(|&s| !s) {
-        return Err(input(output, format!("shard {missing}/{k0} is missing from the inputs")));
+        return Err(input(
+            output,
+            format!("shard {missing}/{k0} is missing from the inputs"),
+        ));
     }
     // Disjoint and complete: the union of ids is exactly 0..job_tasks.
     let mut owner: Vec<Option<(usize, usize)>> = vec![None; p0.job_tasks as usize];
@@ -52,22 +89,41 @@ pub fn merge(shards: &[&Path], output: &Path, created: String) -> Result<usize, 
         for (r, t) in f.layout.tasks.iter().enumerate() {
             let id = t.id as usize;
             if id >= owner.len() {
-                return Err(input(&f.path, format!("holds task {id}, beyond the job's {} tasks", owner.len())));
+                return Err(input(
+                    &f.path,
+                    format!("holds task {id}, beyond the job's {} tasks", owner.len()),
+                ));
             }
             if owner[id].is_some() {
-                return Err(input(&f.path, format!("task {id} also appears in another shard")));
+                return Err(input(
+                    &f.path,
+                    format!("task {id} also appears in another shard"),
+                ));
             }
             owner[id] = Some((fi, r));
         }
     }
     if let Some(id) = owner.iter().position(|o| o.is_none()) {
-        return Err(input(output, format!("task {id} of the job is in none of the shards")));
+        return Err(input(
+            output,
+            format!("task {id} of the job is in none of the shards"),
+        ));
     }
     let owner: Vec<(usize, usize)> = owner.into_iter().map(|o| o.expect("checked")).collect();
     let l0 = &first.layout;
-    let tasks = owner.iter().map(|&(f, r)| files[f].layout.tasks[r]).collect();
+    let tasks = owner
+        .iter()
+        .map(|&(f, r)| files[f].layout.tasks[r])
+        .collect();
     let ks = owner.iter().map(|&(f, r)| files[f].layout.k[r]).collect();
-    let layout = Layout::new(tasks, ks, l0.cycles, l0.n, l0.record_curve, l0.record_snapshots);
+    let layout = Layout::new(
+        tasks,
+        ks,
+        l0.cycles,
+        l0.n,
+        l0.record_curve,
+        l0.record_snapshots,
+    );
     let mut prov = p0.clone();
     prov.kind = "merged".into();
     prov.shard = String::new();
@@ -104,12 +160,20 @@ fn parse_shard(path: &Path, s: &str) -> Result<(u64, u64), StoreError> {
 
 /// Copies every dataset row of `src_row` in `src` to `dst_row` in `dst`, status last.
 fn copy_row(src: &SweepFile, sr: usize, dst: &SweepFile, dr: usize) -> Result<(), StoreError> {
-    let io = |e: hdf5::Error| StoreError::Io { path: dst.path.display().to_string(), message: e.to_string() };
+    let io = |e: hdf5::Error| StoreError::Io {
+        path: dst.path.display().to_string(),
+        message: e.to_string(),
+    };
     let (a, b) = (src.hdf5(), dst.hdf5());
     macro_rules! copy1 {
         ($name:expr, $t:ty) => {{
-            let v = a.dataset($name).and_then(|d| d.read_slice_1d::<$t, _>(sr..sr + 1)).map_err(io)?;
-            b.dataset($name).and_then(|d| d.write_slice(&v, dr..dr + 1)).map_err(io)?;
+            let v = a
+                .dataset($name)
+                .and_then(|d| d.read_slice_1d::<$t, _>(sr..sr + 1))
+                .map_err(io)?;
+            b.dataset($name)
+                .and_then(|d| d.write_slice(&v, dr..dr + 1))
+                .map_err(io)?;
         }};
     }
     for f in FLOAT_FIELDS {
@@ -118,34 +182,85 @@ fn copy_row(src: &SweepFile, sr: usize, dst: &SweepFile, dr: usize) -> Result<()
     for f in INT_FIELDS {
         copy1!(&format!("summary/{}", f.name), u64);
     }
-    let msd = a.dataset("msd").and_then(|d| d.read_slice_1d::<f64, _>(s![sr, ..])).map_err(io)?;
-    b.dataset("msd").and_then(|d| d.write_slice(&msd, s![dr, ..])).map_err(io)?;
+    let msd = a
+        .dataset("msd")
+        .and_then(|d| d.read_slice_1d::<f64, _>(s![sr, ..]))
+        .map_err(io)?;
+    b.dataset("msd")
+        .and_then(|d| d.write_slice(&msd, s![dr, ..]))
+        .map_err(io)?;
     let (sl, dl) = (&src.layout, &dst.layout);
-    let (so, len, doff) = (sl.curve_offset[sr] as usize, sl.curve_length[sr] as usize, dl.curve_offset[dr] as usize);
+    let (so, len, doff) = (
+        sl.curve_offset[sr] as usize,
+        sl.curve_length[sr] as usize,
+        dl.curve_offset[dr] as usize,
+    );
     for name in ["curves/strain", "curves/stress", "curves/energy"] {
-        let v = a.dataset(name).and_then(|d| d.read_slice_1d::<f64, _>(so..so + len)).map_err(io)?;
-        b.dataset(name).and_then(|d| d.write_slice(&v, doff..doff + len)).map_err(io)?;
+        let v = a
+            .dataset(name)
+            .and_then(|d| d.read_slice_1d::<f64, _>(so..so + len))
+            .map_err(io)?;
+        b.dataset(name)
+            .and_then(|d| d.write_slice(&v, doff..doff + len))
+            .map_err(io)?;
     }
-    let v = a.dataset("curves/iterations").and_then(|d| d.read_slice_1d::<u32, _>(so..so + len)).map_err(io)?;
-    b.dataset("curves/iterations").and_then(|d| d.write_slice(&v, doff..doff + len)).map_err(io)?;
-    let (so, cap, doff) = (sl.drop_offset[sr] as usize, sl.drop_capacity[sr] as usize, dl.drop_offset[dr] as usize);
+    let v = a
+        .dataset("curves/iterations")
+        .and_then(|d| d.read_slice_1d::<u32, _>(so..so + len))
+        .map_err(io)?;
+    b.dataset("curves/iterations")
+        .and_then(|d| d.write_slice(&v, doff..doff + len))
+        .map_err(io)?;
+    let (so, cap, doff) = (
+        sl.drop_offset[sr] as usize,
+        sl.drop_capacity[sr] as usize,
+        dl.drop_offset[dr] as usize,
+    );
     for name in ["drops/strain", "drops/size"] {
-        let v = a.dataset(name).and_then(|d| d.read_slice_1d::<f64, _>(so..so + cap)).map_err(io)?;
-        b.dataset(name).and_then(|d| d.write_slice(&v, doff..doff + cap)).map_err(io)?;
+        let v = a
+            .dataset(name)
+            .and_then(|d| d.read_slice_1d::<f64, _>(so..so + cap))
+            .map_err(io)?;
+        b.dataset(name)
+            .and_then(|d| d.write_slice(&v, doff..doff + cap))
+            .map_err(io)?;
     }
-    let v = a.dataset("drops/step").and_then(|d| d.read_slice_1d::<u32, _>(so..so + cap)).map_err(io)?;
-    b.dataset("drops/step").and_then(|d| d.write_slice(&v, doff..doff + cap)).map_err(io)?;
+    let v = a
+        .dataset("drops/step")
+        .and_then(|d| d.read_slice_1d::<u32, _>(so..so + cap))
+        .map_err(io)?;
+    b.dataset("drops/step")
+        .and_then(|d| d.write_slice(&v, doff..doff + cap))
+        .map_err(io)?;
     if sl.record_snapshots {
-        let v = a.dataset("snapshots/initial").and_then(|d| d.read_slice::<f64, _, ndarray::Ix2>(s![sr, .., ..])).map_err(io)?;
-        b.dataset("snapshots/initial").and_then(|d| d.write_slice(&v, s![dr, .., ..])).map_err(io)?;
-        let v = a.dataset("snapshots/positions").and_then(|d| d.read_slice::<f64, _, ndarray::Ix3>(s![sr, .., .., ..])).map_err(io)?;
-        b.dataset("snapshots/positions").and_then(|d| d.write_slice(&v, s![dr, .., .., ..])).map_err(io)?;
-        let v = a.dataset("snapshots/radius").and_then(|d| d.read_slice_1d::<f64, _>(s![sr, ..])).map_err(io)?;
-        b.dataset("snapshots/radius").and_then(|d| d.write_slice(&v, s![dr, ..])).map_err(io)?;
+        let v = a
+            .dataset("snapshots/initial")
+            .and_then(|d| d.read_slice::<f64, _, ndarray::Ix2>(s![sr, .., ..]))
+            .map_err(io)?;
+        b.dataset("snapshots/initial")
+            .and_then(|d| d.write_slice(&v, s![dr, .., ..]))
+            .map_err(io)?;
+        let v = a
+            .dataset("snapshots/positions")
+            .and_then(|d| d.read_slice::<f64, _, ndarray::Ix3>(s![sr, .., .., ..]))
+            .map_err(io)?;
+        b.dataset("snapshots/positions")
+            .and_then(|d| d.write_slice(&v, s![dr, .., .., ..]))
+            .map_err(io)?;
+        let v = a
+            .dataset("snapshots/radius")
+            .and_then(|d| d.read_slice_1d::<f64, _>(s![sr, ..]))
+            .map_err(io)?;
+        b.dataset("snapshots/radius")
+            .and_then(|d| d.write_slice(&v, s![dr, ..]))
+            .map_err(io)?;
     }
     copy1!("tasks/wall_seconds", f64);
     copy1!("tasks/attempts", u32);
-    copy1!("tasks/error", hdf5::types::FixedUnicode<{ super::schema::ERROR_BYTES }>);
+    copy1!(
+        "tasks/error",
+        hdf5::types::FixedUnicode<{ super::schema::ERROR_BYTES }>
+    );
     copy1!("tasks/status", u8);
     Ok(())
 }

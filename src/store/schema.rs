@@ -73,42 +73,170 @@ pub struct IntField {
 
 /// Float summaries. AQRD tasks store the tilde quantities (σ̃, γ̃, Ĩ) under the same names.
 pub const FLOAT_FIELDS: &[FloatField] = &[
-    FloatField { name: "box_l", doc: "box side L (§1)", get: |r| r.box_l },
-    FloatField { name: "strain_amplitude", doc: "γmax (AQS) or γ̃max = (ũmax/L)/√(N/3) (AQRD) (§7, §8)", get: |r| r.strain_amplitude },
-    FloatField { name: "sigma_max", doc: "σmax = ½[σ(+A) − σ(−A)] of the last cycle (§9)", get: |r| r.last_cycle.sigma_max },
-    FloatField { name: "sigma_center", doc: "loop centre σ_c = ½[σ(+A) + σ(−A)] of the last cycle (§9)", get: |r| r.last_cycle.sigma_center },
-    FloatField { name: "gamma_down", doc: "γ_d: first crossing of σ_c on the branch +A → −A (§9)", get: |r| r.last_cycle.gamma_down },
-    FloatField { name: "gamma_up", doc: "γ_u: first crossing of σ_c on the branch −A → +A (§9)", get: |r| r.last_cycle.gamma_up },
-    FloatField { name: "gamma_0", doc: "γ₀ = ½(γ_d − γ_u) (§9)", get: |r| r.last_cycle.gamma_0 },
-    FloatField { name: "loop_area", doc: "I = ∮σ dγ over the last cycle (trapezoid rule; > 0 dissipative) (§9)", get: |r| r.last_cycle.loop_area },
-    FloatField { name: "energy0_per_particle", doc: "U/N of the initial state (§2, §4)", get: |r| r.initial.energy_per_particle },
-    FloatField { name: "pressure0", doc: "pressure p of the initial state (§6)", get: |r| r.initial.pressure },
-    FloatField { name: "shear_stress0", doc: "residual shear stress σ of the initial state (§6)", get: |r| r.initial.shear_stress },
-    FloatField { name: "mu0", doc: "μ₀ of the task's protocol at the initial state: μ_AQS or μ_AQRD (§9)", get: |r| r.mu0() },
-    FloatField { name: "mu0_aqs", doc: "μ₀_AQS of the initial state (§9)", get: |r| r.response0.mu_aqs },
-    FloatField { name: "mu0_born", doc: "affine (Born) shear modulus of the initial state (§9)", get: |r| r.response0.mu_born },
-    FloatField { name: "kappa0", doc: "κ₀ = μ₀_AQRD/μ₀_AQS (AQRD; NaN for AQS) (§9)", get: |r| r.response0.kappa },
-    FloatField { name: "pattern_variance0", doc: "𝔉₀ of the task's driving pattern (AQS: the centred affine one) (§9)", get: |r| r.pattern_variance0() },
-    FloatField { name: "pattern_variance0_aqs", doc: "𝔉₀^AQS of the centred affine pattern (§9)", get: |r| r.response0.pattern_variance_aqs },
-    FloatField { name: "energy_end_per_particle", doc: "U/N at the last snapshot (§9)", get: |r| r.end.energy_per_particle },
-    FloatField { name: "pressure_end", doc: "pressure at the last snapshot (§6)", get: |r| r.end.pressure },
-    FloatField { name: "mu_end", doc: "μ of the task's protocol at the last snapshot (§9)", get: |r| r.mu_end() },
-    FloatField { name: "mu_end_aqs", doc: "μ_AQS at the last snapshot (§9)", get: |r| r.response_end.mu_aqs },
-    FloatField { name: "kappa_end", doc: "κ at the last snapshot (AQRD; NaN for AQS) (§9)", get: |r| r.response_end.kappa },
-    FloatField { name: "pattern_variance_end", doc: "𝔉 of the driving pattern at the last snapshot (§9)", get: |r| r.pattern_variance_end() },
-    FloatField { name: "pattern_variance_end_aqs", doc: "𝔉^AQS at the last snapshot (§9)", get: |r| r.response_end.pattern_variance_aqs },
-    FloatField { name: "max_residual_force", doc: "largest residual max|Fᵢ| over all steps (projected for AQRD) (§5)", get: |r| r.max_residual_force },
+    FloatField {
+        name: "box_l",
+        doc: "box side L (§1)",
+        get: |r| r.box_l,
+    },
+    FloatField {
+        name: "strain_amplitude",
+        doc: "γmax (AQS) or γ̃max = (ũmax/L)/√(N/3) (AQRD) (§7, §8)",
+        get: |r| r.strain_amplitude,
+    },
+    FloatField {
+        name: "sigma_max",
+        doc: "σmax = ½[σ(+A) − σ(−A)] of the last cycle (§9)",
+        get: |r| r.last_cycle.sigma_max,
+    },
+    FloatField {
+        name: "sigma_center",
+        doc: "loop centre σ_c = ½[σ(+A) + σ(−A)] of the last cycle (§9)",
+        get: |r| r.last_cycle.sigma_center,
+    },
+    FloatField {
+        name: "gamma_down",
+        doc: "γ_d: first crossing of σ_c on the branch +A → −A (§9)",
+        get: |r| r.last_cycle.gamma_down,
+    },
+    FloatField {
+        name: "gamma_up",
+        doc: "γ_u: first crossing of σ_c on the branch −A → +A (§9)",
+        get: |r| r.last_cycle.gamma_up,
+    },
+    FloatField {
+        name: "gamma_0",
+        doc: "γ₀ = ½(γ_d − γ_u) (§9)",
+        get: |r| r.last_cycle.gamma_0,
+    },
+    FloatField {
+        name: "loop_area",
+        doc: "I = ∮σ dγ over the last cycle (trapezoid rule; > 0 dissipative) (§9)",
+        get: |r| r.last_cycle.loop_area,
+    },
+    FloatField {
+        name: "energy0_per_particle",
+        doc: "U/N of the initial state (§2, §4)",
+        get: |r| r.initial.energy_per_particle,
+    },
+    FloatField {
+        name: "pressure0",
+        doc: "pressure p of the initial state (§6)",
+        get: |r| r.initial.pressure,
+    },
+    FloatField {
+        name: "shear_stress0",
+        doc: "residual shear stress σ of the initial state (§6)",
+        get: |r| r.initial.shear_stress,
+    },
+    FloatField {
+        name: "mu0",
+        doc: "μ₀ of the task's protocol at the initial state: μ_AQS or μ_AQRD (§9)",
+        get: |r| r.mu0(),
+    },
+    FloatField {
+        name: "mu0_aqs",
+        doc: "μ₀_AQS of the initial state (§9)",
+        get: |r| r.response0.mu_aqs,
+    },
+    FloatField {
+        name: "mu0_born",
+        doc: "affine (Born) shear modulus of the initial state (§9)",
+        get: |r| r.response0.mu_born,
+    },
+    FloatField {
+        name: "kappa0",
+        doc: "κ₀ = μ₀_AQRD/μ₀_AQS (AQRD; NaN for AQS) (§9)",
+        get: |r| r.response0.kappa,
+    },
+    FloatField {
+        name: "pattern_variance0",
+        doc: "𝔉₀ of the task's driving pattern (AQS: the centred affine one) (§9)",
+        get: |r| r.pattern_variance0(),
+    },
+    FloatField {
+        name: "pattern_variance0_aqs",
+        doc: "𝔉₀^AQS of the centred affine pattern (§9)",
+        get: |r| r.response0.pattern_variance_aqs,
+    },
+    FloatField {
+        name: "energy_end_per_particle",
+        doc: "U/N at the last snapshot (§9)",
+        get: |r| r.end.energy_per_particle,
+    },
+    FloatField {
+        name: "pressure_end",
+        doc: "pressure at the last snapshot (§6)",
+        get: |r| r.end.pressure,
+    },
+    FloatField {
+        name: "mu_end",
+        doc: "μ of the task's protocol at the last snapshot (§9)",
+        get: |r| r.mu_end(),
+    },
+    FloatField {
+        name: "mu_end_aqs",
+        doc: "μ_AQS at the last snapshot (§9)",
+        get: |r| r.response_end.mu_aqs,
+    },
+    FloatField {
+        name: "kappa_end",
+        doc: "κ at the last snapshot (AQRD; NaN for AQS) (§9)",
+        get: |r| r.response_end.kappa,
+    },
+    FloatField {
+        name: "pattern_variance_end",
+        doc: "𝔉 of the driving pattern at the last snapshot (§9)",
+        get: |r| r.pattern_variance_end(),
+    },
+    FloatField {
+        name: "pattern_variance_end_aqs",
+        doc: "𝔉^AQS at the last snapshot (§9)",
+        get: |r| r.response_end.pattern_variance_aqs,
+    },
+    FloatField {
+        name: "max_residual_force",
+        doc: "largest residual max|Fᵢ| over all steps (projected for AQRD) (§5)",
+        get: |r| r.max_residual_force,
+    },
 ];
 
 /// Integer summaries.
 pub const INT_FIELDS: &[IntField] = &[
-    IntField { name: "contacts0", doc: "contacts of the initial state (§2)", get: |r| r.initial.contacts as u64 },
-    IntField { name: "rattlers0", doc: "rattlers of the initial state (§2)", get: |r| r.initial.rattlers as u64 },
-    IntField { name: "contacts_end", doc: "contacts at the last snapshot (§2)", get: |r| r.end.contacts as u64 },
-    IntField { name: "rattlers_end", doc: "rattlers at the last snapshot (§2)", get: |r| r.end.rattlers as u64 },
-    IntField { name: "stress_drops_last_cycle", doc: "number of stress drops in the last cycle (§9)", get: |r| r.drops.len() as u64 },
-    IntField { name: "fire_iterations", doc: "FIRE iterations of all driving steps (§5)", get: |r| r.fire_iterations },
-    IntField { name: "quench_iterations", doc: "FIRE iterations of the quench to the initial state (§4)", get: |r| r.quench_iterations },
+    IntField {
+        name: "contacts0",
+        doc: "contacts of the initial state (§2)",
+        get: |r| r.initial.contacts as u64,
+    },
+    IntField {
+        name: "rattlers0",
+        doc: "rattlers of the initial state (§2)",
+        get: |r| r.initial.rattlers as u64,
+    },
+    IntField {
+        name: "contacts_end",
+        doc: "contacts at the last snapshot (§2)",
+        get: |r| r.end.contacts as u64,
+    },
+    IntField {
+        name: "rattlers_end",
+        doc: "rattlers at the last snapshot (§2)",
+        get: |r| r.end.rattlers as u64,
+    },
+    IntField {
+        name: "stress_drops_last_cycle",
+        doc: "number of stress drops in the last cycle (§9)",
+        get: |r| r.drops.len() as u64,
+    },
+    IntField {
+        name: "fire_iterations",
+        doc: "FIRE iterations of all driving steps (§5)",
+        get: |r| r.fire_iterations,
+    },
+    IntField {
+        name: "quench_iterations",
+        doc: "FIRE iterations of the quench to the initial state (§4)",
+        get: |r| r.quench_iterations,
+    },
 ];
 
 /// Where each task's rows live.
@@ -128,7 +256,14 @@ pub struct Layout {
 }
 
 impl Layout {
-    pub fn new(tasks: Vec<Task>, k: Vec<usize>, cycles: usize, n: usize, record_curve: bool, record_snapshots: bool) -> Layout {
+    pub fn new(
+        tasks: Vec<Task>,
+        k: Vec<usize>,
+        cycles: usize,
+        n: usize,
+        record_curve: bool,
+        record_snapshots: bool,
+    ) -> Layout {
         assert_eq!(tasks.len(), k.len());
         let mut curve_offset = Vec::with_capacity(k.len());
         let mut curve_length = Vec::with_capacity(k.len());
@@ -136,7 +271,11 @@ impl Layout {
         let mut drop_capacity = Vec::with_capacity(k.len());
         let (mut co, mut dof) = (0u64, 0u64);
         for &kk in &k {
-            let len = if record_curve { (1 + kk + 4 * kk * cycles) as u64 } else { 0 };
+            let len = if record_curve {
+                (1 + kk + 4 * kk * cycles) as u64
+            } else {
+                0
+            };
             curve_offset.push(co);
             curve_length.push(len);
             co += len;
@@ -145,7 +284,18 @@ impl Layout {
             drop_capacity.push(cap);
             dof += cap;
         }
-        Layout { tasks, k, cycles, n, record_curve, record_snapshots, curve_offset, curve_length, drop_offset, drop_capacity }
+        Layout {
+            tasks,
+            k,
+            cycles,
+            n,
+            record_curve,
+            record_snapshots,
+            curve_offset,
+            curve_length,
+            drop_offset,
+            drop_capacity,
+        }
     }
 
     pub fn rows(&self) -> usize {
@@ -153,11 +303,15 @@ impl Layout {
     }
 
     pub fn curve_total(&self) -> u64 {
-        self.curve_offset.last().map_or(0, |o| o + self.curve_length.last().unwrap())
+        self.curve_offset
+            .last()
+            .map_or(0, |o| o + self.curve_length.last().unwrap())
     }
 
     pub fn drops_total(&self) -> u64 {
-        self.drop_offset.last().map_or(0, |o| o + self.drop_capacity.last().unwrap())
+        self.drop_offset
+            .last()
+            .map_or(0, |o| o + self.drop_capacity.last().unwrap())
     }
 
     /// Bytes the file will occupy (datasets only), for the up-front disk check.
@@ -165,7 +319,8 @@ impl Layout {
         let rows = self.rows() as u64;
         let n = self.n as u64;
         let t = self.cycles as u64;
-        let mut b = rows * (8 * 16 + ERROR_BYTES as u64) + rows * 8 * (FLOAT_FIELDS.len() + INT_FIELDS.len()) as u64;
+        let mut b = rows * (8 * 16 + ERROR_BYTES as u64)
+            + rows * 8 * (FLOAT_FIELDS.len() + INT_FIELDS.len()) as u64;
         b += rows * t * 8;
         b += self.curve_total() * 28 + self.drops_total() * 20;
         if self.record_snapshots {

@@ -35,8 +35,14 @@ pub const QUICK_JOB: &str = include_str!("../../jobs/quick.toml");
 pub const QUICK_JOB_SOURCE: &str = "jobs/quick.toml (embedded)";
 /// Configs the embedded job may name, by the path written in it.
 pub const EMBEDDED_CONFIGS: &[(&str, &str)] = &[
-    ("../configs/small.toml", include_str!("../../configs/small.toml")),
-    ("../configs/paper.toml", include_str!("../../configs/paper.toml")),
+    (
+        "../configs/small.toml",
+        include_str!("../../configs/small.toml"),
+    ),
+    (
+        "../configs/paper.toml",
+        include_str!("../../configs/paper.toml"),
+    ),
 ];
 
 /// Largest seed index accepted (seed indices are u64 internally; this keeps first + count sane).
@@ -117,14 +123,26 @@ fn same(a: f64, b: f64) -> bool {
 
 fn check_list(source: &str, key: &str, values: &[f64], what: &str) -> Result<(), InputError> {
     if values.is_empty() {
-        return Err(InputError::new(source, key, format!("must list at least one {what}")));
+        return Err(InputError::new(
+            source,
+            key,
+            format!("must list at least one {what}"),
+        ));
     }
     for (i, &v) in values.iter().enumerate() {
         if !(v.is_finite() && v > 0.0) {
-            return Err(InputError::new(source, format!("{key}[{i}]"), format!("must be a finite number > 0 (got {v})")));
+            return Err(InputError::new(
+                source,
+                format!("{key}[{i}]"),
+                format!("must be a finite number > 0 (got {v})"),
+            ));
         }
         if let Some(j) = values[..i].iter().position(|&u| same(u, v)) {
-            return Err(InputError::new(source, format!("{key}[{i}]"), format!("duplicates {key}[{j}] = {}", values[j])));
+            return Err(InputError::new(
+                source,
+                format!("{key}[{i}]"),
+                format!("duplicates {key}[{j}] = {}", values[j]),
+            ));
         }
     }
     Ok(())
@@ -150,8 +168,21 @@ impl LoadedJob {
         let job = Job::parse(&text, &source)?;
         let config_path = resolve(path, &job.config);
         let config_source = config_path.display().to_string();
-        let config_text = read_text(&config_path).map_err(|e| InputError::new(&source, "config", format!("names {}: {}", e.source, e.message)))?;
-        Self::build(job, text, source, &config_text, config_source, default_name(path))
+        let config_text = read_text(&config_path).map_err(|e| {
+            InputError::new(
+                &source,
+                "config",
+                format!("names {}: {}", e.source, e.message),
+            )
+        })?;
+        Self::build(
+            job,
+            text,
+            source,
+            &config_text,
+            config_source,
+            default_name(path),
+        )
     }
 
     /// The embedded quick job (`memsweep sweep` without a job file).
@@ -160,42 +191,84 @@ impl LoadedJob {
         let (cfg_path, cfg_text) = EMBEDDED_CONFIGS
             .iter()
             .find(|(p, _)| *p == job.config)
-            .ok_or_else(|| InputError::new(QUICK_JOB_SOURCE, "config", format!("names '{}', which is not embedded", job.config)))?;
-        Self::build(job, QUICK_JOB.to_string(), QUICK_JOB_SOURCE.into(), cfg_text, format!("configs/{} (embedded)", cfg_path.trim_start_matches("../configs/")), "quick".into())
+            .ok_or_else(|| {
+                InputError::new(
+                    QUICK_JOB_SOURCE,
+                    "config",
+                    format!("names '{}', which is not embedded", job.config),
+                )
+            })?;
+        Self::build(
+            job,
+            QUICK_JOB.to_string(),
+            QUICK_JOB_SOURCE.into(),
+            cfg_text,
+            format!(
+                "configs/{} (embedded)",
+                cfg_path.trim_start_matches("../configs/")
+            ),
+            "quick".into(),
+        )
     }
 
-    fn build(job: Job, job_text: String, source: String, config_text: &str, config_source: String, default_name: String) -> Result<LoadedJob, InputError> {
+    fn build(
+        job: Job,
+        job_text: String,
+        source: String,
+        config_text: &str,
+        config_source: String,
+        default_name: String,
+    ) -> Result<LoadedJob, InputError> {
         let mut config = Config::from_toml_str(config_text, &config_source)?;
         let src = source.as_str();
         if let Some(c) = job.cycles {
             if c == 0 || c > 10_000 {
-                return Err(InputError::new(src, "cycles", format!("must be in [1, 10000] (got {c})")));
+                return Err(InputError::new(
+                    src,
+                    "cycles",
+                    format!("must be in [1, 10000] (got {c})"),
+                ));
             }
             config.drive.cycles = c;
         }
         if let Some(name) = &job.name {
             if name.trim().is_empty() || name.len() > 200 {
-                return Err(InputError::new(src, "name", "must be a non-empty string of at most 200 characters"));
+                return Err(InputError::new(
+                    src,
+                    "name",
+                    "must be a non-empty string of at most 200 characters",
+                ));
             }
         }
         if job.seeds.count == 0 {
             return Err(InputError::new(src, "[seeds] count", "must be ≥ 1 (got 0)"));
         }
-        if job.seeds.first > MAX_SEED || job.seeds.count > MAX_SEED - job.seeds.first.min(MAX_SEED) {
+        if job.seeds.first > MAX_SEED || job.seeds.count > MAX_SEED - job.seeds.first.min(MAX_SEED)
+        {
             return Err(InputError::new(
                 src,
                 "[seeds]",
-                format!("first + count must be ≤ 2^48 = {MAX_SEED} (got first = {}, count = {})", job.seeds.first, job.seeds.count),
+                format!(
+                    "first + count must be ≤ 2^48 = {MAX_SEED} (got first = {}, count = {})",
+                    job.seeds.first, job.seeds.count
+                ),
             ));
         }
         if job.aqs.is_none() && job.aqrd.is_none() {
-            return Err(InputError::whole(src, "names no protocol: add an [aqs] and/or an [aqrd] table"));
+            return Err(InputError::whole(
+                src,
+                "names no protocol: add an [aqs] and/or an [aqrd] table",
+            ));
         }
         let mut tasks = Vec::new();
         let mut k = Vec::new();
         let seeds: Vec<u64> = (job.seeds.first..job.seeds.first + job.seeds.count).collect();
         let step_error = |key: String, m: String, step_key: &str, step: f64| {
-            InputError::new(src, key, format!("{m}; the step is {step_key} = {step} in {config_source}"))
+            InputError::new(
+                src,
+                key,
+                format!("{m}; the step is {step_key} = {step} in {config_source}"),
+            )
         };
         let mut count = 0usize;
         if let Some(aqs) = &job.aqs {
@@ -207,11 +280,19 @@ impl LoadedJob {
             check_list(src, "[aqrd] amplitudes", &aqrd.amplitudes, "amplitude")?;
             for (i, ex) in aqrd.exclude.iter().enumerate() {
                 if !aqrd.xi.iter().any(|&x| same(x, ex.xi)) {
-                    return Err(InputError::new(src, format!("[aqrd] exclude[{i}].xi"), format!("= {} is not in [aqrd] xi", ex.xi)));
+                    return Err(InputError::new(
+                        src,
+                        format!("[aqrd] exclude[{i}].xi"),
+                        format!("= {} is not in [aqrd] xi", ex.xi),
+                    ));
                 }
                 for (j, &a) in ex.amplitudes.iter().enumerate() {
                     if !aqrd.amplitudes.iter().any(|&b| same(a, b)) {
-                        return Err(InputError::new(src, format!("[aqrd] exclude[{i}].amplitudes[{j}]"), format!("= {a} is not in [aqrd] amplitudes")));
+                        return Err(InputError::new(
+                            src,
+                            format!("[aqrd] exclude[{i}].amplitudes[{j}]"),
+                            format!("= {a} is not in [aqrd] amplitudes"),
+                        ));
                     }
                 }
             }
@@ -224,10 +305,24 @@ impl LoadedJob {
         let mut id = 0u64;
         if let Some(aqs) = &job.aqs {
             for (i, &a) in aqs.amplitudes.iter().enumerate() {
-                let kk = Schedule::steps_per_amplitude(a, config.drive.strain_step)
-                    .map_err(|m| step_error(format!("[aqs] amplitudes[{i}]"), m, "[drive] strain_step", config.drive.strain_step))?;
+                let kk =
+                    Schedule::steps_per_amplitude(a, config.drive.strain_step).map_err(|m| {
+                        step_error(
+                            format!("[aqs] amplitudes[{i}]"),
+                            m,
+                            "[drive] strain_step",
+                            config.drive.strain_step,
+                        )
+                    })?;
                 for &seed in &seeds {
-                    tasks.push(Task { id, protocol: Protocol::Aqs, xi: None, amplitude: a, seed, job_seed: job.job_seed });
+                    tasks.push(Task {
+                        id,
+                        protocol: Protocol::Aqs,
+                        xi: None,
+                        amplitude: a,
+                        seed,
+                        job_seed: job.job_seed,
+                    });
                     k.push(kk);
                     id += 1;
                 }
@@ -236,14 +331,31 @@ impl LoadedJob {
         if let Some(aqrd) = &job.aqrd {
             for &xi in &aqrd.xi {
                 for (i, &a) in aqrd.amplitudes.iter().enumerate() {
-                    let excluded = aqrd.exclude.iter().any(|ex| same(ex.xi, xi) && ex.amplitudes.iter().any(|&b| same(a, b)));
+                    let excluded = aqrd
+                        .exclude
+                        .iter()
+                        .any(|ex| same(ex.xi, xi) && ex.amplitudes.iter().any(|&b| same(a, b)));
                     if excluded {
                         continue;
                     }
                     let kk = Schedule::steps_per_amplitude(a, config.drive.displacement_step)
-                        .map_err(|m| step_error(format!("[aqrd] amplitudes[{i}]"), m, "[drive] displacement_step", config.drive.displacement_step))?;
+                        .map_err(|m| {
+                            step_error(
+                                format!("[aqrd] amplitudes[{i}]"),
+                                m,
+                                "[drive] displacement_step",
+                                config.drive.displacement_step,
+                            )
+                        })?;
                     for &seed in &seeds {
-                        tasks.push(Task { id, protocol: Protocol::Aqrd, xi: Some(xi), amplitude: a, seed, job_seed: job.job_seed });
+                        tasks.push(Task {
+                            id,
+                            protocol: Protocol::Aqrd,
+                            xi: Some(xi),
+                            amplitude: a,
+                            seed,
+                            job_seed: job.job_seed,
+                        });
                         k.push(kk);
                         id += 1;
                     }
@@ -251,7 +363,16 @@ impl LoadedJob {
             }
         }
         let name = job.name.clone().unwrap_or(default_name);
-        Ok(LoadedJob { job, name, source, job_text, config, config_source, tasks, k })
+        Ok(LoadedJob {
+            job,
+            name,
+            source,
+            job_text,
+            config,
+            config_source,
+            tasks,
+            k,
+        })
     }
 
     /// Number of quasistatic steps of task i: K (ramp) + 4KT (cycles).
@@ -285,7 +406,9 @@ fn resolve(job_path: &Path, config: &str) -> PathBuf {
 }
 
 fn default_name(path: &Path) -> String {
-    path.file_stem().map(|s| s.to_string_lossy().to_string()).unwrap_or_else(|| "job".into())
+    path.file_stem()
+        .map(|s| s.to_string_lossy().to_string())
+        .unwrap_or_else(|| "job".into())
 }
 
 #[cfg(test)]
@@ -294,7 +417,8 @@ mod tests {
 
     #[test]
     fn paper_job_has_the_studys_3270_tasks() {
-        let j = LoadedJob::load(&PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("jobs/paper.toml")).unwrap();
+        let j = LoadedJob::load(&PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("jobs/paper.toml"))
+            .unwrap();
         // 16 AQS amplitudes + 6×16 − 3 AQRD combinations, times 30 seeds (PHYSICS.md §11).
         assert_eq!(j.tasks.len(), (16 + 6 * 16 - 3) * 30);
         assert_eq!(j.tasks.len(), 3270);
@@ -304,8 +428,19 @@ mod tests {
         assert_eq!(j.tasks[480].protocol, Protocol::Aqrd);
         assert_eq!(j.tasks[479].protocol, Protocol::Aqs);
         // ũmax/L = 0.15 is omitted at ξ = 1, 2, 9.5 and present at 3.5, 5.5, 7.5.
-        for (xi, present) in [(1.0, false), (2.0, false), (3.5, true), (5.5, true), (7.5, true), (9.5, false)] {
-            let n = j.tasks.iter().filter(|t| t.xi == Some(xi) && same(t.amplitude, 0.15)).count();
+        for (xi, present) in [
+            (1.0, false),
+            (2.0, false),
+            (3.5, true),
+            (5.5, true),
+            (7.5, true),
+            (9.5, false),
+        ] {
+            let n = j
+                .tasks
+                .iter()
+                .filter(|t| t.xi == Some(xi) && same(t.amplitude, 0.15))
+                .count();
             assert_eq!(n, if present { 30 } else { 0 }, "ξ = {xi}");
         }
     }

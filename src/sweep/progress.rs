@@ -22,9 +22,11 @@ impl Progress {
         let bar = if !quiet && tty {
             let b = ProgressBar::with_draw_target(Some(total as u64), ProgressDrawTarget::stderr());
             b.set_style(
-                ProgressStyle::with_template("{spinner} [{elapsed_precise}] [{bar:30}] {pos}/{len} tasks {msg} ETA {eta}")
-                    .expect("valid template")
-                    .progress_chars("=> "),
+                ProgressStyle::with_template(
+                    "{spinner} [{elapsed_precise}] [{bar:30}] {pos}/{len} tasks {msg} ETA {eta}",
+                )
+                .expect("valid template")
+                .progress_chars("=> "),
             );
             b.set_position(already as u64);
             b.reset_eta();
@@ -32,7 +34,15 @@ impl Progress {
         } else {
             None
         };
-        Progress { bar, log: !quiet && !tty, total, done: already, failed: 0, start: Instant::now(), already }
+        Progress {
+            bar,
+            log: !quiet && !tty,
+            total,
+            done: already,
+            failed: 0,
+            start: Instant::now(),
+            already,
+        }
     }
 
     fn rate(&self) -> f64 {
@@ -49,10 +59,19 @@ impl Progress {
         }
         let rate = self.rate();
         let left = self.total.saturating_sub(self.done + self.failed);
-        let eta = if rate > 0.0 { left as f64 / rate } else { f64::NAN };
+        let eta = if rate > 0.0 {
+            left as f64 / rate
+        } else {
+            f64::NAN
+        };
         if let Some(b) = &self.bar {
             b.set_position((self.done + self.failed) as u64);
-            b.set_message(format!("({} done, {} failed, {:.2}/min)", self.done, self.failed, rate * 60.0));
+            b.set_message(format!(
+                "({} done, {} failed, {:.2}/min)",
+                self.done,
+                self.failed,
+                rate * 60.0
+            ));
             if let Some(e) = error {
                 b.println(format!("failed: {label}: {e}"));
             }

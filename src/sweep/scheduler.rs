@@ -129,7 +129,13 @@ fn spawn_local<C: Compute + 'static>(compute: Arc<C>) -> LocalWorker<C::Output> 
             }
         })
         .expect("spawn the local worker thread");
-    LocalWorker { tx, rx, abort, busy: None, handle: Some(handle) }
+    LocalWorker {
+        tx,
+        rx,
+        abort,
+        busy: None,
+        handle: Some(handle),
+    }
 }
 
 fn encode<T: Serialize>(v: &T) -> Vec<u8> {
@@ -153,7 +159,11 @@ pub fn master<C: Compute + 'static, S: Store<C::Output>>(
     let mut busy: Vec<Option<Assignment>> = vec![None; size];
     let mut remote_stopped = 0usize;
     let mut tally = Tally::default();
-    let mut local = if opts.master_computes || size == 1 { Some(spawn_local(compute)) } else { None };
+    let mut local = if opts.master_computes || size == 1 {
+        Some(spawn_local(compute))
+    } else {
+        None
+    };
     let mut draining = false;
     let mut drain_started = Instant::now();
     let mut abort_sent = false;
@@ -162,7 +172,10 @@ pub fn master<C: Compute + 'static, S: Store<C::Output>>(
         if draining {
             None
         } else {
-            queue.pop_front().map(|row| Assignment { row, attempt: plan.attempt[row] })
+            queue.pop_front().map(|row| Assignment {
+                row,
+                attempt: plan.attempt[row],
+            })
         }
     };
     let mut record = |tally: &mut Tally, rep: &Report| {
@@ -181,12 +194,20 @@ pub fn master<C: Compute + 'static, S: Store<C::Output>>(
             draining = true;
             drain_started = Instant::now();
             tally.stopped_by_request = tally.fatal.is_none();
-            (opts.on_drain)(busy.iter().filter(|b| b.is_some()).count() + local.as_ref().map_or(0, |l| l.busy.is_some() as usize));
+            (opts.on_drain)(
+                busy.iter().filter(|b| b.is_some()).count()
+                    + local.as_ref().map_or(0, |l| l.busy.is_some() as usize),
+            );
         }
-        if draining && !abort_sent && (drain_started.elapsed() >= opts.grace || tally.fatal.is_some()) {
+        if draining
+            && !abort_sent
+            && (drain_started.elapsed() >= opts.grace || tally.fatal.is_some())
+        {
             for (r, b) in busy.iter().enumerate() {
                 if b.is_some() {
-                    world.process_at_rank(r as i32).send_with_tag(&[0u8][..], TAG_ABORT);
+                    world
+                        .process_at_rank(r as i32)
+                        .send_with_tag(&[0u8][..], TAG_ABORT);
                 }
             }
             if let Some(l) = &local {
@@ -212,11 +233,15 @@ pub fn master<C: Compute + 'static, S: Store<C::Output>>(
             let stop = opts.term.load(Ordering::Relaxed) || tally.fatal.is_some();
             match next(&mut queue, draining || stop) {
                 Some(a) => {
-                    world.process_at_rank(src as i32).send_with_tag(&encode(&a)[..], TAG_TASK);
+                    world
+                        .process_at_rank(src as i32)
+                        .send_with_tag(&encode(&a)[..], TAG_TASK);
                     busy[src] = Some(a);
                 }
                 None => {
-                    world.process_at_rank(src as i32).send_with_tag(&[0u8][..], TAG_STOP);
+                    world
+                        .process_at_rank(src as i32)
+                        .send_with_tag(&[0u8][..], TAG_STOP);
                     remote_stopped += 1;
                 }
             }
@@ -230,7 +255,14 @@ pub fn master<C: Compute + 'static, S: Store<C::Output>>(
                 if outcome == Outcome::Interrupted && !draining {
                     opts.term.store(true, Ordering::Relaxed);
                 }
-                record(&mut tally, &Report { row: a.row, outcome, wall_seconds: wall });
+                record(
+                    &mut tally,
+                    &Report {
+                        row: a.row,
+                        outcome,
+                        wall_seconds: wall,
+                    },
+                );
             }
             let stop = draining || opts.term.load(Ordering::Relaxed) || tally.fatal.is_some();
             if l.busy.is_none() {
@@ -265,7 +297,13 @@ pub fn master<C: Compute + 'static, S: Store<C::Output>>(
 }
 
 /// Runs a worker (rank ≥ 1) until the master says STOP.
-pub fn worker<C: Compute, S: Store<C::Output>>(world: &SimpleCommunicator, compute: &C, store: &mut S, term: &AtomicBool, grace: Duration) {
+pub fn worker<C: Compute, S: Store<C::Output>>(
+    world: &SimpleCommunicator,
+    compute: &C,
+    store: &mut S,
+    term: &AtomicBool,
+    grace: Duration,
+) {
     let master = world.process_at_rank(0);
     master.send_with_tag(&[0u8][..], TAG_READY);
     let abort = AtomicBool::new(false);
@@ -293,14 +331,26 @@ pub fn worker<C: Compute, S: Store<C::Output>>(world: &SimpleCommunicator, compu
                 };
                 // Own signal: abort after the grace period (the master, told by mpirun/srun too,
                 // normally sends ABORT itself).
-                let wrapped = TermWatch { term, grace, abort: &abort, since: std::cell::Cell::new(None) };
+                let wrapped = TermWatch {
+                    term,
+                    grace,
+                    abort: &abort,
+                    since: std::cell::Cell::new(None),
+                };
                 let out = compute.compute(a.row, &abort, &|| {
                     check();
                     wrapped.poll();
                 });
                 let wall = t0.elapsed().as_secs_f64();
                 let outcome = store.store(a.row, a.attempt, out, wall);
-                master.send_with_tag(&encode(&Report { row: a.row, outcome, wall_seconds: wall })[..], TAG_RESULT);
+                master.send_with_tag(
+                    &encode(&Report {
+                        row: a.row,
+                        outcome,
+                        wall_seconds: wall,
+                    })[..],
+                    TAG_RESULT,
+                );
             }
             _ => {}
         }

@@ -7,7 +7,10 @@ use serde_json::Value;
 use std::path::PathBuf;
 
 pub fn data_path(name: &str) -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("tests").join("data").join(name)
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .join("tests")
+        .join("data")
+        .join(name)
 }
 
 pub fn load(name: &str) -> Value {
@@ -26,12 +29,15 @@ pub fn vec1(v: &Value) -> Vec<f64> {
 /// An N×2 array as two columns.
 pub fn cols(v: &Value) -> (Vec<f64>, Vec<f64>) {
     let rows = v.as_array().expect("array");
-    (rows.iter().map(|r| f(&r[0])).collect(), rows.iter().map(|r| f(&r[1])).collect())
+    (
+        rows.iter().map(|r| f(&r[0])).collect(),
+        rows.iter().map(|r| f(&r[1])).collect(),
+    )
 }
 
 /// An M×M grid, row-major G[a][b] → out[a*M + b].
 pub fn grid(v: &Value) -> Vec<f64> {
-    v.as_array().expect("array").iter().flat_map(|row| vec1(row)).collect()
+    v.as_array().expect("array").iter().flat_map(vec1).collect()
 }
 
 /// The packing of a fixture: `positions` (or `positions_reduced`), radii, L, at strain γ.
@@ -53,7 +59,10 @@ pub fn rel(a: f64, b: f64) -> f64 {
 #[track_caller]
 pub fn assert_rel(got: f64, want: f64, tol: f64, what: &str) {
     let r = rel(got, want);
-    assert!(r <= tol, "{what}: got {got:e}, want {want:e}, relative deviation {r:e} > {tol:e}");
+    assert!(
+        r <= tol,
+        "{what}: got {got:e}, want {want:e}, relative deviation {r:e} > {tol:e}"
+    );
 }
 
 /// The memsweep binary under test.
