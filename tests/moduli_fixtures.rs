@@ -118,3 +118,37 @@ fn moduli_kappa_and_pattern_variance_n64() {
 fn moduli_kappa_and_pattern_variance_n256_with_rattler() {
     check_packing("packing_N256.json");
 }
+
+/// The library's finite-difference route (FIRE to 1e-12, h = 1e-6) agrees with the Hessian route
+/// within 1e-4 relative, the tolerance FIXTURES.md gives for FIRE at ftol 1e-12 (the reference's
+/// own FIRE route deviates by 1.9e-5 / 7.6e-6 (AQS) and 1.9e-6 / 5.3e-7 (AQRD)).
+#[test]
+fn finite_difference_route_agrees_with_hessian_route() {
+    use memsweep::measure::fd;
+    use memsweep::minimize::FireParams;
+    let params = FireParams {
+        ftol: 1e-12,
+        max_iterations: 500_000,
+        dt0: 0.1,
+        dt_max: 1.0,
+        dt_min: 1e-4,
+        n_delay: 5,
+        f_inc: 1.1,
+        f_dec: 0.5,
+        alpha0: 0.1,
+        f_alpha: 0.99,
+    };
+    for name in ["packing_N64.json", "packing_N256.json"] {
+        let fix = load(name);
+        let p = packing(&fix, "positions", 0.0);
+        let mut ff = ForceField::new(Potential::Hertz, 0.25);
+        let contacts = ff.contacts(&p);
+        let (cx, cy) = cols(&fix["pattern"]["c"]);
+        let exact =
+            linear_response(Potential::Hertz, &p, &contacts, Some((&cx, &cy)), opts()).unwrap();
+        let a = fd::mu_aqs(&p, Potential::Hertz, 0.25, params, fd::FD_STEP).unwrap();
+        let b = fd::mu_aqrd(&p, &cx, &cy, Potential::Hertz, 0.25, params, fd::FD_STEP).unwrap();
+        assert_rel(a, exact.mu_aqs, 1e-4, "μ_AQS FD vs Hessian");
+        assert_rel(b, exact.mu_aqrd, 1e-4, "μ_AQRD FD vs Hessian");
+    }
+}

@@ -3,6 +3,7 @@
 //! drops.
 
 pub mod drops;
+pub mod fd;
 pub mod loops;
 pub mod memory;
 pub mod moduli;
