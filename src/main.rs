@@ -110,6 +110,30 @@ enum Command {
         #[arg(long)]
         measure: bool,
     },
+    /// Measure the hot loops (force, FIRE, AQS/AQRD steps, moduli, scheduler) on the standard state.
+    Bench {
+        /// Config of the standard state (default: the embedded configs/paper.toml, N = 2048).
+        #[arg(long)]
+        config: Option<PathBuf>,
+        /// Force tolerance of the benchmark minimizations.
+        #[arg(long, default_value_t = 1e-13)]
+        ftol: f64,
+        /// Quasistatic steps per protocol.
+        #[arg(long, default_value_t = 200)]
+        steps: usize,
+        /// Trivial tasks for the scheduler throughput.
+        #[arg(long, default_value_t = 20000)]
+        scheduler_tasks: usize,
+        /// One line of JSON.
+        #[arg(long)]
+        json: bool,
+    },
+    /// (internal) Scheduler throughput with trivial tasks; run under mpirun by `bench`.
+    #[command(hide = true)]
+    BenchScheduler {
+        #[arg(long, default_value_t = 20000)]
+        tasks: usize,
+    },
     /// Merge the shard files of one job into one file.
     Merge {
         /// Shard files (all K of them).
@@ -191,6 +215,23 @@ fn main() {
                 commands::plan::plan(&j, ms, &src)
             })
             .map(|r| print!("{}", r.text)),
+        Command::Bench {
+            config,
+            ftol,
+            steps,
+            scheduler_tasks,
+            json,
+        } => {
+            let a = commands::bench::BenchArgs {
+                config,
+                ftol,
+                steps,
+                json,
+                scheduler_tasks,
+            };
+            commands::bench::bench(&a).map(|r| commands::bench::print(&r, json))
+        }
+        Command::BenchScheduler { tasks } => commands::bench::bench_scheduler(tasks),
         Command::Merge { inputs, output } => commands::merge::merge(&inputs, &output).map(|n| {
             println!(
                 "merged {} tasks from {} shards into {}",

@@ -2,6 +2,7 @@
 //! [`CommandError`], whose exit code is 2 for bad input, 3 for an interrupted run and 1 for
 //! anything else.
 
+pub mod bench;
 pub mod merge;
 pub mod plan;
 pub mod run;

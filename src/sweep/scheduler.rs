@@ -5,8 +5,12 @@
 //! and HDF5 calls, so MPI_THREAD_FUNNELED suffices). With one rank (a singleton, no mpirun) the
 //! same code path runs with no remote workers.
 //!
-//! Waiting never spins a core: Open MPI's blocking calls busy-poll, so every wait here is a
-//! non-blocking probe followed by a sleep that backs off from 20 µs to 10 ms.
+//! Waiting never spins a core for long: Open MPI's blocking calls busy-poll, so every wait here
+//! is a non-blocking probe, repeated in a tight loop for 1 ms after the master's last message
+//! (more are usually microseconds away), then between sleeps that back off from 50 µs to 1 ms:
+//! an idle master wakes about a thousand times a second (≈1 % of a core), a busy one hands out
+//! far more than 2,000 tasks per second (`memsweep bench`). A worker waiting for the master's
+//! reply (which always comes at once) polls for up to 2 ms before it sleeps (back-off up to 5 ms).
 //!
 //! Stopping (SIGTERM/SIGINT, `term` flag): the master hands out nothing more; after the grace
 //! period it sends ABORT to busy workers (and aborts its local task), which stop at their next
@@ -26,8 +30,54 @@ const TAG_TASK: i32 = 10;
 const TAG_STOP: i32 = 11;
 const TAG_ABORT: i32 = 12;
 
-const BACKOFF_MIN: Duration = Duration::from_micros(20);
-const BACKOFF_MAX: Duration = Duration::from_millis(10);
+/// Yield-then-sleep waiting between non-blocking probes (module docs).
+struct Waiter {
+    last_active: Instant,
+    backoff: Duration,
+    spin: Duration,
+    min: Duration,
+    max: Duration,
+}
+
+impl Waiter {
+    fn master() -> Waiter {
+        Self::new(
+            Duration::from_millis(1),
+            Duration::from_micros(50),
+            Duration::from_millis(1),
+        )
+    }
+    fn worker() -> Waiter {
+        Self::new(
+            Duration::from_millis(2),
+            Duration::from_micros(50),
+            Duration::from_millis(5),
+        )
+    }
+    fn new(spin: Duration, min: Duration, max: Duration) -> Waiter {
+        Waiter {
+            last_active: Instant::now(),
+            backoff: min,
+            spin,
+            min,
+            max,
+        }
+    }
+    fn active(&mut self) {
+        self.last_active = Instant::now();
+        self.backoff = self.min;
+    }
+    fn wait(&mut self) {
+        if self.last_active.elapsed() < self.spin {
+            // Not yield_now: on a busy node sched_yield hands the core to any runnable process
+            // for a whole time slice (milliseconds), which measured 130 tasks/s instead of 10⁵.
+            std::hint::spin_loop();
+        } else {
+            std::thread::sleep(self.backoff);
+            self.backoff = (self.backoff * 2).min(self.max);
+        }
+    }
+}
 
 /// How one task ended, as reported to the master.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -167,7 +217,7 @@ pub fn master<C: Compute + 'static, S: Store<C::Output>>(
     let mut draining = false;
     let mut drain_started = Instant::now();
     let mut abort_sent = false;
-    let mut backoff = BACKOFF_MIN;
+    let mut waiter = Waiter::master();
     let next = |queue: &mut VecDeque<usize>, draining: bool| -> Option<Assignment> {
         if draining {
             None
@@ -280,10 +330,9 @@ pub fn master<C: Compute + 'static, S: Store<C::Output>>(
             break;
         }
         if active {
-            backoff = BACKOFF_MIN;
+            waiter.active();
         } else {
-            std::thread::sleep(backoff);
-            backoff = (backoff * 2).min(BACKOFF_MAX);
+            waiter.wait();
         }
     }
     if let Some(mut l) = local.take() {
@@ -307,14 +356,12 @@ pub fn worker<C: Compute, S: Store<C::Output>>(
     let master = world.process_at_rank(0);
     master.send_with_tag(&[0u8][..], TAG_READY);
     let abort = AtomicBool::new(false);
-    let mut backoff = BACKOFF_MIN;
+    let mut waiter = Waiter::worker();
     loop {
         let Some((msg, status)) = master.immediate_matched_probe() else {
-            std::thread::sleep(backoff);
-            backoff = (backoff * 2).min(BACKOFF_MAX);
+            waiter.wait();
             continue;
         };
-        backoff = BACKOFF_MIN;
         let (bytes, _) = (msg, status).matched_receive_vec::<u8>();
         match status.tag() {
             TAG_STOP => return,
@@ -374,5 +421,65 @@ impl TermWatch<'_> {
                 self.abort.store(true, Ordering::Relaxed);
             }
         }
+    }
+}
+
+/// A task that does nothing (scheduler throughput).
+struct Noop;
+
+impl Compute for Noop {
+    type Output = ();
+    fn compute(&self, _row: usize, _abort: &AtomicBool, check: &dyn Fn()) {
+        check();
+    }
+}
+
+struct NoStore;
+
+impl Store<()> for NoStore {
+    fn start(&mut self, _row: usize, _attempt: u32) {}
+    fn store(&mut self, _row: usize, _attempt: u32, _output: (), _wall: f64) -> Outcome {
+        Outcome::Done
+    }
+}
+
+/// Master throughput with trivial tasks on the current MPI world (run under mpirun for remote
+/// workers; rank 0 then only schedules). Returns tasks per second on rank 0 (0 elsewhere).
+pub fn throughput_on(world: &SimpleCommunicator, tasks: usize) -> f64 {
+    let term = AtomicBool::new(false);
+    let plan = Plan {
+        queue: (0..tasks).collect(),
+        attempt: vec![1; tasks],
+    };
+    if world.rank() == 0 {
+        let t0 = Instant::now();
+        let mut on_report = |_: &Report| {};
+        let mut on_drain = |_: usize| {};
+        let tally = master(
+            world,
+            plan,
+            Arc::new(Noop),
+            &mut NoStore,
+            MasterOptions {
+                master_computes: world.size() == 1,
+                term: &term,
+                grace: Duration::ZERO,
+                on_report: &mut on_report,
+                on_drain: &mut on_drain,
+            },
+        );
+        assert_eq!(tally.done, tasks, "every trivial task reported");
+        tasks as f64 / t0.elapsed().as_secs_f64()
+    } else {
+        worker(world, &Noop, &mut NoStore, &term, Duration::ZERO);
+        0.0
+    }
+}
+
+/// [`throughput_on`] in this process (initializes MPI as a singleton).
+pub fn throughput(tasks: usize, _dir: &std::path::Path) -> f64 {
+    match mpi::initialize_with_threading(mpi::Threading::Funneled) {
+        Some((universe, _)) => throughput_on(&universe.world(), tasks),
+        None => f64::NAN,
     }
 }

@@ -1,0 +1,263 @@
+//! `memsweep bench [--config C] [--json]`: the hot loops measured on the standard state — the
+//! seed-0 inherent state of the config (N = 2048, φ = 0.95 for configs/paper.toml) — at the
+//! benchmark tolerance (default ftol = 1e-13, the target setting):
+//! * `ns_per_particle_force`: one force + energy + virial evaluation, per particle, averaged over
+//!   the 200 AQS steps (neighbor-list rebuilds amortized in);
+//! * `fire_iterations_per_aqs_step`, `ms_per_aqs_step`: 200 AQS steps of Δγ from the inherent
+//!   state; `ms_per_aqrd_step`: 200 AQRD steps of Δũ along a ξ = 3.5 pattern;
+//! * `seconds_exact_moduli`: μ_AQS, μ_AQRD, κ, 𝔉 of the inherent state by CG;
+//! * `scheduler_tasks_per_second`: the master handing out trivial tasks to one worker under
+//!   `mpirun -n 2` (when mpirun is available, else the single-rank path with its local worker
+//!   thread). Two ranks because this is a round-trip measurement: with more ranks than cores
+//!   the polling ranks preempt each other and the figure measures the OS scheduler instead.
+
+use super::CommandError;
+use crate::config::Config;
+use crate::drive::step::{minimization_error, Mode};
+use crate::drive::Driver;
+use crate::measure::moduli::{linear_response, SolveOptions};
+use crate::minimize::{Fire, FireParams};
+use crate::model::{ForceField, Potential};
+use crate::simulate::{initial_state, task_pattern, Protocol, Task};
+use serde_json::json;
+use std::path::Path;
+use std::time::Instant;
+
+/// Arguments of `memsweep bench`.
+#[derive(Debug, Clone)]
+pub struct BenchArgs {
+    pub config: Option<std::path::PathBuf>,
+    pub ftol: f64,
+    pub steps: usize,
+    pub json: bool,
+    pub scheduler_tasks: usize,
+}
+
+/// The measured figures.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct BenchReport {
+    pub commit: String,
+    pub n: usize,
+    pub ftol: f64,
+    pub steps: usize,
+    pub ns_per_particle_force: f64,
+    pub ns_per_particle_force_static: f64,
+    pub fire_iterations_per_aqs_step: f64,
+    pub ms_per_aqs_step: f64,
+    pub fire_iterations_per_aqrd_step: f64,
+    pub ms_per_aqrd_step: f64,
+    pub seconds_exact_moduli: f64,
+    pub cg_iterations_moduli: usize,
+    pub scheduler_tasks_per_second: f64,
+    pub scheduler_ranks: usize,
+    pub quench_seconds: f64,
+}
+
+fn load(args: &BenchArgs) -> Result<Config, CommandError> {
+    let mut c = match &args.config {
+        Some(p) => Config::load(p)?.0,
+        None => Config::from_toml_str(
+            include_str!("../../configs/paper.toml"),
+            "configs/paper.toml (embedded)",
+        )?,
+    };
+    c.minimizer.ftol = args.ftol;
+    c.validate("bench")?;
+    Ok(c)
+}
+
+/// Runs the benchmark.
+pub fn bench(args: &BenchArgs) -> Result<BenchReport, CommandError> {
+    let c = load(args)?;
+    let say = |m: &str| {
+        if !args.json {
+            eprintln!("memsweep bench: {m}");
+        }
+    };
+    say(&format!(
+        "quench of the standard state (N = {}, seed 0, ftol {:.0e}) ...",
+        c.system.n, c.minimizer.ftol
+    ));
+    let t0 = Instant::now();
+    let (p0, _) = initial_state(&c, 0, 0, None)?;
+    let quench_seconds = t0.elapsed().as_secs_f64();
+    let potential = Potential::from_alpha(c.system.alpha);
+    let n = p0.n();
+
+    // Static force evaluation on the inherent state.
+    let mut ff = ForceField::new(potential, c.neighbors.skin);
+    let (mut fx, mut fy) = (vec![0.0; n], vec![0.0; n]);
+    ff.compute(&p0, &mut fx, &mut fy);
+    let reps = (20_000_000 / n).max(10);
+    let t = Instant::now();
+    for _ in 0..reps {
+        std::hint::black_box(ff.compute(std::hint::black_box(&p0), &mut fx, &mut fy));
+    }
+    let ns_static = t.elapsed().as_secs_f64() * 1e9 / (reps * n) as f64;
+
+    // AQS steps.
+    say(&format!("{} AQS steps ...", args.steps));
+    let fire = Fire::new(FireParams::from_config(&c.minimizer));
+    let mut d = Driver::new(
+        p0.clone(),
+        ForceField::new(potential, c.neighbors.skin),
+        fire.clone(),
+        Mode::Aqs {
+            strain_step: c.drive.strain_step,
+            strain_offset: 0.0,
+        },
+    );
+    let mut iters = 0u64;
+    let evals_before = d.ff.evaluations();
+    let t = Instant::now();
+    for s in 1..=args.steps as i64 {
+        let r = d
+            .step_to(s, None)
+            .map_err(|st| minimization_error("bench AQS", s as usize, &st, c.minimizer.ftol))?;
+        iters += r.iterations;
+    }
+    let aqs_s = t.elapsed().as_secs_f64();
+    let evals = d.ff.evaluations() - evals_before;
+    // Force time in the run: re-time the evaluations at the final state with the list as the run
+    // left it, plus the run's rebuilds (counted by the list), per evaluation of the run.
+    let builds = d.ff.list.builds();
+    let ns_run = {
+        let p = d.packing.clone();
+        let t = Instant::now();
+        let k = 2000usize;
+        for _ in 0..k {
+            std::hint::black_box(d.ff.compute(std::hint::black_box(&p), &mut fx, &mut fy));
+        }
+        let per_eval = t.elapsed().as_secs_f64() / k as f64;
+        // Amortize the rebuilds of the run: time one rebuild.
+        let t = Instant::now();
+        for _ in 0..20 {
+            d.ff.list.build(&p);
+        }
+        let per_build = t.elapsed().as_secs_f64() / 20.0;
+        (per_eval * evals as f64 + per_build * builds as f64) / evals as f64 * 1e9 / n as f64
+    };
+
+    // AQRD steps along a ξ = 3.5 pattern.
+    say(&format!("{} AQRD steps ...", args.steps));
+    let task = Task {
+        id: 0,
+        protocol: Protocol::Aqrd,
+        xi: Some(3.5),
+        amplitude: c.drive.displacement_step,
+        seed: 0,
+        job_seed: 0,
+    };
+    let mut ff2 = ForceField::new(potential, c.neighbors.skin);
+    let pattern = task_pattern(&c, &task, &p0, &mut ff2);
+    let mut d2 = Driver::new(
+        p0.clone(),
+        ff2,
+        fire,
+        Mode::Aqrd {
+            pattern: pattern.clone(),
+            step: c.drive.displacement_step * p0.box_l,
+        },
+    );
+    let mut iters2 = 0u64;
+    let t = Instant::now();
+    for s in 1..=args.steps as i64 {
+        let r = d2
+            .step_to(s, None)
+            .map_err(|st| minimization_error("bench AQRD", s as usize, &st, c.minimizer.ftol))?;
+        iters2 += r.iterations;
+    }
+    let aqrd_s = t.elapsed().as_secs_f64();
+
+    // Exact moduli.
+    say("exact moduli ...");
+    let mut ff3 = ForceField::new(potential, c.neighbors.skin);
+    let contacts = ff3.contacts(&p0);
+    let t = Instant::now();
+    let lr = linear_response(
+        potential,
+        &p0,
+        &contacts,
+        Some((&pattern.cx, &pattern.cy)),
+        SolveOptions {
+            rtol: c.moduli.cg_rtol,
+            max_iterations: c.moduli.cg_max_iterations,
+        },
+    )?;
+    let moduli_s = t.elapsed().as_secs_f64();
+
+    say("scheduler ...");
+    let (tps, ranks) = scheduler_throughput(args.scheduler_tasks)?;
+
+    Ok(BenchReport {
+        commit: crate::GIT_COMMIT.into(),
+        n,
+        ftol: c.minimizer.ftol,
+        steps: args.steps,
+        ns_per_particle_force: ns_run,
+        ns_per_particle_force_static: ns_static,
+        fire_iterations_per_aqs_step: iters as f64 / args.steps as f64,
+        ms_per_aqs_step: aqs_s * 1000.0 / args.steps as f64,
+        fire_iterations_per_aqrd_step: iters2 as f64 / args.steps as f64,
+        ms_per_aqrd_step: aqrd_s * 1000.0 / args.steps as f64,
+        seconds_exact_moduli: moduli_s,
+        cg_iterations_moduli: lr.cg_iterations,
+        scheduler_tasks_per_second: tps,
+        scheduler_ranks: ranks,
+        quench_seconds,
+    })
+}
+
+/// Runs `bench-scheduler` under `mpirun -n 2` if available, else in this process (1 rank).
+fn scheduler_throughput(tasks: usize) -> Result<(f64, usize), CommandError> {
+    let exe = std::env::current_exe()
+        .map_err(|e| CommandError::Other(format!("cannot find own executable: {e}")))?;
+    let out = std::process::Command::new("mpirun")
+        .env("OMPI_ALLOW_RUN_AS_ROOT", "1")
+        .env("OMPI_ALLOW_RUN_AS_ROOT_CONFIRM", "1")
+        .args(["--oversubscribe", "-n", "2"])
+        .arg(&exe)
+        .args(["bench-scheduler", "--tasks", &tasks.to_string()])
+        .output();
+    if let Ok(o) = out {
+        if o.status.success() {
+            let text = String::from_utf8_lossy(&o.stdout);
+            if let Some(v) = text
+                .lines()
+                .find_map(|l| l.strip_prefix("tasks_per_second "))
+                .and_then(|v| v.trim().parse().ok())
+            {
+                return Ok((v, 2));
+            }
+        }
+    }
+    Ok((
+        crate::sweep::scheduler::throughput(tasks, Path::new(".")),
+        1,
+    ))
+}
+
+/// `memsweep bench-scheduler --tasks K` (run under mpirun by `bench`): prints the master's
+/// throughput with trivial tasks.
+pub fn bench_scheduler(tasks: usize) -> Result<(), CommandError> {
+    let (universe, _) = mpi::initialize_with_threading(mpi::Threading::Funneled)
+        .ok_or_else(|| CommandError::Other("MPI already initialized".into()))?;
+    let world = universe.world();
+    let tps = crate::sweep::scheduler::throughput_on(&world, tasks);
+    if mpi::topology::Communicator::rank(&world) == 0 {
+        println!("tasks_per_second {tps}");
+    }
+    Ok(())
+}
+
+/// Prints the report (one JSON line with `--json`).
+pub fn print(r: &BenchReport, json_out: bool) {
+    if json_out {
+        println!("{}", json!(r));
+    } else {
+        println!(
+            "memsweep bench @ {} (N = {}, ftol = {:.0e}, {} steps):\n  force + energy: {:.2} ns/particle (in the run, rebuilds amortized; static {:.2})\n  AQS step: {:.1} FIRE iterations, {:.2} ms\n  AQRD step: {:.1} FIRE iterations, {:.2} ms\n  exact moduli (μ_AQS, μ_AQRD): {:.3} s, {} CG iterations\n  scheduler: {:.0} tasks/s ({} ranks)",
+            r.commit, r.n, r.ftol, r.steps, r.ns_per_particle_force, r.ns_per_particle_force_static, r.fire_iterations_per_aqs_step, r.ms_per_aqs_step, r.fire_iterations_per_aqrd_step, r.ms_per_aqrd_step, r.seconds_exact_moduli, r.cg_iterations_moduli, r.scheduler_tasks_per_second, r.scheduler_ranks
+        );
+    }
+}
