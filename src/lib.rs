@@ -17,6 +17,7 @@ pub mod error;
 pub mod measure;
 pub mod minimize;
 pub mod model;
+pub mod report;
 pub mod rng;
 pub mod simulate;
 pub mod store;

@@ -119,6 +119,15 @@ enum Command {
         #[arg(short, long)]
         output: PathBuf,
     },
+    /// Seed averages with confidence intervals, κ₀(ξ), the conversion table and figures of a
+    /// sweep file (done rows only; the file may still be being written).
+    Report {
+        /// The sweep HDF5 file.
+        input: PathBuf,
+        /// Output directory (created if missing; only files in it are written).
+        #[arg(short, long = "output", default_value = "report")]
+        output_dir: PathBuf,
+    },
 }
 
 fn main() {
@@ -199,6 +208,9 @@ fn main() {
                 output.display()
             )
         }),
+        Command::Report { input, output_dir } => {
+            commands::report::run(&commands::report::ReportArgs { input, output_dir })
+        }
     };
     if let Err(e) = result {
         if !commands::sweep::SUPPRESS_ERRORS.load(std::sync::atomic::Ordering::Relaxed) {

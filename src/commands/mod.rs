@@ -4,6 +4,7 @@
 
 pub mod merge;
 pub mod plan;
+pub mod report;
 pub mod run;
 pub mod status;
 pub mod sweep;

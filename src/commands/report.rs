@@ -1,0 +1,88 @@
+//! `memsweep report INPUT [-o DIR]`: reads a sweep file serially (no MPI; it may still be being
+//! written), writes the CSV tables, `summary.md` and the PNG figures of `crate::report` into
+//! DIR, and prints the files written and the seeds used per group. Only DIR is written to.
+
+use super::CommandError;
+use crate::error::InputError;
+use crate::report::{write_report, ReportError};
+use crate::store::SweepFile;
+use std::fmt::Write as _;
+use std::io::Write as _;
+use std::path::PathBuf;
+
+/// Arguments of `memsweep report` (parsed by the binary).
+#[derive(Debug, Clone)]
+pub struct ReportArgs {
+    /// The sweep (or run, shard, merged) HDF5 file.
+    pub input: PathBuf,
+    /// Output directory (created if missing).
+    pub output_dir: PathBuf,
+}
+
+impl From<ReportError> for CommandError {
+    fn from(e: ReportError) -> Self {
+        match e {
+            ReportError::Input { path, message } => {
+                CommandError::Input(InputError::whole(path, message))
+            }
+            ReportError::Store(s) => CommandError::Store(s),
+            ReportError::Output { .. } => CommandError::Other(e.to_string()),
+        }
+    }
+}
+
+/// Runs `memsweep report`.
+pub fn run(args: &ReportArgs) -> Result<(), CommandError> {
+    let dir = &args.output_dir;
+    if dir.exists() && !dir.is_dir() {
+        return Err(InputError::new(
+            dir.display().to_string(),
+            "-o",
+            "exists and is not a directory; give a directory for the report",
+        )
+        .into());
+    }
+    let file = SweepFile::open_read(&args.input)?;
+    let (report, written) = write_report(&file, dir)?;
+    let mut out = String::new();
+    let _ = writeln!(
+        out,
+        "memsweep report: {} ({} of {} rows done; pending {}, running {}, failed {})",
+        args.input.display(),
+        report.rows_done,
+        report.rows_total,
+        report.rows_pending,
+        report.rows_running,
+        report.rows_failed
+    );
+    let _ = writeln!(out, "seeds used per group (done / rows):");
+    for g in &report.groups {
+        let mut flag = match g.flag() {
+            "ok" => String::new(),
+            f => format!("  [{f}]"),
+        };
+        if g.failed > 0 {
+            flag += &format!("  ({} failed)", g.failed);
+        }
+        let _ = writeln!(
+            out,
+            "  {:<44} {:>4} / {:<4}{flag}",
+            g.key.label(),
+            g.done,
+            g.total
+        );
+    }
+    for n in &report.notes {
+        let _ = writeln!(out, "warning: {n}");
+    }
+    for e in &written.empty_panels {
+        let _ = writeln!(out, "note: panel without data: {e}");
+    }
+    let _ = writeln!(out, "files written:");
+    for f in &written.files {
+        let _ = writeln!(out, "  {}", f.display());
+    }
+    // A closed pipe (`| head`) is not an error of the report: everything is written already.
+    let _ = std::io::stdout().write_all(out.as_bytes());
+    Ok(())
+}

@@ -1,0 +1,1309 @@
+//! The report's figures: four multi-panel PNGs (1800×1200, plotters' bitmap backend, the
+//! embedded DejaVu Sans font), drawn from the numbers of [`super::aggregate`].
+//!
+//! 1. `fig1_loops.png`: seed-averaged last-cycle loops σ(γ) (AQS) and σ̃(γ̃) (AQRD at the
+//!    reference ξ), each seed centred on its loop centre σ_c, at up to four amplitudes, with the
+//!    95 % t band of the mean per branch; one seed's loops over all cycles, shaded by cycle, the
+//!    last cycle highlighted.
+//! 2. `fig2_pattern_kappa.png`: 𝔉/𝔉₀^AQS and κ at the last snapshot versus the effective strain
+//!    √κ₀·γ̃max (AQS at γmax), one curve per ξ; κ₀(ξ) and 𝔉₀(ξ)/𝔉₀^AQS on log-log axes with
+//!    their power-law fits.
+//! 3. `fig3_rescaled.png`: σ̃max/√κ₀, √κ₀·γ̃₀ and Ĩ versus √κ₀·γ̃max (AQS black, AQRD coloured by
+//!    ξ, κ₀ ≡ 1 for AQS), linear (top) and log-log (bottom).
+//! 4. `fig4_msd_drops.png`: MSD(t, t−1) versus t for each amplitude at the reference ξ and for
+//!    AQS; the AQS + all-ξ overlay at the reference strain (per ξ the amplitude whose √κ₀γ̃max is
+//!    closest on a log scale); the last-cycle stress-drop size distribution of the same tasks,
+//!    AQRD sizes divided by √κ₀ (log bins, pooled over seeds).
+//!
+//! Figure-wide legends (figures 2 and 3) sit under the title and notes under each panel's x
+//! axis, so neither covers data.
+//!
+//! Every figure is always written. A panel without data (e.g. AQRD panels of an AQS-only file,
+//! loops of a file written without curves) is drawn empty with a note saying why, and listed
+//! in [`Figures::empty_panels`]. Error bars and bands are 95 % intervals (t over seeds; bootstrap
+//! for κ₀(ξ) and 𝔉₀(ξ)). On log axes non-finite and non-positive values are skipped (the panel
+//! says how many); MSD values below [`MSD_FLOOR`] are drawn at the floor (the panel says so),
+//! and an interval reaching below zero is drawn to the bottom edge.
+//!
+//! Log axes are drawn as linear axes of log₁₀ of the value, labelled with the values.
+
+use super::aggregate::{self, Estimate, Group, Quantity, Report};
+use super::ReportError;
+use crate::simulate::Protocol;
+use crate::store::SweepFile;
+use plotters::coord::Shift;
+use plotters::prelude::*;
+use std::path::{Path, PathBuf};
+use std::sync::OnceLock;
+
+/// DejaVu Sans 2.37 (Bitstream Vera license, see assets/fonts/DejaVuSans-LICENSE.txt).
+static FONT_TTF: &[u8] = include_bytes!("../../assets/fonts/DejaVuSans.ttf");
+const FONT: &str = "sans-serif";
+/// Figure size in pixels.
+pub const SIZE: (u32, u32) = (1800, 1200);
+/// MSD values below this are drawn at it on log axes: a limit cycle returns every particle to
+/// round-off, MSD ≈ (1e-16·L)² ≲ 1e-27, and an exact zero cannot be drawn at all.
+pub const MSD_FLOOR: f64 = 1e-30;
+/// Amplitudes shown in the loop panels.
+const LOOP_AMPLITUDES: usize = 4;
+/// Log bins of the stress-drop histogram.
+const DROP_BINS: usize = 12;
+
+pub const FIG_LOOPS: &str = "fig1_loops.png";
+pub const FIG_PATTERN: &str = "fig2_pattern_kappa.png";
+pub const FIG_RESCALED: &str = "fig3_rescaled.png";
+pub const FIG_MSD: &str = "fig4_msd_drops.png";
+
+/// What [`write_figures`] wrote.
+#[derive(Debug, Clone, Default)]
+pub struct Figures {
+    pub files: Vec<PathBuf>,
+    /// (file name, caption) for the summary.
+    pub captions: Vec<(String, String)>,
+    /// "fig (panel): reason" for every panel drawn without data.
+    pub empty_panels: Vec<String>,
+}
+
+const AQS_COLOR: RGBColor = BLACK;
+/// Tableau 10: ξ colours, by the ξ's index among all ξ of the file (stable across figures).
+const PALETTE: [RGBColor; 10] = [
+    RGBColor(31, 119, 180),
+    RGBColor(255, 127, 14),
+    RGBColor(44, 160, 44),
+    RGBColor(214, 39, 40),
+    RGBColor(148, 103, 189),
+    RGBColor(140, 86, 75),
+    RGBColor(227, 119, 194),
+    RGBColor(188, 189, 34),
+    RGBColor(23, 190, 207),
+    RGBColor(127, 127, 127),
+];
+/// Viridis anchors for sequences (amplitudes).
+const VIRIDIS: [(u8, u8, u8); 5] = [
+    (68, 1, 84),
+    (59, 82, 139),
+    (33, 145, 140),
+    (94, 201, 98),
+    (200, 205, 30),
+];
+
+fn lerp_color(a: (u8, u8, u8), b: (u8, u8, u8), t: f64) -> RGBColor {
+    let l = |x: u8, y: u8| (x as f64 + (y as f64 - x as f64) * t).round() as u8;
+    RGBColor(l(a.0, b.0), l(a.1, b.1), l(a.2, b.2))
+}
+
+/// Colour i of m along viridis (dark to light; the lightest end is cut for contrast on white).
+fn sequential(i: usize, m: usize) -> RGBColor {
+    let t = if m <= 1 {
+        0.0
+    } else {
+        0.85 * i as f64 / (m - 1) as f64
+    };
+    let s = t * (VIRIDIS.len() - 1) as f64;
+    let k = (s.floor() as usize).min(VIRIDIS.len() - 2);
+    lerp_color(VIRIDIS[k], VIRIDIS[k + 1], s - k as f64)
+}
+
+fn xi_color(r: &Report, xi: f64) -> RGBColor {
+    let i = r
+        .xis
+        .iter()
+        .position(|x| x.xi.to_bits() == xi.to_bits())
+        .unwrap_or(0);
+    PALETTE[i % PALETTE.len()]
+}
+
+/// A data point with an optional vertical interval (NaN bounds: none).
+#[derive(Debug, Clone, Copy)]
+struct Pt {
+    x: f64,
+    y: f64,
+    lo: f64,
+    hi: f64,
+}
+
+impl Pt {
+    fn new(x: f64, y: f64) -> Pt {
+        Pt {
+            x,
+            y,
+            lo: f64::NAN,
+            hi: f64::NAN,
+        }
+    }
+    fn est(x: f64, e: &Estimate) -> Pt {
+        Pt {
+            x,
+            y: e.mean,
+            lo: e.low(),
+            hi: e.high(),
+        }
+    }
+}
+
+#[derive(Debug, Clone)]
+struct Series {
+    label: Option<String>,
+    color: RGBColor,
+    width: u32,
+    line: bool,
+    markers: bool,
+    dashed: bool,
+    points: Vec<Pt>,
+}
+
+impl Series {
+    fn new(label: Option<String>, color: RGBColor, points: Vec<Pt>) -> Series {
+        Series {
+            label,
+            color,
+            width: 2,
+            line: true,
+            markers: true,
+            dashed: false,
+            points,
+        }
+    }
+    fn line(label: Option<String>, color: RGBColor, width: u32, points: Vec<Pt>) -> Series {
+        Series {
+            label,
+            color,
+            width,
+            line: true,
+            markers: false,
+            dashed: false,
+            points,
+        }
+    }
+}
+
+/// A shaded band between lo(x) and hi(x) (one branch of a loop, or one curve).
+#[derive(Debug, Clone)]
+struct Band {
+    color: RGBColor,
+    x: Vec<f64>,
+    lo: Vec<f64>,
+    hi: Vec<f64>,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Corner {
+    TopLeft,
+    TopRight,
+}
+
+#[derive(Debug, Clone)]
+struct Panel {
+    title: String,
+    x_label: String,
+    y_label: String,
+    x_log: bool,
+    y_log: bool,
+    /// On a log y axis, values below this are drawn at it.
+    y_floor: Option<f64>,
+    series: Vec<Series>,
+    bands: Vec<Band>,
+    notes: Vec<String>,
+    /// Shown (large, centred) when the panel has nothing to draw.
+    empty: String,
+    /// Where the panel's own legend goes (None: no legend in the panel, e.g. when the figure
+    /// has a shared one).
+    legend: Option<Corner>,
+    /// Only integer ticks are labelled on x (cycle numbers).
+    x_integer: bool,
+}
+
+impl Panel {
+    fn new(
+        title: impl Into<String>,
+        x_label: impl Into<String>,
+        y_label: impl Into<String>,
+    ) -> Panel {
+        Panel {
+            title: title.into(),
+            x_label: x_label.into(),
+            y_label: y_label.into(),
+            x_log: false,
+            y_log: false,
+            y_floor: None,
+            series: Vec::new(),
+            bands: Vec::new(),
+            notes: Vec::new(),
+            empty: "no data".into(),
+            legend: Some(Corner::TopRight),
+            x_integer: false,
+        }
+    }
+    fn log(mut self, x: bool, y: bool) -> Panel {
+        self.x_log = x;
+        self.y_log = y;
+        self
+    }
+}
+
+/// A tick label: up to 4 significant digits, scientific outside [1e-3, 1e4).
+fn tick(v: f64) -> String {
+    if v == 0.0 {
+        return "0".into();
+    }
+    let a = v.abs();
+    if !(1e-3..1e4).contains(&a) {
+        let s = format!("{v:.2e}");
+        let (m, e) = s.split_once('e').unwrap_or((&s, "0"));
+        let m = if m.contains('.') {
+            m.trim_end_matches('0').trim_end_matches('.')
+        } else {
+            m
+        };
+        return format!("{m}e{e}");
+    }
+    let digits = (3 - a.log10().floor() as i32).clamp(0, 8) as usize;
+    let s = format!("{v:.digits$}");
+    if s.contains('.') {
+        s.trim_end_matches('0').trim_end_matches('.').to_string()
+    } else {
+        s
+    }
+}
+
+/// A tick label of a linear axis spanning `span`: a tick within round-off of zero is "0".
+fn lin_tick(v: f64, span: f64) -> String {
+    tick(if v.abs() < 1e-9 * span { 0.0 } else { v })
+}
+
+/// A tick label of a log axis (the axis value is log₁₀ of the data): the value, rounded to two
+/// significant digits.
+fn log_tick(v: f64) -> String {
+    let x = 10f64.powf(v);
+    if (v - v.round()).abs() < 1e-6 {
+        return tick(10f64.powi(v.round() as i32));
+    }
+    let p = 10f64.powi(x.log10().floor() as i32 - 1);
+    tick((x / p).round() * p)
+}
+
+/// plotters draws each glyph at the pen position, ignoring its bearing, so a combining mark
+/// (the tilde of σ̃, γ̃) would land on the next character. Placed before its base character it
+/// is drawn over it. The pattern-variance symbol 𝔉 is not in DejaVu Sans; figures write F.
+fn txt(s: &str) -> String {
+    let mut out: Vec<char> = Vec::with_capacity(s.len());
+    for c in s.chars() {
+        let c = if c == '𝔉' { 'F' } else { c };
+        if ('\u{0300}'..='\u{036f}').contains(&c) && !out.is_empty() {
+            let base = out.pop().expect("non-empty");
+            out.push(c);
+            out.push(base);
+        } else {
+            out.push(c);
+        }
+    }
+    out.into_iter().collect()
+}
+
+/// A point in axis coordinates: (x, y, interval low, interval high).
+type AxisPoint = (f64, f64, Option<f64>, Option<f64>);
+
+/// What a panel draws, in axis coordinates (log₁₀ on log axes).
+struct Prepared {
+    series: Vec<(Series, Vec<AxisPoint>)>,
+    bands: Vec<(RGBColor, Vec<(f64, f64)>)>,
+    skipped: usize,
+    floored: usize,
+    /// Interval bounds at or below zero on a log axis (drawn to the bottom edge).
+    edged: usize,
+}
+
+fn prepare(p: &Panel) -> Prepared {
+    let tx = |v: f64| -> Option<f64> {
+        if !v.is_finite() {
+            None
+        } else if p.x_log {
+            (v > 0.0).then(|| v.log10())
+        } else {
+            Some(v)
+        }
+    };
+    let floor = p.y_floor.map(f64::log10);
+    let mut floored = 0usize;
+    let mut ty = |v: f64| -> Option<f64> {
+        if !v.is_finite() {
+            return None;
+        }
+        if !p.y_log {
+            return Some(v);
+        }
+        match p.y_floor {
+            Some(f) if v < f => {
+                floored += 1;
+                floor
+            }
+            _ => (v > 0.0).then(|| v.log10()),
+        }
+    };
+    // An interval bound: on a log axis one at or below zero is drawn to the bottom edge
+    // (−∞ here, left out of the range), one below the floor at the floor.
+    let mut edged = 0usize;
+    let mut tb = |v: f64| -> Option<f64> {
+        if !v.is_finite() {
+            None
+        } else if !p.y_log {
+            Some(v)
+        } else if v <= 0.0 {
+            edged += 1;
+            Some(f64::NEG_INFINITY)
+        } else {
+            match p.y_floor {
+                Some(f) if v < f => floor,
+                _ => Some(v.log10()),
+            }
+        }
+    };
+    let mut skipped = 0usize;
+    let mut series = Vec::new();
+    for s in &p.series {
+        let mut pts = Vec::new();
+        for q in &s.points {
+            match (tx(q.x), ty(q.y)) {
+                (Some(x), Some(y)) => pts.push((x, y, tb(q.lo), tb(q.hi))),
+                _ => {
+                    if q.x.is_finite() && q.y.is_finite() {
+                        skipped += 1;
+                    }
+                    // A break in the line: marked by a NaN entry.
+                    pts.push((f64::NAN, f64::NAN, None, None));
+                }
+            }
+        }
+        series.push((s.clone(), pts));
+    }
+    let mut bands = Vec::new();
+    for b in &p.bands {
+        let mut poly = Vec::new();
+        for i in 0..b.x.len() {
+            if let (Some(x), Some(y)) = (tx(b.x[i]), tb(b.hi[i]).filter(|y| y.is_finite())) {
+                poly.push((x, y));
+            }
+        }
+        for i in (0..b.x.len()).rev() {
+            if let (Some(x), Some(y)) = (tx(b.x[i]), tb(b.lo[i]).filter(|y| y.is_finite())) {
+                poly.push((x, y));
+            }
+        }
+        if poly.len() >= 3 {
+            bands.push((b.color, poly));
+        }
+    }
+    Prepared {
+        series,
+        bands,
+        skipped,
+        floored,
+        edged,
+    }
+}
+
+fn range(vals: impl Iterator<Item = f64>, log: bool) -> Option<(f64, f64)> {
+    let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
+    for v in vals.filter(|v| v.is_finite()) {
+        lo = lo.min(v);
+        hi = hi.max(v);
+    }
+    if !lo.is_finite() {
+        return None;
+    }
+    let span = hi - lo;
+    // A (nearly) flat range would get ticks that all print alike: widen it to a fifth of a
+    // decade (log) or ±10 % of the value (linear).
+    let flat = if log {
+        span < 0.2
+    } else {
+        span <= 1e-6 * lo.abs().max(hi.abs())
+    };
+    if flat {
+        let c = 0.5 * (lo + hi);
+        let d = if log {
+            0.5
+        } else if c == 0.0 {
+            1.0
+        } else {
+            0.1 * c.abs()
+        };
+        return Some((c - d, c + d));
+    }
+    Some((lo - 0.05 * span, hi + 0.06 * span))
+}
+
+type DrawResult<T> = Result<T, String>;
+
+fn text_style(size: u32) -> TextStyle<'static> {
+    TextStyle::from((FONT, size).into_font()).color(&BLACK)
+}
+
+const NOTE_SIZE: u32 = 18;
+const NOTE_LINE: i32 = NOTE_SIZE as i32 + 6;
+
+/// The notes of a panel, in a strip below its x axis (never over the data).
+fn draw_notes<DB: DrawingBackend>(
+    area: &DrawingArea<DB, Shift>,
+    notes: &[String],
+) -> DrawResult<()> {
+    let style = text_style(NOTE_SIZE).color(&RGBColor(60, 60, 60));
+    for (i, n) in notes.iter().enumerate() {
+        area.draw_text(&txt(n), &style, (130, 2 + NOTE_LINE * i as i32))
+            .map_err(|e| e.to_string())?;
+    }
+    Ok(())
+}
+
+/// One legend entry: a line and/or a marker, then the label.
+#[derive(Debug, Clone)]
+struct Entry {
+    label: String,
+    color: RGBColor,
+    line: bool,
+    marker: bool,
+}
+
+/// A figure-wide legend in one row (centred).
+fn draw_shared_legend<DB: DrawingBackend>(
+    area: &DrawingArea<DB, Shift>,
+    entries: &[Entry],
+) -> DrawResult<()> {
+    let style = text_style(22);
+    let widths: Vec<i32> = entries
+        .iter()
+        .map(|e| {
+            area.estimate_text_size(&txt(&e.label), &style)
+                .map(|d| d.0 as i32)
+                .unwrap_or(100)
+        })
+        .collect();
+    let total: i32 = widths.iter().map(|w| w + 36 + 40).sum();
+    let (w, h) = area.dim_in_pixel();
+    let mut x = (w as i32 - total).max(0) / 2;
+    let y = h as i32 / 2;
+    for (e, tw) in entries.iter().zip(widths) {
+        if e.line {
+            area.draw(&PathElement::new(
+                vec![(x, y), (x + 30, y)],
+                e.color.stroke_width(3),
+            ))
+            .map_err(|er| er.to_string())?;
+        }
+        if e.marker {
+            area.draw(&Circle::new((x + 15, y), 6, e.color.filled()))
+                .map_err(|er| er.to_string())?;
+        }
+        area.draw_text(&txt(&e.label), &style, (x + 36, y - 11))
+            .map_err(|er| er.to_string())?;
+        x += tw + 36 + 40;
+    }
+    Ok(())
+}
+
+/// Draws one panel; returns whether it had anything to draw.
+fn draw_panel<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, p: &Panel) -> DrawResult<bool> {
+    let prep = prepare(p);
+    let xs = prep
+        .series
+        .iter()
+        .flat_map(|(_, v)| v.iter().map(|q| q.0))
+        .chain(prep.bands.iter().flat_map(|(_, b)| b.iter().map(|q| q.0)));
+    let ys = prep
+        .series
+        .iter()
+        .flat_map(|(_, v)| {
+            v.iter()
+                .filter(|q| q.0.is_finite())
+                .flat_map(|q| [Some(q.1), q.2, q.3])
+                .flatten()
+        })
+        .chain(prep.bands.iter().flat_map(|(_, b)| b.iter().map(|q| q.1)));
+    let (xr, yr) = (range(xs, p.x_log), range(ys, p.y_log));
+    let has_data = xr.is_some() && yr.is_some();
+    let (x0, x1) = xr.unwrap_or((0.0, 1.0));
+    let (y0, y1) = yr.unwrap_or((0.0, 1.0));
+
+    let mut notes = if has_data {
+        p.notes.clone()
+    } else {
+        Vec::new()
+    };
+    if prep.floored > 0 {
+        notes.push(format!(
+            "{} value(s) below {:.0e} drawn at {:.0e}",
+            prep.floored,
+            p.y_floor.unwrap_or(0.0),
+            p.y_floor.unwrap_or(0.0)
+        ));
+    }
+    if prep.skipped > 0 {
+        notes.push(format!(
+            "{} non-positive value(s) not shown (log axis)",
+            prep.skipped
+        ));
+    }
+    if prep.edged > 0 {
+        notes.push("bars reaching the bottom edge: the interval includes zero".into());
+    }
+    let (_, h) = area.dim_in_pixel();
+    let strip = NOTE_LINE * notes.len() as i32 + 8;
+    let (chart_area, note_area) = area.split_vertically(h as i32 - strip);
+
+    let mut chart = ChartBuilder::on(&chart_area)
+        .caption(txt(&p.title), (FONT, 27))
+        .margin(12)
+        .margin_right(24)
+        .x_label_area_size(70)
+        .y_label_area_size(118)
+        .build_cartesian_2d(x0..x1, y0..y1)
+        .map_err(|e| e.to_string())?;
+    let (xs_span, ys_span) = (x1 - x0, y1 - y0);
+    let xf = |v: &f64| {
+        if p.x_integer && (v - v.round()).abs() > 1e-9 {
+            String::new()
+        } else if p.x_log {
+            log_tick(*v)
+        } else {
+            lin_tick(*v, xs_span)
+        }
+    };
+    let yf = |v: &f64| {
+        if p.y_log {
+            log_tick(*v)
+        } else {
+            lin_tick(*v, ys_span)
+        }
+    };
+    let (x_desc, y_desc) = (txt(&p.x_label), txt(&p.y_label));
+    chart
+        .configure_mesh()
+        .x_desc(x_desc.as_str())
+        .y_desc(y_desc.as_str())
+        .label_style((FONT, 21))
+        .axis_desc_style((FONT, 25))
+        .x_label_formatter(&xf)
+        .y_label_formatter(&yf)
+        .x_labels(
+            if p.x_integer {
+                (x1 - x0).ceil() as usize + 1
+            } else {
+                7
+            }
+            .min(12),
+        )
+        .y_labels(7)
+        .light_line_style(RGBColor(242, 242, 242))
+        .bold_line_style(RGBColor(215, 215, 215))
+        .draw()
+        .map_err(|e| e.to_string())?;
+    draw_notes(&note_area, &notes)?;
+    if !has_data {
+        let pa = chart.plotting_area().strip_coord_spec();
+        let (w, h) = pa.dim_in_pixel();
+        let style = text_style(30);
+        let text = txt(&p.empty);
+        let tw = pa
+            .estimate_text_size(&text, &style)
+            .map(|d| d.0)
+            .unwrap_or(300) as i32;
+        pa.draw_text(&text, &style, (w as i32 / 2 - tw / 2, h as i32 / 2 - 15))
+            .map_err(|e| e.to_string())?;
+        return Ok(false);
+    }
+    for (c, poly) in &prep.bands {
+        chart
+            .draw_series(std::iter::once(Polygon::new(
+                poly.clone(),
+                c.mix(0.25).filled(),
+            )))
+            .map_err(|e| e.to_string())?;
+    }
+    let cap = 0.007 * (x1 - x0);
+    let mut labelled = false;
+    for (s, pts) in &prep.series {
+        let style = ShapeStyle::from(&s.color).stroke_width(s.width);
+        // Error bars first, so markers sit on top; a bound below a log axis goes to its edge.
+        let bars: Vec<PathElement<(f64, f64)>> = pts
+            .iter()
+            .filter(|q| q.0.is_finite() && (q.2.is_some() || q.3.is_some()))
+            .flat_map(|&(x, y, lo, hi)| {
+                let lo = lo.map_or(y, |v| if v.is_finite() { v } else { y0 });
+                let hi = hi.map_or(y, |v| if v.is_finite() { v } else { y0 });
+                let st = ShapeStyle::from(&s.color).stroke_width(2);
+                vec![
+                    PathElement::new(vec![(x, lo), (x, hi)], st),
+                    PathElement::new(vec![(x - cap, lo), (x + cap, lo)], st),
+                    PathElement::new(vec![(x - cap, hi), (x + cap, hi)], st),
+                ]
+            })
+            .collect();
+        chart.draw_series(bars).map_err(|e| e.to_string())?;
+        if s.line {
+            for seg in pts
+                .split(|q| !q.0.is_finite())
+                .filter(|seg| !seg.is_empty())
+            {
+                let line: Vec<(f64, f64)> = seg.iter().map(|q| (q.0, q.1)).collect();
+                if s.dashed {
+                    chart
+                        .draw_series(DashedLineSeries::new(line, 12, 8, style))
+                        .map_err(|e| e.to_string())?;
+                } else {
+                    chart
+                        .draw_series(LineSeries::new(line, style))
+                        .map_err(|e| e.to_string())?;
+                }
+            }
+        }
+        if s.markers {
+            let marks: Vec<Circle<(f64, f64), i32>> = pts
+                .iter()
+                .filter(|q| q.0.is_finite())
+                .map(|q| Circle::new((q.0, q.1), 5, s.color.filled()))
+                .collect();
+            chart.draw_series(marks).map_err(|e| e.to_string())?;
+        }
+        let visible = pts.iter().any(|q| q.0.is_finite());
+        if let (Some(label), true, Some(_)) = (&s.label, visible, p.legend) {
+            let (c, w, line, markers) = (s.color, s.width, s.line, s.markers);
+            // The legend entry: an empty series that only carries the label.
+            let a = chart
+                .draw_series(std::iter::empty::<Circle<(f64, f64), i32>>())
+                .map_err(|e| e.to_string())?;
+            a.label(txt(label)).legend(move |(x, y)| {
+                // Transparent parts keep one element type for every kind of series.
+                let lc = if line { c.to_rgba() } else { c.mix(0.0) };
+                let mc = if markers { c.to_rgba() } else { c.mix(0.0) };
+                EmptyElement::at((x, y))
+                    + PathElement::new(vec![(-2, 0), (26, 0)], lc.stroke_width(w.max(2)))
+                    + Circle::new((12, 0), 5, mc.filled())
+            });
+            labelled = true;
+        }
+    }
+    if let (true, Some(corner)) = (labelled, p.legend) {
+        let pos = match corner {
+            Corner::TopLeft => SeriesLabelPosition::UpperLeft,
+            Corner::TopRight => SeriesLabelPosition::UpperRight,
+        };
+        chart
+            .configure_series_labels()
+            .position(pos)
+            .margin(10)
+            .legend_area_size(34)
+            .label_font((FONT, 19))
+            .background_style(WHITE.mix(0.85))
+            .border_style(RGBColor(160, 160, 160))
+            .draw()
+            .map_err(|e| e.to_string())?;
+    }
+    Ok(true)
+}
+
+/// Draws a figure of `rows × cols` panels with a title and, if `shared` is not empty, a legend
+/// row under it; returns "file — panel: reason" for the empty panels.
+fn draw_figure(
+    path: &Path,
+    title: &str,
+    grid: (usize, usize),
+    panels: &[Panel],
+    shared: &[Entry],
+) -> Result<Vec<String>, ReportError> {
+    let err = |m: String| ReportError::Output {
+        path: path.display().to_string(),
+        message: m,
+    };
+    let root = BitMapBackend::new(path, SIZE).into_drawing_area();
+    root.fill(&WHITE).map_err(|e| err(e.to_string()))?;
+    let body = root
+        .titled(&txt(title), (FONT, 32))
+        .map_err(|e| err(e.to_string()))?;
+    let body = if shared.is_empty() {
+        body
+    } else {
+        let (top, rest) = body.split_vertically(40);
+        draw_shared_legend(&top, shared).map_err(err)?;
+        rest
+    };
+    let areas = body.split_evenly(grid);
+    let mut empty = Vec::new();
+    for (area, p) in areas.iter().zip(panels) {
+        if !draw_panel(area, p).map_err(err)? {
+            empty.push(format!(
+                "{} — {}: {}",
+                path.file_name()
+                    .map(|n| n.to_string_lossy().to_string())
+                    .unwrap_or_default(),
+                p.title,
+                p.empty
+            ));
+        }
+    }
+    root.present().map_err(|e| err(e.to_string()))?;
+    Ok(empty)
+}
+
+fn register_font() -> Result<(), ReportError> {
+    static DONE: OnceLock<bool> = OnceLock::new();
+    let ok = *DONE
+        .get_or_init(|| plotters::style::register_font(FONT, FontStyle::Normal, FONT_TTF).is_ok());
+    if ok {
+        Ok(())
+    } else {
+        Err(ReportError::Output {
+            path: "assets/fonts/DejaVuSans.ttf".into(),
+            message: "the embedded font could not be loaded".into(),
+        })
+    }
+}
+
+/// Up to `max` evenly spread indices of 0..n.
+fn spread(n: usize, max: usize) -> Vec<usize> {
+    if n <= max {
+        return (0..n).collect();
+    }
+    let mut v: Vec<usize> = (0..max)
+        .map(|i| ((i * (n - 1)) as f64 / (max - 1) as f64).round() as usize)
+        .collect();
+    v.dedup();
+    v
+}
+
+fn seeds_text(n: usize) -> String {
+    if n == 1 {
+        "n = 1, no CI".into()
+    } else {
+        format!("n = {n}")
+    }
+}
+
+const EFF: &str = "effective strain √κ₀·γ̃max (AQS: γmax)";
+
+fn amp_text(g: &Group) -> String {
+    match g.key.protocol {
+        Protocol::Aqs => format!("γmax = {}", g.key.amplitude),
+        Protocol::Aqrd => format!("ũmax/L = {}", g.key.amplitude),
+    }
+}
+
+/// Figure 1: loops.
+fn loops_figure(r: &Report, file: &SweepFile, path: &Path) -> Result<Vec<String>, ReportError> {
+    let xi = r.reference_xi();
+    let xi_text = xi.map_or("–".into(), |x| x.to_string());
+    let mut panels = Vec::new();
+    let sides: [(Protocol, Option<f64>); 2] = [(Protocol::Aqs, None), (Protocol::Aqrd, xi)];
+    let no_data = |proto: Protocol, has: bool| {
+        if !has {
+            format!("no {} data", proto.name().to_uppercase())
+        } else {
+            "no curves in this file ([record] curve = false)".to_string()
+        }
+    };
+    // (a), (b): seed-averaged last cycles, each seed centred on its loop centre.
+    for (proto, xi) in sides {
+        let (gl, sl) = if proto == Protocol::Aqs {
+            ("γ", "σ − σ_c")
+        } else {
+            ("γ̃", "σ̃ − σ̃_c")
+        };
+        let title = match proto {
+            Protocol::Aqs => "(a) AQS: last cycle, mean over seeds".to_string(),
+            Protocol::Aqrd => format!("(b) AQRD ξ = {xi_text}: last cycle, mean over seeds"),
+        };
+        let mut p = Panel::new(title, gl, sl);
+        p.legend = Some(Corner::TopLeft);
+        let groups = r.groups_of(proto, xi);
+        p.empty = no_data(proto, !groups.is_empty());
+        let pick = spread(groups.len(), LOOP_AMPLITUDES);
+        // Largest amplitude first: its wide loop and band at the bottom, the small loops on top.
+        for (j, &i) in pick.iter().enumerate().rev() {
+            let g = groups[i];
+            if let Some(avg) = aggregate::mean_last_cycle(file, r, g)? {
+                let c = sequential(j, pick.len());
+                let pts: Vec<Pt> = avg
+                    .strain
+                    .iter()
+                    .zip(&avg.stress)
+                    .map(|(&x, e)| Pt::new(x, e.mean))
+                    .collect();
+                p.series.push(Series::line(
+                    Some(format!("{} ({})", amp_text(g), seeds_text(avg.seeds))),
+                    c,
+                    2,
+                    pts,
+                ));
+                if avg.seeds > 1 {
+                    for (a, b) in [(0, avg.half), (avg.half, avg.strain.len() - 1)] {
+                        p.bands.push(Band {
+                            color: c,
+                            x: avg.strain[a..=b].to_vec(),
+                            lo: avg.stress[a..=b].iter().map(Estimate::low).collect(),
+                            hi: avg.stress[a..=b].iter().map(Estimate::high).collect(),
+                        });
+                    }
+                }
+            }
+        }
+        p.notes.push("each seed centred on its loop centre σ_c = ½[σ(+A) + σ(−A)]; band: 95 % t interval over seeds".into());
+        panels.push(p);
+    }
+    // (c), (d): one seed, all cycles, at the largest amplitude.
+    for (proto, xi) in sides {
+        let (gl, sl) = if proto == Protocol::Aqs {
+            ("γ", "σ")
+        } else {
+            ("γ̃", "σ̃")
+        };
+        let groups = r.groups_of(proto, xi);
+        let g = groups.last();
+        let title = match (proto, g) {
+            (Protocol::Aqs, Some(g)) => format!(
+                "(c) AQS γmax = {}, seed {}: cycles 1..{}",
+                g.key.amplitude, g.seeds[0], r.cycles
+            ),
+            (Protocol::Aqrd, Some(g)) => format!(
+                "(d) AQRD ξ = {xi_text}, ũmax/L = {}, seed {}: cycles 1..{}",
+                g.key.amplitude, g.seeds[0], r.cycles
+            ),
+            (Protocol::Aqs, None) => "(c) AQS: one seed, all cycles".into(),
+            (Protocol::Aqrd, None) => "(d) AQRD: one seed, all cycles".into(),
+        };
+        let mut p = Panel::new(title, gl, sl);
+        p.legend = Some(Corner::TopLeft);
+        p.empty = no_data(proto, g.is_some());
+        if let Some(g) = g {
+            if let Some((_, cycles)) = aggregate::seed_cycles(file, r, g)? {
+                let t = cycles.len();
+                for (i, (x, y)) in cycles.iter().enumerate() {
+                    let last = i + 1 == t;
+                    let shade = if t > 2 {
+                        i as f64 / (t - 2) as f64
+                    } else {
+                        0.0
+                    };
+                    let color = if last {
+                        RGBColor(214, 39, 40)
+                    } else {
+                        lerp_color((190, 190, 190), (40, 60, 130), shade)
+                    };
+                    let label = if last {
+                        Some(format!("cycle {t} (last)"))
+                    } else if i == 0 {
+                        Some("cycle 1".to_string())
+                    } else if i + 2 == t {
+                        Some(format!("cycle {}", i + 1))
+                    } else {
+                        None
+                    };
+                    let pts = x.iter().zip(y).map(|(&a, &b)| Pt::new(a, b)).collect();
+                    p.series
+                        .push(Series::line(label, color, if last { 3 } else { 2 }, pts));
+                }
+                p.notes.push(
+                    "raw stress (not centred); earlier cycles light, later dark, the last in red"
+                        .into(),
+                );
+            }
+        }
+        panels.push(p);
+    }
+    draw_figure(path, "Figure 1: stress–strain loops", (2, 2), &panels, &[])
+}
+
+fn eff_series(
+    r: &Report,
+    proto: Protocol,
+    xi: Option<f64>,
+    f: impl Fn(&Group) -> Estimate,
+) -> Option<Series> {
+    let groups = r.groups_of(proto, xi);
+    if groups.is_empty() {
+        return None;
+    }
+    let pts: Vec<Pt> = groups
+        .iter()
+        .map(|g| Pt::est(g.effective_strain.value, &f(g)))
+        .collect();
+    let (label, color) = match xi {
+        None => ("AQS".to_string(), AQS_COLOR),
+        Some(x) => (format!("AQRD ξ = {x}"), xi_color(r, x)),
+    };
+    Some(Series::new(Some(label), color, pts))
+}
+
+/// AQS and every ξ with data, as series of `f` versus the effective strain.
+fn protocol_series(r: &Report, aqs: bool, f: impl Fn(&Group) -> Estimate + Copy) -> Vec<Series> {
+    let mut v = Vec::new();
+    if aqs {
+        v.extend(eff_series(r, Protocol::Aqs, None, f));
+    }
+    for x in r.xis_with_data() {
+        v.extend(eff_series(r, Protocol::Aqrd, Some(x), f));
+    }
+    v
+}
+
+/// Legend entries of AQS (if it has data) and every ξ with data.
+fn protocol_entries(r: &Report) -> Vec<Entry> {
+    let mut v = Vec::new();
+    if !r.groups_of(Protocol::Aqs, None).is_empty() {
+        v.push(Entry {
+            label: "AQS".into(),
+            color: AQS_COLOR,
+            line: true,
+            marker: true,
+        });
+    }
+    for x in r.xis_with_data() {
+        v.push(Entry {
+            label: format!("AQRD ξ = {x}"),
+            color: xi_color(r, x),
+            line: true,
+            marker: true,
+        });
+    }
+    v
+}
+
+/// Figure 2: pattern variance and κ at the end; κ₀(ξ), 𝔉₀(ξ).
+fn pattern_figure(r: &Report, path: &Path) -> Result<Vec<String>, ReportError> {
+    let xis = r.xis_with_data();
+    let mut a =
+        Panel::new("(a) F/F₀^AQS at the last snapshot", EFF, "F(end) / F₀^AQS").log(true, false);
+    a.legend = None;
+    a.series = protocol_series(r, true, |g| g.get(Quantity::PatternRatioEnd));
+    a.notes.push(
+        "F: pattern variance (𝔉, §9), per task over the same task's F₀^AQS; bars: 95 % t interval"
+            .into(),
+    );
+    a.empty = "no pattern variances in this file (moduli disabled?)".into();
+
+    let mut b =
+        Panel::new("(b) κ = μ_AQRD/μ_AQS at the last snapshot", EFF, "κ(end)").log(true, false);
+    b.legend = None;
+    b.series = protocol_series(r, false, |g| g.get(Quantity::KappaEnd));
+    for &x in &xis {
+        let k0 = r.xi(x).map_or(f64::NAN, |s| s.kappa0.ratio.value);
+        let groups = r.groups_of(Protocol::Aqrd, Some(x));
+        if k0.is_finite() && !groups.is_empty() {
+            let (lo, hi) = (
+                groups[0].effective_strain.value,
+                groups[groups.len() - 1].effective_strain.value,
+            );
+            let mut s = Series::line(
+                None,
+                xi_color(r, x),
+                2,
+                vec![Pt::new(lo, k0), Pt::new(hi, k0)],
+            );
+            s.dashed = true;
+            b.series.push(s);
+        }
+    }
+    b.notes
+        .push("dashed: κ₀(ξ) of the initial state; AQS has κ ≡ 1; bars: 95 % t interval".into());
+    b.empty = if xis.is_empty() {
+        "no AQRD data".into()
+    } else {
+        "no κ values in this file (moduli disabled?)".into()
+    };
+
+    let mut panels = vec![a, b];
+    type Get = fn(&aggregate::XiSummary) -> aggregate::RatioEstimate;
+    let specs: [(&str, &str, &Option<aggregate::PowerLaw>, Get); 2] = [
+        (
+            "(c) κ₀(ξ) = ⟨μ₀_AQRD⟩/⟨μ₀_AQS⟩",
+            "κ₀",
+            &r.kappa0_fit,
+            |x| x.kappa0,
+        ),
+        (
+            "(d) F₀(ξ)/F₀^AQS = ⟨F₀⟩/⟨F₀^AQS⟩",
+            "F₀ / F₀^AQS",
+            &r.pattern0_fit,
+            |x| x.pattern0,
+        ),
+    ];
+    for (title, ylab, fit, get) in specs {
+        let mut p = Panel::new(title, "ξ", ylab).log(true, true);
+        p.legend = Some(Corner::TopRight);
+        let pts: Vec<Pt> = r
+            .xis
+            .iter()
+            .filter(|x| !x.seeds.is_empty())
+            .map(|x| {
+                let e = get(x);
+                Pt {
+                    x: x.xi,
+                    y: e.ratio.value,
+                    lo: e.ratio.low,
+                    hi: e.ratio.high,
+                }
+            })
+            .collect();
+        if pts.iter().any(|q| q.y.is_finite()) {
+            let mut s = Series::new(
+                Some("ratio of seed means".into()),
+                RGBColor(31, 119, 180),
+                pts,
+            );
+            s.line = false;
+            p.series.push(s);
+        }
+        if let Some(f) = fit {
+            let (lo, hi) = (xis[0], xis[xis.len() - 1]);
+            let grid: Vec<Pt> = (0..=40)
+                .map(|i| {
+                    let x = lo * (hi / lo).powf(i as f64 / 40.0);
+                    Pt::new(x, f.at(x))
+                })
+                .collect();
+            let ci = if f.beta.low.is_nan() {
+                "(no CI)".into()
+            } else {
+                format!("[{}, {}]", tick(f.beta.low), tick(f.beta.high))
+            };
+            p.series.push(Series::line(
+                Some(format!("fit A·ξ^β, β = {} {ci}", tick(f.beta.value))),
+                RGBColor(214, 39, 40),
+                2,
+                grid,
+            ));
+            p.notes.push("bars: 95 % paired bootstrap over seeds; fit: least squares in log-log, β with bootstrap 95 % CI".into());
+        } else {
+            p.notes.push("bars: 95 % paired bootstrap over seeds; no fit (needs two or more ξ with an estimate)".into());
+        }
+        p.empty = if xis.is_empty() {
+            "no AQRD data".into()
+        } else {
+            "no moduli in this file (moduli disabled?)".into()
+        };
+        panels.push(p);
+    }
+    draw_figure(
+        path,
+        "Figure 2: pattern variance and modulus ratio",
+        (2, 2),
+        &panels,
+        &protocol_entries(r),
+    )
+}
+
+/// Figure 3: rescaled loop measures versus the effective strain.
+fn rescaled_figure(r: &Report, path: &Path) -> Result<Vec<String>, ReportError> {
+    type Getter = fn(&Group) -> Estimate;
+    let cols: [(&str, &str, Getter); 3] = [
+        (
+            "σmax (AQS), σ̃max/√κ₀ (AQRD)",
+            "σmax/√κ₀",
+            |g| g.sigma_max_rescaled,
+        ),
+        ("γ₀ (AQS), √κ₀·γ̃₀ (AQRD)", "√κ₀·γ₀", |g| g.gamma_0_rescaled),
+        ("I (AQS), Ĩ (AQRD)", "loop area I", |g| {
+            g.get(Quantity::LoopArea)
+        }),
+    ];
+    let mut panels = Vec::new();
+    for (row, log) in [(0, false), (1, true)] {
+        for (c, (ylab, short, get)) in cols.iter().enumerate() {
+            let letter = (b'a' + (row * 3 + c) as u8) as char;
+            let scale = if log { "log-log" } else { "linear" };
+            let mut p =
+                Panel::new(format!("({letter}) {short}, {scale}"), EFF, *ylab).log(log, log);
+            p.legend = None;
+            p.series = protocol_series(r, true, *get);
+            p.notes.push("bars: 95 % t interval over seeds".into());
+            panels.push(p);
+        }
+    }
+    draw_figure(
+        path,
+        "Figure 3: loop measures versus effective strain, rescaled by κ₀",
+        (2, 3),
+        &panels,
+        &protocol_entries(r),
+    )
+}
+
+fn msd_series(g: &Group, label: String, color: RGBColor) -> Series {
+    let pts = g
+        .msd
+        .iter()
+        .enumerate()
+        .map(|(i, e)| Pt::est((i + 1) as f64, e))
+        .collect();
+    Series::new(Some(label), color, pts)
+}
+
+fn msd_panel(title: String) -> Panel {
+    let mut p = Panel::new(title, "cycle t", "MSD(t, t−1)").log(false, true);
+    p.y_floor = Some(MSD_FLOOR);
+    p.x_integer = true;
+    p.legend = Some(Corner::TopRight);
+    p
+}
+
+/// Figure 4: MSD and stress drops.
+fn msd_figure(r: &Report, file: &SweepFile, path: &Path) -> Result<Vec<String>, ReportError> {
+    let ref_xi = r.reference_xi();
+    let mut panels = Vec::new();
+    for (proto, xi, letter) in [(Protocol::Aqrd, ref_xi, 'a'), (Protocol::Aqs, None, 'b')] {
+        let title = match proto {
+            Protocol::Aqrd => format!(
+                "({letter}) AQRD ξ = {}: MSD(t, t−1) per amplitude",
+                ref_xi.map_or("–".into(), |x| x.to_string())
+            ),
+            Protocol::Aqs => format!("({letter}) AQS: MSD(t, t−1) per amplitude"),
+        };
+        let mut p = msd_panel(title);
+        let groups = r.groups_of(proto, xi);
+        for (i, g) in groups.iter().enumerate() {
+            p.series
+                .push(msd_series(g, amp_text(g), sequential(i, groups.len())));
+        }
+        p.notes.push("bars: 95 % t interval over seeds".into());
+        p.empty = format!("no {} data", proto.name().to_uppercase());
+        panels.push(p);
+    }
+    // (c), (d): the AQS + all-ξ overlay at the reference strain.
+    let target = r.reference_strain();
+    let mut chosen: Vec<(&Group, String, RGBColor, f64)> = Vec::new();
+    if let Some(t) = target {
+        if let Some(g) = r
+            .groups_of(Protocol::Aqs, None)
+            .into_iter()
+            .find(|g| g.strain_amplitude == t)
+        {
+            chosen.push((g, format!("AQS γmax = {}", g.key.amplitude), AQS_COLOR, 1.0));
+        }
+        for x in r.xis_with_data() {
+            if let Some(g) = r.closest_effective(x, t) {
+                chosen.push((
+                    g,
+                    format!("ξ = {x}: √κ₀γ̃max = {}", tick(g.effective_strain.value)),
+                    xi_color(r, x),
+                    1.0 / g.sqrt_kappa0,
+                ));
+            }
+        }
+    }
+    let tt = target.map_or("–".into(), tick);
+    let mut c = msd_panel(format!("(c) MSD(t, t−1) at effective strain ≈ {tt}"));
+    for (g, label, color, _) in &chosen {
+        c.series.push(msd_series(g, label.clone(), *color));
+    }
+    c.notes.push("per ξ the amplitude whose √κ₀γ̃max is closest to the target (log scale); bars: 95 % t interval".into());
+    c.empty = "no data".into();
+    let mut d = Panel::new(
+        format!("(d) last-cycle stress drops at effective strain ≈ {tt}"),
+        "drop size |Δσ| (AQS), |Δσ̃|/√κ₀ (AQRD)",
+        "probability density",
+    )
+    .log(true, true);
+    let samples: Vec<Vec<f64>> = chosen
+        .iter()
+        .map(|(g, _, _, scale)| aggregate::pooled_drop_sizes(file, g, *scale))
+        .collect::<Result<_, _>>()?;
+    if let Some(h) = aggregate::log_histogram(&samples, DROP_BINS) {
+        let centres: Vec<f64> = h.edges.windows(2).map(|e| (e[0] * e[1]).sqrt()).collect();
+        for ((g, label, color, _), (dens, s)) in chosen.iter().zip(h.density.iter().zip(&samples)) {
+            if s.is_empty() {
+                d.notes.push(format!(
+                    "{label}: no stress drops in the last cycle ({} seeds)",
+                    g.done
+                ));
+                continue;
+            }
+            // Empty bins break the line rather than being drawn at zero.
+            let pts = centres
+                .iter()
+                .zip(dens)
+                .map(|(&x, &y)| Pt::new(x, if y > 0.0 { y } else { f64::NAN }))
+                .collect();
+            d.series.push(Series::new(
+                Some(format!("{label} ({} drops, {} seeds)", s.len(), g.done)),
+                *color,
+                pts,
+            ));
+        }
+        d.notes.push(format!(
+            "{DROP_BINS} log bins over the common range, pooled over seeds; empty bins left out"
+        ));
+    }
+    d.empty = if chosen.is_empty() {
+        "no data".into()
+    } else {
+        "no stress drops in the last cycle".into()
+    };
+    panels.push(c);
+    panels.push(d);
+    draw_figure(
+        path,
+        "Figure 4: memory (MSD between cycles) and stress drops",
+        (2, 2),
+        &panels,
+        &[],
+    )
+}
+
+/// Writes the four figures into `dir`.
+pub fn write_figures(r: &Report, file: &SweepFile, dir: &Path) -> Result<Figures, ReportError> {
+    register_font()?;
+    let mut out = Figures::default();
+    let mut add = |name: &str, caption: String, empty: Vec<String>| {
+        out.files.push(dir.join(name));
+        out.captions.push((name.to_string(), caption));
+        out.empty_panels.extend(empty);
+    };
+    let ref_xi = r.reference_xi().map_or("–".into(), |x| x.to_string());
+    let target = r.reference_strain().map_or("–".into(), tick);
+
+    let p = dir.join(FIG_LOOPS);
+    let e = loops_figure(r, file, &p)?;
+    add(FIG_LOOPS, format!("(a, b) seed-averaged last-cycle loops σ − σ_c versus γ (AQS) and σ̃ − σ̃_c versus γ̃ (AQRD at the reference ξ = {ref_xi}, the lower median of the ξ with data) at up to {LOOP_AMPLITUDES} amplitudes spread over the range; each seed's loop is centred on its own loop centre σ_c = ½[σ(+A) + σ(−A)] before averaging, since residual stresses differ between seeds by more than a small loop's σmax; shaded: 95 % t interval of the mean, per branch. (c, d) the lowest seed at the largest amplitude, raw stress, cycles 1..T shaded light to dark, the last cycle in red."), e);
+
+    let p = dir.join(FIG_PATTERN);
+    let e = pattern_figure(r, &p)?;
+    add(FIG_PATTERN, "(a) 𝔉(end)/𝔉₀^AQS (per task, then averaged) and (b) κ(end) versus √κ₀·γ̃max (AQS at γmax), one curve per ξ, 95 % t bars; dashed: κ₀(ξ). (c) κ₀(ξ) and (d) 𝔉₀(ξ)/𝔉₀^AQS, ratios of seed means with 95 % paired bootstrap bars, and the least-squares power law in log-log (β with its bootstrap interval).".into(), e);
+
+    let p = dir.join(FIG_RESCALED);
+    let e = rescaled_figure(r, &p)?;
+    add(FIG_RESCALED, "σ̃max/√κ₀, √κ₀·γ̃₀ and Ĩ versus √κ₀·γ̃max (κ₀ ≡ 1 for AQS): linear (top), log-log (bottom, non-positive values left out and counted in the panel). Bars: 95 % t interval over seeds scaled by the point estimate of √κ₀ (κ₀'s own uncertainty is in conversion.csv).".into(), e);
+
+    let p = dir.join(FIG_MSD);
+    let e = msd_figure(r, file, &p)?;
+    add(FIG_MSD, format!("(a) MSD(t, t−1) per amplitude at ξ = {ref_xi}, (b) for AQS, (c) AQS at γmax = {target} with, per ξ, the amplitude whose √κ₀γ̃max is closest (log scale); log y, values below {MSD_FLOOR:.0e} (round-off in a limit cycle) drawn at {MSD_FLOOR:.0e}; bars: 95 % t interval. (d) last-cycle stress-drop sizes of the same tasks, AQRD |Δσ̃| divided by √κ₀, pooled over seeds, {DROP_BINS} log bins, probability density."), e);
+    Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn tick_labels_are_short() {
+        assert_eq!(tick(0.30000000000000004), "0.3");
+        assert_eq!(tick(2.5e-4), "2.5e-4");
+        assert_eq!(tick(0.0), "0");
+        assert_eq!(tick(12.0), "12");
+        assert_eq!(lin_tick(-1.08e-19, 1e-3), "0");
+        assert_eq!(log_tick(-3.0), "0.001");
+        assert_eq!(log_tick(-5.0), "1e-5");
+        assert_eq!(log_tick(-2.5), "0.0032");
+        assert_eq!(log_tick(1.9), "79");
+    }
+
+    #[test]
+    fn combining_marks_move_before_their_base() {
+        assert_eq!(txt("σ\u{303}max"), "\u{303}σmax");
+        assert_eq!(txt("𝔉₀"), "F₀");
+        assert_eq!(txt("plain"), "plain");
+    }
+
+    #[test]
+    fn spread_keeps_the_ends() {
+        assert_eq!(spread(3, 4), vec![0, 1, 2]);
+        assert_eq!(spread(10, 4), vec![0, 3, 6, 9]);
+    }
+}
