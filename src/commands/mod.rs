@@ -5,6 +5,7 @@
 pub mod bench;
 pub mod merge;
 pub mod plan;
+pub mod report;
 pub mod run;
 pub mod status;
 pub mod sweep;
