@@ -14,6 +14,22 @@ use std::path::Path;
 /// typical node's memory per rank (≈ 1 KiB per particle in the working set).
 pub const MAX_PARTICLES: usize = 4_000_000;
 
+/// Estimated peak memory of one task ([`Config::task_memory_bytes`]), in bytes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct TaskMemory {
+    pub working_set: u64,
+    pub snapshots: u64,
+    pub curve: u64,
+}
+
+impl TaskMemory {
+    pub fn total(&self) -> u64 {
+        self.working_set
+            .saturating_add(self.snapshots)
+            .saturating_add(self.curve)
+    }
+}
+
 /// The whole simulation configuration.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
 #[serde(deny_unknown_fields)]
@@ -237,7 +253,7 @@ fn check_range(
 impl Config {
     /// Parses TOML text; `source` names it in errors (a path or "embedded ...").
     pub fn from_toml_str(text: &str, source: &str) -> Result<Config, InputError> {
-        let config: Config = toml::from_str(text).map_err(|e| toml_error(source, &e))?;
+        let config: Config = toml::from_str(text).map_err(|e| toml_error(source, text, &e))?;
         config.validate(source)?;
         Ok(config)
     }
@@ -401,6 +417,24 @@ impl Config {
         Ok(())
     }
 
+    /// A lower bound on the memory one task of K steps per amplitude holds at its peak, in
+    /// bytes: the working set (≈ 1 KiB per particle: packing, forces, FIRE state, neighbor and
+    /// cell lists, field), the T + 1 snapshots kept for the MSD (24 B per particle each), their
+    /// recorded copy and write buffer when `[record] snapshots` (32 B per particle each), and the
+    /// per-step curve, which is always kept for the last-cycle measures (28 B per step).
+    pub fn task_memory_bytes(&self, k: usize) -> TaskMemory {
+        let n = self.system.n as u128;
+        let snaps = self.drive.cycles as u128 + 1;
+        let steps = 1 + k as u128 * (1 + 4 * self.drive.cycles as u128);
+        let per_snapshot = if self.record.snapshots { 24 + 32 } else { 24 };
+        let clamp = |b: u128| b.min(u64::MAX as u128) as u64;
+        TaskMemory {
+            working_set: clamp(1024 * n),
+            snapshots: clamp(per_snapshot * n * snaps),
+            curve: clamp(28 * steps),
+        }
+    }
+
     /// Box side L = sqrt(N π (1 + 1.4²) / (8 φ)) (§1).
     pub fn box_length(&self) -> f64 {
         crate::model::box_length(self.system.n, self.system.phi)
@@ -435,27 +469,89 @@ pub fn read_text(path: &Path) -> Result<String, InputError> {
     }
 }
 
-/// Turns a toml/serde error into one paragraph that names the file, line and key.
-pub fn toml_error(source: &str, e: &toml::de::Error) -> InputError {
-    let msg = e.message().trim().to_string();
-    let location = match e.span() {
-        Some(_) => {
-            // toml's Display carries "TOML parse error at line L, column C" plus a snippet; keep
-            // the first line only for a one-paragraph message.
-            let full = e.to_string();
-            full.lines()
-                .next()
-                .unwrap_or("")
-                .trim()
-                .trim_end_matches(':')
-                .to_string()
+/// Turns a toml/serde error into one paragraph that names the file, the key (`[section] key`,
+/// found from the error's position in `text`), what is allowed and the line and column, e.g.
+/// `x.toml: [system] n must be a non-negative integer (got string "64") (line 2, column 5)`.
+pub fn toml_error(source: &str, text: &str, e: &toml::de::Error) -> InputError {
+    let msg = e.message().trim().replace('\n', " ");
+    let Some(span) = e.span() else {
+        return InputError::whole(source, msg);
+    };
+    let mut at = span.start.min(text.len());
+    while !text.is_char_boundary(at) {
+        at -= 1;
+    }
+    let before = &text[..at];
+    let line_no = before.matches('\n').count() + 1;
+    let line_start = before.rfind('\n').map_or(0, |i| i + 1);
+    let line_end = text[line_start..]
+        .find('\n')
+        .map_or(text.len(), |i| line_start + i);
+    let column = before[line_start..].chars().count() + 1;
+    let line = text[line_start..line_end].trim();
+    // The table the error is in: the last `[header]` line at or above it.
+    let section = text[..line_end]
+        .lines()
+        .rev()
+        .map(str::trim)
+        .find(|l| l.starts_with('['))
+        .map(|l| l.split('#').next().unwrap_or(l).trim().to_string());
+    let line_key = line
+        .split_once('=')
+        .filter(|_| !line.starts_with('['))
+        .map(|(k, _)| k.trim().trim_matches('"').to_string());
+    let key = match (&section, &line_key) {
+        (Some(s), Some(k)) => format!("{s} {k}"),
+        (None, Some(k)) => k.clone(),
+        (Some(s), None) => s.clone(),
+        (None, None) => String::new(),
+    };
+    let where_ = format!("(line {line_no}, column {column})");
+    let message = if let Some(rest) = msg.strip_prefix("unknown field ") {
+        // "`nn`, expected one of `n`, `phi`" / "`foo`, expected `xi` or `amplitudes`"
+        let (field, allowed) = rest.split_once(", expected ").unwrap_or((rest, ""));
+        let allowed = allowed.trim_start_matches("one of ");
+        let what = if line_key.as_deref() == Some(field.trim_matches('`')) || line_key.is_none() {
+            "is not a known key".to_string()
+        } else {
+            format!("has an unknown key {field}")
+        };
+        if allowed.is_empty() {
+            format!("{what} {where_}")
+        } else {
+            format!("{what}; allowed: {allowed} {where_}")
         }
-        None => String::new(),
-    };
-    let message = if location.is_empty() {
-        msg
+    } else if let Some((got, want)) = msg
+        .strip_prefix("invalid type: ")
+        .or_else(|| msg.strip_prefix("invalid value: "))
+        .and_then(|r| r.split_once(", expected "))
+    {
+        format!("must be {} (got {got}) {where_}", expected_in_words(want))
+    } else if msg == "duplicate key" {
+        format!("is given twice {where_}")
+    } else if let Some(field) = msg.strip_prefix("missing field ") {
+        let field = field.trim_matches('`');
+        let key = match &section {
+            Some(s) if at > 0 => format!("{s} {field}"),
+            _ => field.to_string(),
+        };
+        return InputError::new(source, key, format!("is required but missing {where_}"));
     } else {
-        format!("{location}: {msg}")
+        // Syntax errors: toml's own words with the position.
+        return InputError::whole(source, format!("is not valid TOML: {msg} {where_}"));
     };
-    InputError::whole(source, message.replace('\n', " "))
+    InputError::new(source, key, message)
+}
+
+/// serde's name of an expected type, in words.
+fn expected_in_words(want: &str) -> String {
+    match want.trim() {
+        "usize" | "u64" | "u32" | "u16" | "u8" => "a non-negative integer".into(),
+        "f64" | "f32" => "a number".into(),
+        "a boolean" | "bool" => "true or false".into(),
+        "a string" | "a borrowed string" | "string" => "a string".into(),
+        "a sequence" => "a list [...]".into(),
+        w if w.starts_with("struct ") || w == "a map" => "a table".into(),
+        w => w.into(),
+    }
 }

@@ -72,6 +72,59 @@ pub fn utc_now() -> String {
     )
 }
 
+/// Bytes as "12.3 MB" / "4.56 GB" / "7.89 TB".
+pub fn human_bytes(b: u64) -> String {
+    let b = b as f64;
+    if b >= 1e12 {
+        format!("{:.2} TB", b / 1e12)
+    } else if b >= 1e9 {
+        format!("{:.2} GB", b / 1e9)
+    } else {
+        format!("{:.1} MB", b / 1e6)
+    }
+}
+
+/// Memory this machine can give a new process now: `MemAvailable` of /proc/meminfo (None where
+/// there is no such file, e.g. not Linux).
+pub fn available_memory() -> Option<u64> {
+    let text = std::fs::read_to_string("/proc/meminfo").ok()?;
+    let line = text.lines().find(|l| l.starts_with("MemAvailable:"))?;
+    let kib: u64 = line.split_whitespace().nth(1)?.parse().ok()?;
+    Some(kib.saturating_mul(1024))
+}
+
+/// Refuses a task that cannot fit in this machine's available memory even alone (it would be
+/// killed hours later, when its snapshots and curve have grown). `source` is the file the
+/// sizes come from, `k` the largest number of steps per amplitude of the tasks to run.
+pub fn check_task_memory(
+    source: &str,
+    config: &crate::config::Config,
+    k: usize,
+    available: Option<u64>,
+) -> Result<(), InputError> {
+    let Some(avail) = available else {
+        return Ok(());
+    };
+    let m = config.task_memory_bytes(k);
+    if m.total() <= avail {
+        return Ok(());
+    }
+    Err(InputError::new(
+        source,
+        "[system] n, [drive] cycles",
+        format!(
+            "must let one task fit in memory: N = {}, T = {} cycles, K = {k} steps per amplitude need at least {} (working set {}, snapshots {}, curve {}), but this machine has {} available (MemAvailable); reduce N, the cycles or the amplitude, or set [record] snapshots = false",
+            config.system.n,
+            config.drive.cycles,
+            human_bytes(m.total()),
+            human_bytes(m.working_set),
+            human_bytes(m.snapshots),
+            human_bytes(m.curve),
+            human_bytes(avail)
+        ),
+    ))
+}
+
 /// Refuses an existing output unless `force` (then says so on stderr).
 pub fn check_output(path: &std::path::Path, force: bool, what: &str) -> Result<(), InputError> {
     let shown = path.display().to_string();

@@ -73,6 +73,20 @@ pub fn plan(
         "  output: {:.2} GB",
         crate::commands::sweep::layout_for(job, None).bytes() as f64 / 1e9
     );
+    let k_max = job.k.iter().copied().max().unwrap_or(0);
+    let mem = job.config.task_memory_bytes(k_max).total();
+    let here = match crate::commands::available_memory() {
+        Some(a) if mem > a => format!(
+            "; more than the {} available on this machine: `memsweep sweep` refuses it here",
+            crate::commands::human_bytes(a)
+        ),
+        _ => String::new(),
+    };
+    let _ = writeln!(
+        s,
+        "  memory per task: at least {} (largest task){here}",
+        crate::commands::human_bytes(mem)
+    );
     Ok(PlanReport {
         tasks: job.tasks.len(),
         steps,

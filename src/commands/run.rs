@@ -1,7 +1,7 @@
 //! `memsweep run`: one task end to end — config, optional initial state, progress bar, the
 //! summary (human or `--json`), and a one-task sweep file with curve, snapshots and provenance.
 
-use super::{check_output, utc_now, CommandError};
+use super::{available_memory, check_output, check_task_memory, utc_now, CommandError};
 use crate::config::Config;
 use crate::drive::Schedule;
 use crate::error::InputError;
@@ -296,6 +296,14 @@ pub fn partial_path(output: &Path) -> PathBuf {
 pub fn run(args: &RunArgs) -> Result<(), CommandError> {
     let (config, _text) = load_config(&args.config, args.cycles)?;
     let task = task_from_args(args, &config)?;
+    let k = Schedule::steps_per_amplitude(task.amplitude, protocol_step(&config, task.protocol))
+        .expect("validated by task_from_args");
+    check_task_memory(
+        &args.config.display().to_string(),
+        &config,
+        k,
+        available_memory(),
+    )?;
     check_output(&args.output, args.force, "memsweep run")?;
     let initial = match &args.initial {
         Some(p) => Some(load_initial(p, &args.initial_snapshot, args.initial_row)?),
@@ -320,8 +328,6 @@ pub fn run(args: &RunArgs) -> Result<(), CommandError> {
     for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
         let _ = signal_hook::flag::register(sig, Arc::clone(&stop));
     }
-    let k = Schedule::steps_per_amplitude(task.amplitude, protocol_step(&config, task.protocol))
-        .expect("validated above");
     let total = Schedule::new(k, config.drive.cycles).total_steps();
     let bar = if args.quiet || args.json {
         indicatif::ProgressBar::hidden()

@@ -144,6 +144,8 @@ fn decide(
 ) -> Result<Action, CommandError> {
     let out = &args.output;
     let shown = out.display().to_string();
+    let k_max = layout.k.iter().copied().max().unwrap_or(0);
+    super::check_task_memory(&job.source, &job.config, k_max, super::available_memory())?;
     if let Some(parent) = out.parent().filter(|p| !p.as_os_str().is_empty()) {
         if !parent.is_dir() {
             return Err(InputError::new(
@@ -226,6 +228,38 @@ fn decide(
             format!("cannot be resumed: {why}. Nothing was changed; use another -o, or --force to move the old file aside and start afresh"),
         )
         .into()),
+    }
+}
+
+/// Moves a newly created file into place without replacing anything there (a hard link, which
+/// fails if `to` exists, then removing the temporary name; a rename where hard links are not
+/// supported).
+fn place(tmp: &Path, to: &Path) -> Result<(), CommandError> {
+    let shown = to.display().to_string();
+    match std::fs::hard_link(tmp, to) {
+        Ok(()) => {
+            let _ = std::fs::remove_file(tmp);
+            Ok(())
+        }
+        Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => {
+            let _ = std::fs::remove_file(tmp);
+            Err(InputError::new(
+                shown,
+                "-o",
+                "appeared while the sweep was starting (another process?); nothing was overwritten",
+            )
+            .into())
+        }
+        Err(_) if !to.exists() => std::fs::rename(tmp, to).map_err(|e| {
+            CommandError::Other(format!(
+                "{shown}: cannot move the new file {} into place: {e}",
+                tmp.display()
+            ))
+        }),
+        Err(e) => Err(CommandError::Other(format!(
+            "{shown}: cannot move the new file {} into place: {e}",
+            tmp.display()
+        ))),
     }
 }
 
@@ -393,19 +427,47 @@ pub fn sweep(args: &SweepArgs) -> Result<SweepSummary, CommandError> {
         }));
     }
     let comm = Some(world.as_raw());
-    let file = if decision[0] == Action::Create as u8 {
+    if decision[0] == Action::Create as u8 {
+        // Created under a temporary name and moved into place once complete, so that a kill
+        // during the creation never leaves a half-written file that a resume would refuse.
         let mut created = if rank == 0 { utc_now() } else { String::new() };
         broadcast_string(&root, &mut created);
+        let mut tmp = if rank == 0 {
+            let p = super::run::partial_path(&args.output);
+            let _ = std::fs::remove_file(&p);
+            p.display().to_string()
+        } else {
+            String::new()
+        };
+        broadcast_string(&root, &mut tmp);
+        let tmp = PathBuf::from(tmp);
         SweepFile::create(
-            &args.output,
+            &tmp,
             layout.clone(),
             provenance_for(&job, shard, created),
             comm,
             rank == 0,
         )?
-    } else {
-        SweepFile::open_rw(&args.output, comm)?
-    };
+        .close()?;
+        let mut placed = [1u8];
+        let mut place_err = None;
+        if rank == 0 {
+            if let Err(e) = place(&tmp, &args.output) {
+                placed[0] = 0;
+                place_err = Some(e);
+            }
+        }
+        root.broadcast_into(&mut placed[..]);
+        if placed[0] == 0 {
+            return Err(place_err.unwrap_or_else(|| {
+                CommandError::Other(format!(
+                    "{}: rank 0 could not move the new file into place",
+                    args.output.display()
+                ))
+            }));
+        }
+    }
+    let file = SweepFile::open_rw(&args.output, comm)?;
 
     let compute = Arc::new(SweepCompute {
         config: job.config.clone(),

@@ -151,7 +151,7 @@ fn check_list(source: &str, key: &str, values: &[f64], what: &str) -> Result<(),
 impl Job {
     /// Parses the TOML text of a job (no cross-checks with the config yet).
     pub fn parse(text: &str, source: &str) -> Result<Job, InputError> {
-        toml::from_str(text).map_err(|e| toml_error(source, &e))
+        toml::from_str(text).map_err(|e| toml_error(source, text, &e))
     }
 
     /// Canonical text (every key spelled out), hashed to recognise a job on resume.
@@ -260,9 +260,6 @@ impl LoadedJob {
                 "names no protocol: add an [aqs] and/or an [aqrd] table",
             ));
         }
-        let mut tasks = Vec::new();
-        let mut k = Vec::new();
-        let seeds: Vec<u64> = (job.seeds.first..job.seeds.first + job.seeds.count).collect();
         let step_error = |key: String, m: String, step_key: &str, step: f64| {
             InputError::new(
                 src,
@@ -298,10 +295,14 @@ impl LoadedJob {
             }
             count += aqrd.xi.len() * aqrd.amplitudes.len();
         }
-        let total = (count as u128) * (seeds.len() as u128);
+        // Checked before the seed list is built: [seeds] count alone may be up to 2^48.
+        let total = (count as u128) * (job.seeds.count as u128);
         if total > MAX_TASKS as u128 {
             return Err(InputError::new(src, "[seeds] count", format!("gives {total} tasks; at most {MAX_TASKS} are allowed per job (use shards or several jobs)")));
         }
+        let mut tasks = Vec::new();
+        let mut k = Vec::new();
+        let seeds: Vec<u64> = (job.seeds.first..job.seeds.first + job.seeds.count).collect();
         let mut id = 0u64;
         if let Some(aqs) = &job.aqs {
             for (i, &a) in aqs.amplitudes.iter().enumerate() {
