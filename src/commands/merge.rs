@@ -4,7 +4,7 @@ use super::{check_output, utc_now, CommandError};
 use std::path::{Path, PathBuf};
 
 pub fn merge(inputs: &[PathBuf], output: &Path) -> Result<usize, CommandError> {
-    check_output(output, false, "memsweep merge")?;
+    check_output(output, None, "memsweep merge")?;
     let refs: Vec<&Path> = inputs.iter().map(|p| p.as_path()).collect();
     Ok(crate::store::merge::merge(&refs, output, utc_now())?)
 }

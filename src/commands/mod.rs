@@ -125,8 +125,13 @@ pub fn check_task_memory(
     ))
 }
 
-/// Refuses an existing output unless `force` (then says so on stderr).
-pub fn check_output(path: &std::path::Path, force: bool, what: &str) -> Result<(), InputError> {
+/// Refuses an existing output unless `force`. `force` is None for a command without a `--force`
+/// flag (`merge`), so that the message does not offer one.
+pub fn check_output(
+    path: &std::path::Path,
+    force: Option<bool>,
+    what: &str,
+) -> Result<(), InputError> {
     let shown = path.display().to_string();
     if let Some(parent) = path.parent().filter(|p| !p.as_os_str().is_empty()) {
         if !parent.is_dir() {
@@ -147,11 +152,18 @@ pub fn check_output(path: &std::path::Path, force: bool, what: &str) -> Result<(
             "is a directory; give a file name".to_string(),
         ));
     }
-    if path.exists() && !force {
+    if path.exists() && force != Some(true) {
+        let unless = if force.is_some() {
+            " without --force"
+        } else {
+            ""
+        };
         return Err(InputError::new(
             shown,
             "-o",
-            format!("already exists; {what} never overwrites an output without --force (nothing was changed)"),
+            format!(
+                "already exists; {what} never overwrites an output{unless} (nothing was changed)"
+            ),
         ));
     }
     Ok(())

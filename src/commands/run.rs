@@ -304,7 +304,7 @@ pub fn run(args: &RunArgs) -> Result<(), CommandError> {
         k,
         available_memory(),
     )?;
-    check_output(&args.output, args.force, "memsweep run")?;
+    check_output(&args.output, Some(args.force), "memsweep run")?;
     let initial = match &args.initial {
         Some(p) => Some(load_initial(p, &args.initial_snapshot, args.initial_row)?),
         None => None,

@@ -180,6 +180,7 @@ fn decide(
         return create_checked();
     }
     let mismatch = match SweepFile::open_read(out) {
+        Err(crate::store::StoreError::Input { message, .. }) => Some(format!("it {message}")),
         Err(e) => Some(e.to_string()),
         Ok(f) => {
             let p = &f.provenance;

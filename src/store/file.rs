@@ -276,7 +276,7 @@ impl SweepFile {
         let file = opened.map_err(|err| StoreError::Input {
             path: shown.clone(),
             message: format!(
-                "is not a readable HDF5 file ({}); a truncated or foreign file cannot be resumed: move it away or pass a new -o",
+                "is not a readable HDF5 file (truncated, or not HDF5: {})",
                 err.to_string().lines().next().unwrap_or("open failed")
             ),
         })?;

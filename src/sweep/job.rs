@@ -363,6 +363,13 @@ impl LoadedJob {
                 }
             }
         }
+        if tasks.is_empty() {
+            return Err(InputError::new(
+                src,
+                "[aqrd] exclude",
+                "leaves no task: every (ξ, amplitude) combination is excluded",
+            ));
+        }
         let name = job.name.clone().unwrap_or(default_name);
         Ok(LoadedJob {
             job,
