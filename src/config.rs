@@ -221,6 +221,16 @@ fn err(source: &str, key: &str, message: String) -> InputError {
     InputError::new(source, key, message)
 }
 
+/// A number as written in messages: plain where that is short (0.95, 2048), with an exponent
+/// for very small or large magnitudes (1e-12, not 0.000000000001).
+pub fn num(v: f64) -> String {
+    if v != 0.0 && v.is_finite() && (v.abs() < 1e-4 || v.abs() >= 1e16) {
+        format!("{v:e}")
+    } else {
+        format!("{v}")
+    }
+}
+
 /// Checks `lo < v < hi` style ranges and finiteness with one message shape.
 fn check_range(
     source: &str,
@@ -238,15 +248,10 @@ fn check_range(
     }
     let l = if open_lo { "(" } else { "[" };
     let h = if open_hi { ")" } else { "]" };
-    let hs = if hi.is_infinite() {
-        "inf".to_string()
-    } else {
-        format!("{hi}")
-    };
     Err(err(
         source,
         key,
-        format!("must be in {l}{lo}, {hs}{h} (got {v})"),
+        format!("must be in {l}{}, {}{h} (got {})", num(lo), num(hi), num(v)),
     ))
 }
 

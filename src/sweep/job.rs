@@ -134,7 +134,10 @@ fn check_list(source: &str, key: &str, values: &[f64], what: &str) -> Result<(),
             return Err(InputError::new(
                 source,
                 format!("{key}[{i}]"),
-                format!("must be a finite number > 0 (got {v})"),
+                format!(
+                    "must be a finite number > 0 (got {})",
+                    crate::config::num(v)
+                ),
             ));
         }
         if let Some(j) = values[..i].iter().position(|&u| same(u, v)) {
