@@ -149,17 +149,17 @@ fn sigkill_mid_run_loses_nothing_and_resumes_to_identical_results() {
     let out = d.path().join("killed.h5");
     let mut cmd = mpirun(3);
     cmd.args(sweep_args("tests/jobs/kill.toml", &out));
-    let mut child = spawn_group(cmd);
+    let tag = format!("sweep_mpi-kill-{}", std::process::id());
+    let mut child = spawn_tagged(cmd, &tag);
     assert!(
         wait_for_done(&out, 10, &mut child),
         "the sweep made progress"
     );
     let before: Vec<Status> = statuses(&out);
-    // SIGKILL to mpirun and every rank.
-    unsafe {
-        libc::kill(-(child.id() as i32), libc::SIGKILL);
-    }
-    let _ = child.wait();
+    // SIGKILL to mpirun and every rank (each rank has a process group of its own, so the
+    // signal goes to every process of the job, found by its tag).
+    kill_all(&mut child, &tag);
+    assert!(tagged_processes(&tag).is_empty(), "every rank is dead");
     // The file opens and keeps every task that was done before the kill.
     let after = statuses(&out);
     let done_before = before.iter().filter(|&&s| s == Status::Done).count();

@@ -110,3 +110,80 @@ pub static MPI_LOCK: std::sync::Mutex<()> = std::sync::Mutex::new(());
 pub fn mpi_lock() -> std::sync::MutexGuard<'static, ()> {
     MPI_LOCK.lock().unwrap_or_else(|e| e.into_inner())
 }
+
+/// Starts `cmd` (typically `mpirun`) in its own process group with `MEMSWEEP_KILL_TAG=tag` in
+/// its environment, which every rank inherits: Open MPI puts each rank in a process group of
+/// its own, so killing mpirun's group alone leaves the ranks running (and writing) as orphans.
+pub fn spawn_tagged(mut cmd: std::process::Command, tag: &str) -> std::process::Child {
+    use std::os::unix::process::CommandExt;
+    cmd.env("MEMSWEEP_KILL_TAG", tag)
+        .process_group(0)
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::piped());
+    cmd.spawn().expect("command starts")
+}
+
+/// Live (not zombie) processes whose environment holds `MEMSWEEP_KILL_TAG=tag`.
+pub fn tagged_processes(tag: &str) -> Vec<i32> {
+    let want = format!("MEMSWEEP_KILL_TAG={tag}");
+    let mut out = Vec::new();
+    let Ok(dir) = std::fs::read_dir("/proc") else {
+        return out;
+    };
+    for e in dir.flatten() {
+        let Ok(pid) = e.file_name().to_string_lossy().parse::<i32>() else {
+            continue;
+        };
+        let Ok(env) = std::fs::read(e.path().join("environ")) else {
+            continue;
+        };
+        if !env.split(|&b| b == 0).any(|v| v == want.as_bytes()) {
+            continue;
+        }
+        // State is the first field after the parenthesised command name.
+        let zombie = std::fs::read_to_string(e.path().join("stat"))
+            .ok()
+            .and_then(|s| {
+                s.rsplit_once(')')
+                    .map(|(_, r)| r.trim_start().starts_with('Z'))
+            })
+            .unwrap_or(true);
+        if !zombie {
+            out.push(pid);
+        }
+    }
+    out
+}
+
+/// SIGKILLs mpirun and every rank of a job started by [`spawn_tagged`], at (nearly) the same
+/// moment: mpirun is stopped first so that it cannot start or signal anything, then every tagged
+/// process gets SIGKILL, then mpirun. Returns once none of them is alive (panics after 20 s).
+pub fn kill_all(child: &mut std::process::Child, tag: &str) {
+    let pid = child.id() as i32;
+    // SAFETY: plain signals to processes this test started (pid and the tagged ranks).
+    unsafe {
+        libc::kill(pid, libc::SIGSTOP);
+    }
+    let t0 = std::time::Instant::now();
+    loop {
+        let live = tagged_processes(tag);
+        for &p in &live {
+            unsafe {
+                libc::kill(p, libc::SIGKILL);
+            }
+        }
+        unsafe {
+            libc::kill(-pid, libc::SIGKILL);
+        }
+        let _ = child.try_wait();
+        if live.is_empty() {
+            break;
+        }
+        assert!(
+            t0.elapsed() < std::time::Duration::from_secs(20),
+            "processes {live:?} survive SIGKILL"
+        );
+        std::thread::sleep(std::time::Duration::from_millis(5));
+    }
+    let _ = child.wait();
+}
