@@ -1,8 +1,9 @@
 //! The sweep driver for real under mpirun: the same job on 1 rank (singleton), 2 and 3 ranks and
-//! as 3 shards merged gives bit-identical result datasets; a sweep killed with SIGKILL resumes,
-//! loses no finished task and ends identical; SIGTERM drains and exits 3 with the resume line;
-//! failing tasks are recorded while the rest finish; a file of another job is refused; the
-//! README's h5py snippet reads the file.
+//! as 3 shards merged gives bit-identical result datasets; a sweep killed with SIGKILL (under
+//! mpirun, on a single rank, or one shard of two) resumes, loses no finished task and ends
+//! identical (tests/torture.rs repeats the kill at random moments); SIGTERM drains and exits 3
+//! with the resume line; failing tasks are recorded while the rest finish; a file of another job
+//! is refused; the README's h5py snippet reads the file.
 
 #![allow(clippy::needless_range_loop)]
 
@@ -181,6 +182,61 @@ fn sigkill_mid_run_loses_nothing_and_resumes_to_identical_results() {
     run_ok(mpirun(2).args(sweep_args("tests/jobs/kill.toml", &out)));
     assert!(statuses(&out).iter().all(|&s| s == Status::Done));
     assert_identical(&full, &out);
+}
+
+/// The rest of the determinism matrix: a sweep on a single rank (no mpirun) killed with SIGKILL
+/// and resumed on one rank, and a shard killed under `mpirun -n 2`, resumed on one rank and
+/// merged with the other shard, give the uninterrupted single-rank result bit for bit.
+#[test]
+fn killed_single_rank_and_killed_shard_resume_to_identical_results() {
+    let _g = mpi_lock();
+    let d = tmp();
+    let job = "tests/jobs/kill.toml";
+    let full = d.path().join("full.h5");
+    run_ok(memsweep().args(sweep_args(job, &full)));
+    let kill_after = |cmd: Command, out: &Path, tag: &str| {
+        let mut child = spawn_tagged(cmd, tag);
+        assert!(wait_for_done(out, 5, &mut child), "the sweep made progress");
+        kill_all(&mut child, tag);
+        let st = statuses(out);
+        assert!(
+            st.iter().any(|&s| s != Status::Done),
+            "the kill came before the end"
+        );
+    };
+    let single = d.path().join("single.h5");
+    let mut cmd = memsweep();
+    cmd.args(sweep_args(job, &single));
+    kill_after(
+        cmd,
+        &single,
+        &format!("matrix-single-{}", std::process::id()),
+    );
+    run_ok(memsweep().args(sweep_args(job, &single)));
+    assert_identical(&full, &single);
+
+    let shard_args = |i: usize, out: &Path| {
+        let mut a = sweep_args(job, out);
+        a.extend(["--shard".into(), format!("{i}/2")]);
+        a
+    };
+    let s0 = d.path().join("out.0.h5");
+    let s1 = d.path().join("out.1.h5");
+    let mut cmd = mpirun(2);
+    cmd.args(shard_args(0, &s0));
+    kill_after(cmd, &s0, &format!("matrix-shard-{}", std::process::id()));
+    run_ok(memsweep().args(shard_args(0, &s0)));
+    run_ok(memsweep().args(shard_args(1, &s1)));
+    let merged = d.path().join("merged.h5");
+    run_ok(
+        memsweep()
+            .arg("merge")
+            .arg(&s0)
+            .arg(&s1)
+            .arg("-o")
+            .arg(&merged),
+    );
+    assert_identical(&full, &merged);
 }
 
 /// Sends `sig` to a running sweep (mpirun with 3 ranks, or a singleton) after some progress and
