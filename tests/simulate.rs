@@ -275,7 +275,11 @@ fn initial_state_from_text_and_from_h5() {
 fn run_rejects_bad_input_with_exit_code_2() {
     let d = tempfile::tempdir().unwrap();
     let cases: &[(&str, &str, &str)] = &[
-        ("[system]\nn = 64\nbogus = 1\n", "unknown field `bogus`", ""),
+        (
+            "[system]\nn = 64\nbogus = 1\n",
+            "[system] bogus is not a known key; allowed: `n`, `phi`, `alpha` (line 3, column 1)",
+            "",
+        ),
         (
             "[system]\nphi = 0.0\n",
             "[system] phi must be in (0, 1) (got 0)",
