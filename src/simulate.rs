@@ -268,7 +268,26 @@ fn summarize_state(p: &Packing, ff: &mut ForceField) -> StateSummary {
     }
 }
 
+/// Linear response of a state; NaN entries where it is disabled or cannot be solved (a solver
+/// that does not reach its tolerance must not cost the task's loop and memory data).
 fn response(
+    config: &Config,
+    p: &Packing,
+    ff: &mut ForceField,
+    pattern: Option<&Pattern>,
+) -> LinearResponse {
+    solve_response(config, p, ff, pattern).unwrap_or(LinearResponse {
+        mu_born: f64::NAN,
+        mu_aqs: f64::NAN,
+        mu_aqrd: f64::NAN,
+        kappa: f64::NAN,
+        pattern_variance: f64::NAN,
+        pattern_variance_aqs: f64::NAN,
+        ..Default::default()
+    })
+}
+
+fn solve_response(
     config: &Config,
     p: &Packing,
     ff: &mut ForceField,
@@ -371,7 +390,7 @@ pub fn simulate_with(
             )
         }
     };
-    let response0 = response(config, &initial, &mut ff, pattern.as_ref())?;
+    let response0 = response(config, &initial, &mut ff, pattern.as_ref());
 
     // §8: ramp and cycles.
     let mut driver = Driver::new(initial.clone(), ff, fire_for(config), mode);
@@ -407,7 +426,7 @@ pub fn simulate_with(
     let last = snapshots.last().expect("at least one cycle").clone();
     let mut ff_end = force_field(config);
     let end = summarize_state(&last, &mut ff_end);
-    let response_end = response(config, &last, &mut ff_end, pattern.as_ref())?;
+    let response_end = response(config, &last, &mut ff_end, pattern.as_ref());
 
     let record_snapshots = config.record.snapshots;
     Ok(TaskResult {

@@ -152,3 +152,108 @@ fn finite_difference_route_agrees_with_hessian_route() {
         assert_rel(b, exact.mu_aqrd, 1e-4, "μ_AQRD FD vs Hessian");
     }
 }
+
+/// At the end of an AQRD task the state is a constrained equilibrium (a minimum only within the
+/// hyperplane ⊥ c, with a residual force along c): its Hessian can have a negative eigenvalue,
+/// CG breaks down and MINRES takes over. The KKT relation dσ̃/dγ̃ = (N/3)/(cᵀH⁻¹c) still holds
+/// there (then negative: the state sits on a softening branch), so the exact value must match the
+/// finite-difference route (±1e-6 along c, relaxed ⊥ c) within 1e-4 relative as above. The test
+/// searches N = 64 tasks (ξ = 1, seeds 0..40) for end states where CG fails (a few per cent of
+/// them) and checks the first two it finds.
+#[test]
+fn constrained_end_states_with_indefinite_hessian_match_finite_differences() {
+    use memsweep::measure::fd;
+    use memsweep::minimize::FireParams;
+    use memsweep::model::Packing;
+    use memsweep::simulate::{simulate, task_pattern, Protocol, Task};
+    let text = std::fs::read_to_string(
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/configs/tiny.toml"),
+    )
+    .unwrap();
+    let mut c = memsweep::Config::from_toml_str(&text, "tiny").unwrap();
+    c.moduli.enabled = false;
+    c.minimizer.ftol = 1e-12;
+    let params = FireParams {
+        ftol: 1e-13,
+        max_iterations: 500_000,
+        dt0: 0.1,
+        dt_max: 1.0,
+        dt_min: 1e-4,
+        n_delay: 5,
+        f_inc: 1.1,
+        f_dec: 0.5,
+        alpha0: 0.1,
+        f_alpha: 0.99,
+    };
+    let mut checked = 0;
+    for seed in 0..40 {
+        let t = Task {
+            id: 0,
+            protocol: Protocol::Aqrd,
+            xi: Some(1.0),
+            amplitude: 0.001,
+            seed,
+            job_seed: 7,
+        };
+        let r = simulate(&c, &t).unwrap();
+        let to_packing = |pos: &Vec<[f64; 2]>| Packing {
+            box_l: r.box_l,
+            strain: 0.0,
+            sx: pos.iter().map(|q| q[0]).collect(),
+            sy: pos.iter().map(|q| q[1]).collect(),
+            radius: r.radius.clone(),
+        };
+        let initial = to_packing(&r.initial_positions);
+        let end = to_packing(r.snapshots.last().unwrap());
+        let pat = task_pattern(
+            &c,
+            &t,
+            &initial,
+            &mut ForceField::new(Potential::Hertz, 0.25),
+        );
+        let mut ff = ForceField::new(Potential::Hertz, 0.25);
+        let contacts = ff.contacts(&end);
+        let rat = rattlers(end.n(), &contacts);
+        if rat.iter().any(|&x| x) {
+            continue; // keep c unprojected: FD drives exactly the pattern the formula uses
+        }
+        let h = Hessian::new(Potential::Hertz, end.n(), &contacts, &rat);
+        let b: Vec<f64> = (0..end.n()).flat_map(|i| [pat.cx[i], pat.cy[i]]).collect();
+        let (_, _, cg_res) = h.solve(&b, 1e-10, 10_000);
+        if cg_res <= 1e-10 {
+            continue; // CG fine: an ordinary state
+        }
+        let lr = linear_response(
+            Potential::Hertz,
+            &end,
+            &contacts,
+            Some((&pat.cx, &pat.cy)),
+            opts(),
+        )
+        .unwrap();
+        let fd_mu = fd::mu_aqrd(
+            &end,
+            &pat.cx,
+            &pat.cy,
+            Potential::Hertz,
+            0.25,
+            params,
+            fd::FD_STEP,
+        )
+        .unwrap();
+        assert_rel(
+            lr.mu_aqrd,
+            fd_mu,
+            1e-4,
+            &format!("seed {seed}: μ_AQRD (MINRES) vs FD at a constrained equilibrium"),
+        );
+        checked += 1;
+        if checked == 2 {
+            break;
+        }
+    }
+    assert!(
+        checked >= 1,
+        "no end state with an indefinite Hessian among 40 seeds: the test lost its subject"
+    );
+}

@@ -361,6 +361,17 @@ fn broadcast_string(root: &mpi::topology::Process<'_>, s: &mut String) {
 
 /// Runs `memsweep sweep` on every rank.
 pub fn sweep(args: &SweepArgs) -> Result<SweepSummary, CommandError> {
+    // Under Open MPI, if the launcher (mpirun or its daemon, our parent) dies, drain instead of
+    // running on as an orphan that could write the file concurrently with a resumed sweep
+    // (Linux: SIGTERM on parent death). Not for a singleton, whose parent is a shell that may
+    // legitimately exit (nohup).
+    #[cfg(target_os = "linux")]
+    if std::env::var_os("OMPI_COMM_WORLD_SIZE").is_some() {
+        // SAFETY: prctl with PR_SET_PDEATHSIG and a signal number has no memory effects.
+        unsafe {
+            libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGTERM);
+        }
+    }
     let (universe, _threading) = mpi::initialize_with_threading(mpi::Threading::Funneled)
         .ok_or_else(|| CommandError::Other("MPI was already initialized".into()))?;
     let world = universe.world();

@@ -218,7 +218,95 @@ impl Hessian {
         (x, max_iterations, res)
     }
 
-    /// bᵀ H⁺ b for b projected onto the non-rattler, zero-mean subspace.
+    /// Solves P H P x = P b by MINRES (Paige & Saunders 1975), for states where H is
+    /// indefinite on the subspace: the constrained equilibria of AQRD (a minimum only within the
+    /// hyperplane ⊥ c, with a residual force along c) can have one negative eigenvalue, where CG
+    /// breaks down. Unpreconditioned (MINRES needs a positive-definite preconditioner, and the
+    /// diagonal blocks need not be). Returns (x, iterations, true relative residual).
+    pub fn solve_minres(
+        &self,
+        b: &[f64],
+        rtol: f64,
+        max_iterations: usize,
+    ) -> (Vec<f64>, usize, f64) {
+        let m = 2 * self.n;
+        let mut r2 = b.to_vec();
+        self.project(&mut r2);
+        let beta1 = dot(&r2, &r2).sqrt();
+        let mut x = vec![0.0; m];
+        if beta1 == 0.0 {
+            return (x, 0, 0.0);
+        }
+        let mut r1 = r2.clone();
+        let mut y = r2.clone();
+        let (mut w, mut w1, mut w2) = (vec![0.0; m], vec![0.0; m], vec![0.0; m]);
+        let mut v = vec![0.0; m];
+        let (mut oldb, mut beta, mut dbar, mut epsln, mut phibar) = (0.0, beta1, 0.0, 0.0, beta1);
+        let (mut cs, mut sn) = (-1.0f64, 0.0f64);
+        let mut it = 0;
+        while it < max_iterations {
+            it += 1;
+            let sc = 1.0 / beta;
+            for k in 0..m {
+                v[k] = sc * y[k];
+            }
+            self.apply(&v, &mut y);
+            self.project(&mut y);
+            if it >= 2 {
+                let f = beta / oldb;
+                for k in 0..m {
+                    y[k] -= f * r1[k];
+                }
+            }
+            let alfa = dot(&v, &y);
+            let f = alfa / beta;
+            for k in 0..m {
+                y[k] -= f * r2[k];
+            }
+            std::mem::swap(&mut r1, &mut r2);
+            r2.copy_from_slice(&y);
+            oldb = beta;
+            beta = dot(&r2, &r2).sqrt();
+            let oldeps = epsln;
+            let delta = cs * dbar + sn * alfa;
+            let gbar = sn * dbar - cs * alfa;
+            epsln = sn * beta;
+            dbar = -cs * beta;
+            let gamma = gbar.hypot(beta).max(f64::EPSILON);
+            cs = gbar / gamma;
+            sn = beta / gamma;
+            let phi = cs * phibar;
+            phibar *= sn;
+            std::mem::swap(&mut w1, &mut w2);
+            std::mem::swap(&mut w2, &mut w);
+            for k in 0..m {
+                w[k] = (v[k] - oldeps * w1[k] - delta * w2[k]) / gamma;
+                x[k] += phi * w[k];
+            }
+            if phibar <= rtol * beta1 || beta == 0.0 {
+                break;
+            }
+        }
+        // The recursion's residual estimate can drift: report the true one.
+        let mut hx = vec![0.0; m];
+        self.apply(&x, &mut hx);
+        self.project(&mut hx);
+        let mut bp = b.to_vec();
+        self.project(&mut bp);
+        let res = hx
+            .iter()
+            .zip(&bp)
+            .map(|(a, c)| (a - c) * (a - c))
+            .sum::<f64>()
+            .sqrt()
+            / beta1;
+        (x, it, res)
+    }
+
+    /// bᵀ H⁺ b for b projected onto the non-rattler, zero-mean subspace: CG, or MINRES where
+    /// CG breaks down (H indefinite on the subspace; see [`Hessian::solve_minres`]). MINRES is
+    /// accepted to 100 × rtol of the true residual, since its error in the quadratic form is
+    /// first order in the residual (CG's is second order).
     pub fn compliance(
         &self,
         b: &[f64],
@@ -229,14 +317,18 @@ impl Hessian {
         let mut bp = b.to_vec();
         self.project(&mut bp);
         let (x, it, res) = self.solve(&bp, rtol, max_iterations);
-        if res.is_nan() || res > rtol {
-            return Err(SimError::LinearResponse {
-                what: what.to_string(),
-                iterations: it,
-                residual: res,
-            });
+        if res <= rtol {
+            return Ok((dot(&bp, &x), it));
         }
-        Ok((dot(&bp, &x), it))
+        let (x2, it2, res2) = self.solve_minres(&bp, rtol * 1e-2, max_iterations);
+        if res2 <= 100.0 * rtol {
+            return Ok((dot(&bp, &x2), it + it2));
+        }
+        Err(SimError::LinearResponse {
+            what: what.to_string(),
+            iterations: it + it2,
+            residual: if res.is_finite() { res.min(res2) } else { res2 },
+        })
     }
 }
 

@@ -273,12 +273,14 @@ impl SweepFile {
         } else {
             builder.open(path)
         };
-        let file = opened.map_err(|err| StoreError::Input {
-            path: shown.clone(),
-            message: format!(
-                "is not a readable HDF5 file (truncated, or not HDF5: {})",
-                err.to_string().lines().next().unwrap_or("open failed")
-            ),
+        let file = opened.map_err(|err| {
+            let text = err.to_string();
+            let message = if text.contains("unable to lock file") {
+                "is locked by another process (HDF5 file locking); if no other program has it open, retry with HDF5_USE_FILE_LOCKING=FALSE".to_string()
+            } else {
+                format!("is not a readable HDF5 file (truncated, or not HDF5: {})", text.lines().next().unwrap_or("open failed"))
+            };
+            StoreError::Input { path: shown.clone(), message }
         })?;
         let not_ours = |what: &str| StoreError::Input {
             path: shown.clone(),

@@ -49,6 +49,8 @@ pub const EMBEDDED_CONFIGS: &[(&str, &str)] = &[
 pub const MAX_SEED: u64 = 1 << 48;
 /// Largest number of tasks of one job.
 pub const MAX_TASKS: usize = 10_000_000;
+/// Largest total number of quasistatic steps of one job (≈ 2 × 10⁵ times the study's).
+pub const MAX_TOTAL_STEPS: u128 = 10_000_000_000_000;
 /// Relative tolerance for duplicate amplitudes / ξ values.
 const DUPLICATE_RTOL: f64 = 1e-12;
 
@@ -371,6 +373,18 @@ impl LoadedJob {
                 src,
                 "[aqrd] exclude",
                 "leaves no task: every (ξ, amplitude) combination is excluded",
+            ));
+        }
+        // Bounded so that step totals and file offsets never overflow (u64).
+        let total_steps: u128 = k
+            .iter()
+            .map(|&kk| kk as u128 * (1 + 4 * config.drive.cycles as u128))
+            .sum();
+        if total_steps > MAX_TOTAL_STEPS {
+            return Err(InputError::new(
+                src,
+                "[seeds] count",
+                format!("gives {total_steps} quasistatic steps in all; at most {MAX_TOTAL_STEPS:e} are allowed per job (fewer seeds, amplitudes or cycles, or several jobs)"),
             ));
         }
         let name = job.name.clone().unwrap_or(default_name);
