@@ -274,7 +274,7 @@ impl Config {
     /// Checks every value against its allowed range.
     pub fn validate(&self, source: &str) -> Result<(), InputError> {
         let s = &self.system;
-        if s.n < 4 || s.n % 2 != 0 || s.n > MAX_PARTICLES {
+        if s.n < 4 || !s.n.is_multiple_of(2) || s.n > MAX_PARTICLES {
             return Err(err(
                 source,
                 "[system] n",

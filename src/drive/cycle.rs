@@ -66,7 +66,7 @@ impl Schedule {
     pub fn snapshot_index(&self, s: usize) -> Option<usize> {
         if s < self.k {
             None
-        } else if (s - self.k) % (4 * self.k) == 0 {
+        } else if (s - self.k).is_multiple_of(4 * self.k) {
             Some((s - self.k) / (4 * self.k))
         } else {
             None

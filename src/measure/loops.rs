@@ -27,7 +27,7 @@ pub struct LoopMeasures {
 pub fn measure_cycle(strain: &[f64], stress: &[f64]) -> LoopMeasures {
     let m = strain.len();
     assert!(
-        m >= 5 && (m - 1) % 4 == 0 && stress.len() == m,
+        m >= 5 && (m - 1).is_multiple_of(4) && stress.len() == m,
         "a cycle has 4K+1 points"
     );
     let half = (m - 1) / 2;
