@@ -543,7 +543,7 @@ pub fn sweep(args: &SweepArgs) -> Result<SweepSummary, CommandError> {
                 Outcome::Interrupted if !quiet => progress.note(&format!(
                     "{label}: abandoned (stop request); it will run again on resume"
                 )),
-                Outcome::Interrupted => {}
+                Outcome::Interrupted | Outcome::NotStarted => {}
                 Outcome::Fatal(m) => {
                     progress.note(&format!("{label}: cannot store the result: {m}"))
                 }

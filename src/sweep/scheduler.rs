@@ -1,6 +1,8 @@
-//! Distribution of tasks: a dynamic master/worker over MPI. Rank 0 hands out one task at a time
-//! to whichever worker asks, longest expected task first; workers run it, write its rows to the
-//! shared file themselves (independent MPI-IO) and report back a small message. Rank 0 also runs
+//! Distribution of tasks: a dynamic master/worker over MPI. Rank 0 hands out tasks one at a time
+//! to whichever worker reports back, longest expected task first; each worker holds at most
+//! [`PREFETCH`] = 2 (the one it runs and the next), so it never idles waiting for the master
+//! between tasks. Workers write each task's rows to the shared file themselves (independent
+//! MPI-IO) and report back a small message. Rank 0 also runs
 //! tasks on a local worker thread (that thread only computes; rank 0's main thread does all MPI
 //! and HDF5 calls, so MPI_THREAD_FUNNELED suffices). With one rank (a singleton, no mpirun) the
 //! same code path runs with no remote workers.
@@ -10,11 +12,14 @@
 //! (more are usually microseconds away), then between sleeps that back off from 50 µs to 1 ms:
 //! an idle master wakes about a thousand times a second (≈1 % of a core), a busy one hands out
 //! far more than 2,000 tasks per second (`memsweep bench`). A worker waiting for the master's
-//! reply (which always comes at once) polls for up to 2 ms before it sleeps (back-off up to 5 ms).
+//! reply (which comes at once unless the master is asleep: ≤ 1 ms) polls for up to 20 ms before
+//! it sleeps (back-off up to 5 ms); a shorter window than the master's sleep plus its overshoot
+//! lets both sides fall asleep on each other, measured at ~100 tasks/s instead of 10⁵–10⁶.
 //!
-//! Stopping (SIGTERM/SIGINT, `term` flag): the master hands out nothing more; after the grace
-//! period it sends ABORT to busy workers (and aborts its local task), which stop at their next
-//! step and report `Interrupted`; then every worker gets STOP and all ranks close the file.
+//! Stopping (SIGTERM/SIGINT, `term` flag): the master hands out nothing more and RECALLs queued
+//! tasks (handed back unstarted); after the grace period it sends ABORT to busy workers (and
+//! aborts its local task), which stop at their next step and report `Interrupted`; then every
+//! worker gets STOP and all ranks close the file.
 
 use mpi::point_to_point::{Destination, MatchedReceiveVec, Source};
 use mpi::topology::{Communicator, SimpleCommunicator};
@@ -29,6 +34,11 @@ const TAG_RESULT: i32 = 2;
 const TAG_TASK: i32 = 10;
 const TAG_STOP: i32 = 11;
 const TAG_ABORT: i32 = 12;
+const TAG_RECALL: i32 = 13;
+
+/// Tasks a remote worker holds at once: the one it runs plus queued ones, so that it never waits
+/// for the master between tasks (throughput then does not hang on the round-trip latency).
+pub const PREFETCH: usize = 2;
 
 /// Yield-then-sleep waiting between non-blocking probes (module docs).
 struct Waiter {
@@ -49,7 +59,7 @@ impl Waiter {
     }
     fn worker() -> Waiter {
         Self::new(
-            Duration::from_millis(2),
+            Duration::from_millis(20),
             Duration::from_micros(50),
             Duration::from_millis(5),
         )
@@ -89,6 +99,8 @@ pub enum Outcome {
     Interrupted,
     /// The rank could not store its result (I/O): the sweep must stop.
     Fatal(String),
+    /// A queued task handed back unstarted (stop request); it stays pending.
+    NotStarted,
 }
 
 /// A worker's report.
@@ -206,7 +218,10 @@ pub fn master<C: Compute + 'static, S: Store<C::Output>>(
 ) -> Tally {
     let size = world.size() as usize;
     let mut queue: VecDeque<usize> = plan.queue.into_iter().collect();
-    let mut busy: Vec<Option<Assignment>> = vec![None; size];
+    // Per remote rank: the assignments it holds (running first), and whether it got STOP.
+    let mut held: Vec<VecDeque<Assignment>> = vec![VecDeque::new(); size];
+    let mut stopped = vec![false; size];
+    stopped[0] = true;
     let mut remote_stopped = 0usize;
     let mut tally = Tally::default();
     let mut local = if opts.master_computes || size == 1 {
@@ -233,6 +248,7 @@ pub fn master<C: Compute + 'static, S: Store<C::Output>>(
             Outcome::Done => tally.done += 1,
             Outcome::Failed(_) => tally.failed += 1,
             Outcome::Interrupted => tally.interrupted += 1,
+            Outcome::NotStarted => tally.not_started += 1,
             Outcome::Fatal(m) => tally.fatal = Some(m.clone()),
         }
         (opts.on_report)(rep);
@@ -244,8 +260,16 @@ pub fn master<C: Compute + 'static, S: Store<C::Output>>(
             draining = true;
             drain_started = Instant::now();
             tally.stopped_by_request = tally.fatal.is_none();
+            // Queued (unstarted) tasks come back at once; running ones get the grace period.
+            for (r, h) in held.iter().enumerate() {
+                if h.len() > 1 {
+                    world
+                        .process_at_rank(r as i32)
+                        .send_with_tag(&[0u8][..], TAG_RECALL);
+                }
+            }
             (opts.on_drain)(
-                busy.iter().filter(|b| b.is_some()).count()
+                held.iter().filter(|h| !h.is_empty()).count()
                     + local.as_ref().map_or(0, |l| l.busy.is_some() as usize),
             );
         }
@@ -253,8 +277,8 @@ pub fn master<C: Compute + 'static, S: Store<C::Output>>(
             && !abort_sent
             && (drain_started.elapsed() >= opts.grace || tally.fatal.is_some())
         {
-            for (r, b) in busy.iter().enumerate() {
-                if b.is_some() {
+            for (r, h) in held.iter().enumerate() {
+                if !h.is_empty() {
                     world
                         .process_at_rank(r as i32)
                         .send_with_tag(&[0u8][..], TAG_ABORT);
@@ -265,35 +289,40 @@ pub fn master<C: Compute + 'static, S: Store<C::Output>>(
             }
             abort_sent = true;
         }
-        // Remote messages.
+        // Remote messages: READY, or RESULT (which also means ready for more).
         while let Some((msg, status)) = world.any_process().immediate_matched_probe() {
             active = true;
             let src = status.source_rank() as usize;
             let (bytes, _) = (msg, status).matched_receive_vec::<u8>();
             if status.tag() == TAG_RESULT {
                 let rep: Report = decode(&bytes);
-                busy[src] = None;
+                if let Some(k) = held[src].iter().position(|a| a.row == rep.row) {
+                    held[src].remove(k);
+                }
                 if rep.outcome == Outcome::Interrupted && !draining {
                     // A worker stopped on its own signal: stop the whole sweep.
                     opts.term.store(true, Ordering::Relaxed);
                 }
                 record(&mut tally, &rep);
             }
-            // READY, or a RESULT (which means ready for more).
-            let stop = opts.term.load(Ordering::Relaxed) || tally.fatal.is_some();
-            match next(&mut queue, draining || stop) {
-                Some(a) => {
-                    world
-                        .process_at_rank(src as i32)
-                        .send_with_tag(&encode(&a)[..], TAG_TASK);
-                    busy[src] = Some(a);
+            let stop = draining || opts.term.load(Ordering::Relaxed) || tally.fatal.is_some();
+            while held[src].len() < PREFETCH {
+                match next(&mut queue, stop) {
+                    Some(a) => {
+                        world
+                            .process_at_rank(src as i32)
+                            .send_with_tag(&encode(&a)[..], TAG_TASK);
+                        held[src].push_back(a);
+                    }
+                    None => break,
                 }
-                None => {
-                    world
-                        .process_at_rank(src as i32)
-                        .send_with_tag(&[0u8][..], TAG_STOP);
-                    remote_stopped += 1;
-                }
+            }
+            if held[src].is_empty() && !stopped[src] {
+                world
+                    .process_at_rank(src as i32)
+                    .send_with_tag(&[0u8][..], TAG_STOP);
+                stopped[src] = true;
+                remote_stopped += 1;
             }
         }
         // The local worker.
@@ -341,11 +370,12 @@ pub fn master<C: Compute + 'static, S: Store<C::Output>>(
             let _ = h.join();
         }
     }
-    tally.not_started = queue.len();
+    tally.not_started += queue.len();
     tally
 }
 
-/// Runs a worker (rank ≥ 1) until the master says STOP.
+/// Runs a worker (rank ≥ 1) until the master says STOP. It holds up to [`PREFETCH`] tasks and
+/// runs them in order; a RECALL (stop request) or ABORT hands the queued ones back unstarted.
 pub fn worker<C: Compute, S: Store<C::Output>>(
     world: &SimpleCommunicator,
     compute: &C,
@@ -357,50 +387,72 @@ pub fn worker<C: Compute, S: Store<C::Output>>(
     master.send_with_tag(&[0u8][..], TAG_READY);
     let abort = AtomicBool::new(false);
     let mut waiter = Waiter::worker();
+    let mut inbox: VecDeque<Assignment> = VecDeque::new();
+    let mut stop = false;
+    let give_back = |inbox: &mut VecDeque<Assignment>| {
+        for a in inbox.drain(..) {
+            let rep = Report {
+                row: a.row,
+                outcome: Outcome::NotStarted,
+                wall_seconds: 0.0,
+            };
+            master.send_with_tag(&encode(&rep)[..], TAG_RESULT);
+        }
+    };
     loop {
-        let Some((msg, status)) = master.immediate_matched_probe() else {
+        while let Some((msg, status)) = master.immediate_matched_probe() {
+            let (bytes, _) = (msg, status).matched_receive_vec::<u8>();
+            match status.tag() {
+                TAG_TASK => inbox.push_back(decode(&bytes)),
+                TAG_RECALL | TAG_ABORT => give_back(&mut inbox),
+                TAG_STOP => stop = true,
+                _ => {}
+            }
+        }
+        let Some(a) = inbox.pop_front() else {
+            if stop {
+                return;
+            }
             waiter.wait();
             continue;
         };
-        let (bytes, _) = (msg, status).matched_receive_vec::<u8>();
-        match status.tag() {
-            TAG_STOP => return,
-            TAG_ABORT => continue, // arrived after the task finished
-            TAG_TASK => {
-                let a: Assignment = decode(&bytes);
-                abort.store(false, Ordering::Relaxed);
-                store.start(a.row, a.attempt);
-                let t0 = Instant::now();
-                let check = || {
-                    if master.immediate_probe_with_tag(TAG_ABORT).is_some() {
-                        abort.store(true, Ordering::Relaxed);
-                    }
-                };
-                // Own signal: abort after the grace period (the master, told by mpirun/srun too,
-                // normally sends ABORT itself).
-                let wrapped = TermWatch {
-                    term,
-                    grace,
-                    abort: &abort,
-                    since: std::cell::Cell::new(None),
-                };
-                let out = compute.compute(a.row, &abort, &|| {
-                    check();
-                    wrapped.poll();
-                });
-                let wall = t0.elapsed().as_secs_f64();
-                let outcome = store.store(a.row, a.attempt, out, wall);
-                master.send_with_tag(
-                    &encode(&Report {
-                        row: a.row,
-                        outcome,
-                        wall_seconds: wall,
-                    })[..],
-                    TAG_RESULT,
-                );
+        abort.store(false, Ordering::Relaxed);
+        store.start(a.row, a.attempt);
+        let t0 = Instant::now();
+        let check = || {
+            if master.immediate_probe_with_tag(TAG_ABORT).is_some() {
+                abort.store(true, Ordering::Relaxed);
             }
-            _ => {}
+        };
+        // Own signal: abort after the grace period (the master, told by mpirun/srun too,
+        // normally sends ABORT itself).
+        let wrapped = TermWatch {
+            term,
+            grace,
+            abort: &abort,
+            since: std::cell::Cell::new(None),
+        };
+        let out = compute.compute(a.row, &abort, &|| {
+            check();
+            wrapped.poll();
+        });
+        let wall = t0.elapsed().as_secs_f64();
+        let outcome = store.store(a.row, a.attempt, out, wall);
+        let interrupted = outcome == Outcome::Interrupted;
+        master.send_with_tag(
+            &encode(&Report {
+                row: a.row,
+                outcome,
+                wall_seconds: wall,
+            })[..],
+            TAG_RESULT,
+        );
+        if interrupted {
+            // Stopping: the queued tasks go back unstarted.
+            give_back(&mut inbox);
         }
+        // A reply (more work or STOP) is on its way: poll closely.
+        waiter.active();
     }
 }
 
