@@ -88,7 +88,9 @@ impl ForceField {
             Potential::Harmonic => kernel(Harmonic, p, &self.list, fx, fy),
             Potential::Power(a) => kernel(Power(a), p, &self.list, fx, fy),
         };
-        if !p.is_finite() {
+        // Non-finite positions always force a rebuild (their displacement bound is NaN), and
+        // the rebuild records them.
+        if !self.list.finite() {
             ev.energy = f64::NAN;
         }
         ev
@@ -131,8 +133,53 @@ impl ForceField {
     }
 }
 
-/// The pair loop, monomorphized per law. Branch-free in the contact test: ε is clamped at 0, so
-/// listed non-contacts contribute exact zeros.
+/// Phase 2 of the kernel: w = g(ε)/(σ r) and V(ε) for each pair, from r² and 1/σ.
+#[inline(always)]
+fn pair_law_body<L: PairLaw>(law: L, r2: &[f64], isg: &[f64], w: &mut [f64], e: &mut [f64]) {
+    for c in 0..r2.len() {
+        let r = r2[c].sqrt();
+        let e0 = 1.0 - r * isg[c];
+        let eps = if e0 > 0.0 { e0 } else { 0.0 };
+        let (en, gg) = law.energy_and_g(eps);
+        // −V'(r)/r = g/(σ r); guard r = 0 (coincident centres, only in random starts).
+        let rr = if r > 1e-300 { r } else { 1e-300 };
+        w[c] = gg * isg[c] / rr;
+        e[c] = en;
+    }
+}
+
+/// [`pair_law_body`] compiled for AVX2 (4 lanes): the same IEEE operations in the same order
+/// per element (sqrt, mul, sub, div are correctly rounded; no FMA), so the results are bit for
+/// bit those of the baseline SSE2 build — only faster.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn pair_law_avx2<L: PairLaw>(law: L, r2: &[f64], isg: &[f64], w: &mut [f64], e: &mut [f64]) {
+    pair_law_body(law, r2, isg, w, e)
+}
+
+#[inline(always)]
+fn pair_law<L: PairLaw>(law: L, r2: &[f64], isg: &[f64], w: &mut [f64], e: &mut [f64]) {
+    #[cfg(target_arch = "x86_64")]
+    {
+        if std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: the CPU supports AVX2 (checked at run time).
+            return unsafe { pair_law_avx2(law, r2, isg, w, e) };
+        }
+    }
+    pair_law_body(law, r2, isg, w, e)
+}
+
+/// Pairs per block of the force loop: the block's work arrays (5 × 8 B × 256 = 10 KiB) stay in
+/// L1 while the vectorizable middle phase runs over them.
+const BLOCK: usize = 256;
+
+/// The pair loop, monomorphized per law, in three phases per block of pairs:
+/// 1. gather: separations d (Lees-Edwards image from the list) and r² of each listed pair;
+/// 2. pair law, element-wise and branch-free (ε clamped at 0, so listed non-contacts give exact
+///    zeros): r = √r², ε, g = ε^(α−1), the weight w = g/(σ r) and the energy — a loop the compiler
+///    vectorizes (square roots and divisions dominate the cost, and SIMD runs several at once;
+///    every lane computes exactly what the scalar code would: no FMA, no reassociation);
+/// 3. scatter: forces, energy and virial sums in list order (fixed summation order).
 #[inline(never)]
 fn kernel<L: PairLaw>(
     law: L,
@@ -148,41 +195,57 @@ fn kernel<L: PairLaw>(
     let fy = &mut fy[..n];
     fx.fill(0.0);
     fy.fill(0.0);
-    let start = &list.start[..n + 1];
-    let partner = &list.partner[..];
-    let shx = &list.shift_x[..partner.len()];
-    let shy = &list.shift_y[..partner.len()];
-    let inv_sigma = &list.inv_sigma[..partner.len()];
+    let m = list.partner.len();
+    let partner = &list.partner[..m];
+    let owner = &list.owner[..m];
+    let shx = &list.shift_x[..m];
+    let shy = &list.shift_y[..m];
+    let inv_sigma = &list.inv_sigma[..m];
     let (mut energy, mut vxx, mut vxy, mut vyy) = (0.0, 0.0, 0.0, 0.0);
     let mut contacts = 0usize;
-    for i in 0..n {
-        let (xi, yi) = (sx[i], sy[i]);
-        let (mut fxi, mut fyi) = (0.0, 0.0);
-        let (a, b) = (start[i] as usize, start[i + 1] as usize);
-        for k in a..b {
-            let j = partner[k] as usize;
-            let dsy = sy[j] - yi + shy[k];
-            let dx = sx[j] - xi + shx[k] + g * dsy;
-            let dy = dsy;
-            let r2 = dx * dx + dy * dy;
-            let r = r2.sqrt();
-            let eps = (1.0 - r * inv_sigma[k]).max(0.0);
-            contacts += (eps > 0.0) as usize;
-            let (e, gg) = law.energy_and_g(eps);
-            energy += e;
-            // −V'(r)/r = g/(σ r); guard r = 0 (coincident centres, only in random starts).
-            let w = gg * inv_sigma[k] / r.max(1e-300);
+    let mut bdx = [0.0f64; BLOCK];
+    let mut bdy = [0.0f64; BLOCK];
+    let mut br2 = [0.0f64; BLOCK];
+    let mut bw = [0.0f64; BLOCK];
+    let mut be = [0.0f64; BLOCK];
+    let mut a = 0;
+    while a < m {
+        let len = BLOCK.min(m - a);
+        // Phase 1: gather.
+        for c in 0..len {
+            let k = a + c;
+            let (i, j) = (owner[k] as usize, partner[k] as usize);
+            let dsy = sy[j] - sy[i] + shy[k];
+            let dx = sx[j] - sx[i] + shx[k] + g * dsy;
+            bdx[c] = dx;
+            bdy[c] = dsy;
+            br2[c] = dx * dx + dsy * dsy;
+        }
+        // Phase 2: the pair law, element-wise.
+        pair_law(
+            law,
+            &br2[..len],
+            &inv_sigma[a..a + len],
+            &mut bw[..len],
+            &mut be[..len],
+        );
+        // Phase 3: scatter and sums, in list order.
+        for c in 0..len {
+            let k = a + c;
+            let (i, j) = (owner[k] as usize, partner[k] as usize);
+            let (dx, dy, w) = (bdx[c], bdy[c], bw[c]);
             let (ux, uy) = (w * dx, w * dy);
-            fxi -= ux;
-            fyi -= uy;
+            fx[i] -= ux;
+            fy[i] -= uy;
             fx[j] += ux;
             fy[j] += uy;
+            energy += be[c];
+            contacts += (be[c] > 0.0) as usize;
             vxx -= ux * dx;
             vxy -= ux * dy;
             vyy -= uy * dy;
         }
-        fx[i] += fxi;
-        fy[i] += fyi;
+        a += len;
     }
     Evaluation {
         energy,
@@ -190,5 +253,59 @@ fn kernel<L: PairLaw>(
         virial_xy: vxy,
         virial_yy: vyy,
         contacts,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::{RngExt, SeedableRng};
+
+    /// The AVX2 build of the pair law gives the same bits as the baseline (SSE2) build, for
+    /// contacts, non-contacts, the r = 0 guard and every block length (lanes and remainders):
+    /// results must not depend on which CPU a task lands on.
+    #[test]
+    fn avx2_pair_law_is_bit_identical_to_baseline() {
+        #[cfg(target_arch = "x86_64")]
+        {
+            if !std::arch::is_x86_feature_detected!("avx2") {
+                return;
+            }
+            let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
+            for len in [1usize, 3, 4, 7, 64, 255] {
+                let r2: Vec<f64> = (0..len)
+                    .map(|k| {
+                        if k == 2 {
+                            0.0
+                        } else {
+                            rng.random::<f64>() * 2.5
+                        }
+                    })
+                    .collect();
+                let isg: Vec<f64> = (0..len)
+                    .map(|k| if k % 2 == 0 { 1.0 } else { 1.0 / 1.2 })
+                    .collect();
+                for law in [Potential::Hertz, Potential::Harmonic] {
+                    let (mut w1, mut e1) = (vec![0.0; len], vec![0.0; len]);
+                    let (mut w2, mut e2) = (vec![0.0; len], vec![0.0; len]);
+                    match law {
+                        Potential::Hertz => {
+                            pair_law_body(Hertz, &r2, &isg, &mut w1, &mut e1);
+                            // SAFETY: AVX2 checked above.
+                            unsafe { pair_law_avx2(Hertz, &r2, &isg, &mut w2, &mut e2) };
+                        }
+                        _ => {
+                            pair_law_body(Harmonic, &r2, &isg, &mut w1, &mut e1);
+                            // SAFETY: AVX2 checked above.
+                            unsafe { pair_law_avx2(Harmonic, &r2, &isg, &mut w2, &mut e2) };
+                        }
+                    }
+                    let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+                    assert_eq!(bits(&w1), bits(&w2), "{law:?} len {len}");
+                    assert_eq!(bits(&e1), bits(&e2), "{law:?} len {len}");
+                    assert!(w1.iter().all(|x| x.is_finite()));
+                }
+            }
+        }
     }
 }

@@ -30,6 +30,8 @@ pub struct NeighborList {
     pub(crate) shift_y: Vec<f64>,
     /// 1/σᵢⱼ of each pair.
     pub(crate) inv_sigma: Vec<f64>,
+    /// The i of each pair (the CSR row it belongs to), for the flat force loop.
+    pub(crate) owner: Vec<u32>,
     ref_sx: Vec<f64>,
     ref_sy: Vec<f64>,
     ref_strain: f64,
@@ -37,6 +39,10 @@ pub struct NeighborList {
     sigma_max: f64,
     builds: u64,
     valid: bool,
+    /// Whether the positions at the last build were all finite.
+    finite: bool,
+    /// The most pairs of one particle (row length) at the last build.
+    longest: usize,
     // Scratch for the cell sort (kept to avoid allocation on rebuild).
     cell_of: Vec<u32>,
     cell_start: Vec<u32>,
@@ -53,6 +59,7 @@ impl NeighborList {
             shift_x: Vec::new(),
             shift_y: Vec::new(),
             inv_sigma: Vec::new(),
+            owner: Vec::new(),
             ref_sx: Vec::new(),
             ref_sy: Vec::new(),
             ref_strain: 0.0,
@@ -60,6 +67,8 @@ impl NeighborList {
             sigma_max: 0.0,
             builds: 0,
             valid: false,
+            finite: true,
+            longest: 0,
             cell_of: Vec::new(),
             cell_start: Vec::new(),
             cell_members: Vec::new(),
@@ -69,6 +78,16 @@ impl NeighborList {
     /// The Verlet skin.
     pub fn skin(&self) -> f64 {
         self.skin
+    }
+
+    /// The most pairs any particle has in the list.
+    pub fn longest_row(&self) -> usize {
+        self.longest
+    }
+
+    /// Whether the positions were finite at the last build (non-finite ones always trigger one).
+    pub fn finite(&self) -> bool {
+        self.finite
     }
 
     /// Number of builds so far.
@@ -141,7 +160,8 @@ impl NeighborList {
         self.inv_sigma.clear();
         self.start.reserve(n + 1);
 
-        if !p.is_finite() {
+        self.finite = p.is_finite();
+        if !self.finite {
             // Nothing sensible to list; the force evaluation reports the non-finite state.
             self.start.resize(n + 1, 0);
         } else if mx >= 3 && my >= 3 {
@@ -150,6 +170,17 @@ impl NeighborList {
             self.build_brute_force(p);
         }
 
+        self.longest = self
+            .start
+            .windows(2)
+            .map(|w| (w[1] - w[0]) as usize)
+            .max()
+            .unwrap_or(0);
+        self.owner.clear();
+        for i in 0..n {
+            let len = (self.start[i + 1] - self.start[i]) as usize;
+            self.owner.extend(std::iter::repeat_n(i as u32, len));
+        }
         self.ref_sx.clear();
         self.ref_sx.extend_from_slice(&p.sx);
         self.ref_sy.clear();
