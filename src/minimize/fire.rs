@@ -81,6 +81,9 @@ pub struct Fire {
 /// Polls for a stop request every this many iterations (an atomic load is cheap, but not free).
 const STOP_POLL_INTERVAL: u64 = 256;
 
+/// Constrained minimizations re-project v ⊥ c every this many iterations (rounding drift only).
+const VELOCITY_REPROJECT_INTERVAL: u64 = 64;
+
 impl Fire {
     pub fn new(params: FireParams) -> Fire {
         Fire {
@@ -111,7 +114,8 @@ impl Fire {
         let ftol2 = prm.ftol * prm.ftol;
 
         let mut ev = ff.compute(p, &mut self.fx, &mut self.fy);
-        let (mut fc, mut fmax2, mut fnorm2) = project(&mut self.fx, &mut self.fy, constraint);
+        let (mut fc, mut fmax2, mut fnorm2, _) =
+            project(&mut self.fx, &mut self.fy, constraint, &self.vx, &self.vy);
         let stats = |termination, iterations, fmax2: f64, ev, fc| FireStats {
             termination,
             iterations,
@@ -129,14 +133,11 @@ impl Fire {
         let mut dt = prm.dt0;
         let mut alpha = prm.alpha0;
         let mut n_pos: u32 = 0;
+        // Σ v² and P = F·v of the current state (v = 0 at the start).
+        let (mut vv, mut power) = (0.0f64, 0.0f64);
         for it in 1..=prm.max_iterations {
-            let (vx, vy) = (&mut self.vx[..n], &mut self.vy[..n]);
-            let (fx, fy) = (&self.fx[..n], &self.fy[..n]);
-            let mut power = 0.0;
-            for i in 0..n {
-                power += fx[i] * vx[i] + fy[i] * vy[i];
-            }
-            if power > 0.0 {
+            let uphill = power <= 0.0;
+            if !uphill {
                 n_pos += 1;
                 if n_pos > prm.n_delay {
                     dt = (dt * prm.f_inc).min(prm.dt_max);
@@ -148,47 +149,57 @@ impl Fire {
                     dt = (dt * prm.f_dec).max(prm.dt_min);
                     alpha = prm.alpha0;
                 }
-                let h = -0.5 * dt;
-                let g = p.strain;
-                for i in 0..n {
-                    let (dx, dy) = (h * vx[i], h * vy[i]);
-                    p.sx[i] += dx - g * dy;
-                    p.sy[i] += dy;
-                }
-                vx.fill(0.0);
-                vy.fill(0.0);
             }
-            // v ← v + Δt F, then mix with |v| F/|F|.
-            let mut vnorm2 = 0.0;
-            for i in 0..n {
-                vx[i] += dt * fx[i];
-                vy[i] += dt * fy[i];
-                vnorm2 += vx[i] * vx[i] + vy[i] * vy[i];
-            }
+            // One pass: [uphill: x ← x − ½Δt v, v ← 0], v ← v + Δt F, mixing, x ← x + Δt v.
+            // |v + Δt F|² = Σv² + 2Δt P + Δt² |F|² from the sums of the last pass.
+            let vnorm2 = if uphill {
+                dt * dt * fnorm2
+            } else {
+                (vv + 2.0 * dt * power + dt * dt * fnorm2).max(0.0)
+            };
             let mix = if fnorm2 > 0.0 {
                 alpha * (vnorm2 / fnorm2).sqrt()
             } else {
                 0.0
             };
             let keep = 1.0 - alpha;
+            let back = if uphill { -0.5 * dt } else { 0.0 };
+            let vscale = if uphill { 0.0 } else { 1.0 };
             let g = p.strain;
-            for i in 0..n {
-                vx[i] = keep * vx[i] + mix * fx[i];
-                vy[i] = keep * vy[i] + mix * fy[i];
-                let (dx, dy) = (dt * vx[i], dt * vy[i]);
-                p.sx[i] += dx - g * dy;
-                p.sy[i] += dy;
+            vv = 0.0;
+            {
+                let (vx, vy) = (&mut self.vx[..n], &mut self.vy[..n]);
+                let (fx, fy) = (&self.fx[..n], &self.fy[..n]);
+                let (sx, sy) = (&mut p.sx[..n], &mut p.sy[..n]);
+                for i in 0..n {
+                    let (ox, oy) = (vx[i], vy[i]);
+                    let nx = keep * (vscale * ox + dt * fx[i]) + mix * fx[i];
+                    let ny = keep * (vscale * oy + dt * fy[i]) + mix * fy[i];
+                    vx[i] = nx;
+                    vy[i] = ny;
+                    vv += nx * nx + ny * ny;
+                    let (dx, dy) = (back * ox + dt * nx, back * oy + dt * ny);
+                    sx[i] += dx - g * dy;
+                    sy[i] += dy;
+                }
             }
             if let Some((cx, cy)) = constraint {
-                // Keep v ⊥ c against rounding drift.
-                let vc = dot(vx, vy, cx, cy);
-                for i in 0..n {
-                    vx[i] -= vc * cx[i];
-                    vy[i] -= vc * cy[i];
+                // v ⊥ c holds analytically (v is built from projected forces); remove the
+                // rounding drift now and then.
+                if it % VELOCITY_REPROJECT_INTERVAL == 0 {
+                    let (vx, vy) = (&mut self.vx[..n], &mut self.vy[..n]);
+                    let vc = dot(vx, vy, cx, cy);
+                    vv = 0.0;
+                    for i in 0..n {
+                        vx[i] -= vc * cx[i];
+                        vy[i] -= vc * cy[i];
+                        vv += vx[i] * vx[i] + vy[i] * vy[i];
+                    }
                 }
             }
             ev = ff.compute(p, &mut self.fx, &mut self.fy);
-            (fc, fmax2, fnorm2) = project(&mut self.fx, &mut self.fy, constraint);
+            (fc, fmax2, fnorm2, power) =
+                project(&mut self.fx, &mut self.fy, constraint, &self.vx, &self.vy);
             if !ev.energy.is_finite() || !fmax2.is_finite() {
                 return stats(Termination::NonFinite, it, fmax2, ev, fc);
             }
@@ -218,12 +229,14 @@ fn dot(ax: &[f64], ay: &[f64], bx: &[f64], by: &[f64]) -> f64 {
 }
 
 /// Projects F ⊥ c in place when constrained; returns (⟨F|c⟩ of the full force, max_i |F_i|²,
-/// |F|²) of the (projected) force.
+/// |F|², F·v) of the (projected) force, in one pass after the projection.
 fn project(
     fx: &mut [f64],
     fy: &mut [f64],
     constraint: Option<(&[f64], &[f64])>,
-) -> (f64, f64, f64) {
+    vx: &[f64],
+    vy: &[f64],
+) -> (f64, f64, f64, f64) {
     let n = fx.len();
     let mut fc = 0.0;
     if let Some((cx, cy)) = constraint {
@@ -233,14 +246,16 @@ fn project(
             fy[i] -= fc * cy[i];
         }
     }
-    let (mut fmax2, mut fnorm2) = (0.0f64, 0.0);
+    let (vx, vy) = (&vx[..n], &vy[..n]);
+    let (mut fmax2, mut fnorm2, mut power) = (0.0f64, 0.0, 0.0);
     for i in 0..n {
         let f2 = fx[i] * fx[i] + fy[i] * fy[i];
         fnorm2 += f2;
+        power += fx[i] * vx[i] + fy[i] * vy[i];
         // `max` would drop a NaN; keep it visible.
         if f2 > fmax2 || f2.is_nan() {
             fmax2 = f2;
         }
     }
-    (fc, fmax2, fnorm2)
+    (fc, fmax2, fnorm2, power)
 }
