@@ -110,6 +110,9 @@ pub struct Minimizer {
     pub alpha0: f64,
     /// Mixing decay factor f_α.
     pub f_alpha: f64,
+    /// Start each step from the previous step's non-affine relaxation, extrapolated (off by
+    /// default: it can change which minimum a step reaches; see BENCHMARKS.md).
+    pub warm_start: bool,
     /// Newton–CG polish once max|F| falls below this value (0 = off, plain FIRE to ftol).
     /// The polish converges to the same minimum FIRE is heading for (it only starts inside the
     /// basin); see BENCHMARKS.md for the equivalence study.
@@ -129,6 +132,7 @@ impl Default for Minimizer {
             f_dec: 0.5,
             alpha0: 0.1,
             f_alpha: 0.99,
+            warm_start: false,
             polish_below: 0.0,
         }
     }

@@ -11,8 +11,8 @@ use crate::measure::drops::{stress_drops, StressDrop};
 use crate::measure::loops::{measure_cycle, LoopMeasures};
 use crate::measure::memory::msd_per_cycle;
 use crate::measure::moduli::{linear_response, LinearResponse, SolveOptions};
-use crate::measure::structure::rattlers;
 use crate::minimize::{Fire, FireParams};
+use crate::model::structure::rattlers;
 use crate::model::{ForceField, Packing, Potential};
 use crate::rng::{stream, Stream};
 use serde::{Deserialize, Serialize};
@@ -126,8 +126,10 @@ pub struct TaskResult {
     pub drops: Vec<StressDrop>,
     /// FIRE iterations of the quench to the initial state.
     pub quench_iterations: u64,
-    /// FIRE iterations of all driving steps.
+    /// FIRE iterations (force evaluations) of all driving steps.
     pub fire_iterations: u64,
+    /// Hessian-vector products of the Newton polish over all driving steps (0 without polish).
+    pub hessian_products: u64,
     /// Largest residual max|F| over all steps (projected for AQRD).
     pub max_residual_force: f64,
     /// Per-step curve (empty if `[record] curve = false`).
@@ -394,6 +396,7 @@ pub fn simulate_with(
 
     // §8: ramp and cycles.
     let mut driver = Driver::new(initial.clone(), ff, fire_for(config), mode);
+    driver.warm_start = config.minimizer.warm_start;
     let mut curve = Curve::default();
     let first = driver
         .relax(opts.stop)
@@ -401,6 +404,7 @@ pub fn simulate_with(
     curve.push(&first);
     let mut snapshots: Vec<Packing> = Vec::with_capacity(schedule.cycles + 1);
     let mut fire_iterations = 0u64;
+    let mut hessian_products = 0u64;
     let mut max_residual = first.max_force;
     let total = schedule.total_steps();
     for s in 1..=total {
@@ -408,6 +412,7 @@ pub fn simulate_with(
             .step_to(schedule.position(s), opts.stop)
             .map_err(|st| minimization_error("a driving step", s, &st, ftol))?;
         fire_iterations += rec.iterations;
+        hessian_products += rec.hessian_products;
         max_residual = max_residual.max(rec.max_force);
         curve.push(&rec);
         if schedule.snapshot_index(s).is_some() {
@@ -445,6 +450,7 @@ pub fn simulate_with(
         drops,
         quench_iterations,
         fire_iterations,
+        hessian_products,
         max_residual_force: max_residual,
         curve: if config.record.curve {
             curve

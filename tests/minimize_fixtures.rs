@@ -23,6 +23,7 @@ fn fire(ftol: f64) -> Fire {
         f_dec: 0.5,
         alpha0: 0.1,
         f_alpha: 0.99,
+        polish_below: 0.0,
     })
 }
 
@@ -259,4 +260,84 @@ fn fire_reports_max_iterations_and_non_finite() {
         None,
     );
     assert_eq!(st.termination, Termination::NonFinite);
+}
+
+/// The Newton–CG polish (FIRE to 1e-8, then Newton) reaches the same minimum as plain FIRE: from
+/// the same perturbed start both end below ftol = 1e-13 with the reference energy and stress,
+/// and their positions agree to |Δr| ≲ ftol/λ_min (λ_min ≈ 1e-3 for these packings, FIXTURES.md
+/// eigenvalues): 1e-9 with margin. Also constrained (AQRD, ⊥ c): the same ⟨F|c⟩, hence σ̃, within
+/// 1e-7 relative (a stress sums ~N contact terms each off by ≈ ftol/|F_contact| ≈ 1e-11; seen 3e-9).
+#[test]
+fn newton_polish_reaches_the_same_minimum_as_fire() {
+    for name in ["packing_N64.json", "packing_N256.json"] {
+        let fix = load(name);
+        let mut start = packing(&fix, "positions", 0.0);
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(2);
+        for i in 0..start.n() {
+            start.displace_real(
+                i,
+                1e-3 * (rng.random::<f64>() - 0.5),
+                1e-3 * (rng.random::<f64>() - 0.5),
+            );
+        }
+        let (cx, cy) = cols(&fix["pattern"]["c"]);
+        for constrained in [false, true] {
+            let c = if constrained {
+                Some((&cx[..], &cy[..]))
+            } else {
+                None
+            };
+            let run = |polish: f64| {
+                let mut p = start.clone();
+                let mut f = fire(1e-13);
+                f.params.polish_below = polish;
+                let st = f.minimize(
+                    &mut p,
+                    &mut ForceField::new(Potential::Hertz, 0.25),
+                    c,
+                    None,
+                );
+                assert_eq!(
+                    st.termination,
+                    Termination::Converged,
+                    "{name} polish {polish}"
+                );
+                (p, st)
+            };
+            let (p1, s1) = run(0.0);
+            let (p2, s2) = run(1e-8);
+            assert!(s2.hessian_products > 0, "the polish ran");
+            assert!(
+                s2.iterations < s1.iterations,
+                "fewer force evaluations: {} vs {}",
+                s2.iterations,
+                s1.iterations
+            );
+            assert!(s2.max_force < 1e-13);
+            let dmax = (0..p1.n())
+                .map(|i| ((p1.sx[i] - p2.sx[i]).powi(2) + (p1.sy[i] - p2.sy[i]).powi(2)).sqrt())
+                .fold(0.0, f64::max);
+            assert!(
+                dmax < 1e-9,
+                "{name} constrained={constrained}: positions differ by {dmax:e}"
+            );
+            assert_rel(s2.evaluation.energy, s1.evaluation.energy, 1e-12, "energy");
+            if constrained {
+                assert!(
+                    (s2.force_along_pattern - s1.force_along_pattern).abs()
+                        < 1e-7 * s1.force_along_pattern.abs().max(1e-12),
+                    "F·c {} vs {}",
+                    s1.force_along_pattern,
+                    s2.force_along_pattern
+                );
+            } else {
+                assert_rel(
+                    s2.evaluation.shear_stress(p2.box_l),
+                    f(&fix["shear_stress"]),
+                    1e-8,
+                    "σ",
+                );
+            }
+        }
+    }
 }

@@ -137,6 +137,7 @@ fn finite_difference_route_agrees_with_hessian_route() {
         f_dec: 0.5,
         alpha0: 0.1,
         f_alpha: 0.99,
+        polish_below: 0.0,
     };
     for name in ["packing_N64.json", "packing_N256.json"] {
         let fix = load(name);
@@ -184,6 +185,7 @@ fn constrained_end_states_with_indefinite_hessian_match_finite_differences() {
         f_dec: 0.5,
         alpha0: 0.1,
         f_alpha: 0.99,
+        polish_below: 0.0,
     };
     let mut checked = 0;
     for seed in 0..40 {

@@ -341,3 +341,49 @@ fn run_rejects_bad_input_with_exit_code_2() {
     assert_eq!(o.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&o.stderr).contains("no/such.toml: no such file"));
 }
+
+/// Warm start and Newton polish change how a step is minimized, not the minimum of an elastic
+/// branch: at γmax = 0.001 (no plastic event, N = 256) the run with both options gives the same
+/// loop measures and snapshots as plain FIRE, within what the tolerance allows (positions to
+/// ftol/λ_min ≈ 1e-9; stresses, sums over ~N contact terms, to 1e-7 of σmax — seen 1e-9), with
+/// far fewer force evaluations.
+#[test]
+fn warm_start_and_polish_keep_elastic_trajectories() {
+    let mut c = config("configs/small.toml");
+    c.minimizer.ftol = 1e-13;
+    c.drive.cycles = 2;
+    let t = task(Protocol::Aqs, None, 0.001, 2);
+    let plain = simulate(&c, &t).unwrap();
+    c.minimizer.warm_start = true;
+    c.minimizer.polish_below = 1e-9;
+    let fast = simulate(&c, &t).unwrap();
+    assert!(plain.drops.is_empty() && fast.drops.is_empty(), "elastic");
+    assert!(
+        fast.fire_iterations < plain.fire_iterations / 2,
+        "{} vs {}",
+        fast.fire_iterations,
+        plain.fire_iterations
+    );
+    let (a, b) = (plain.last_cycle, fast.last_cycle);
+    assert!(
+        (a.sigma_max - b.sigma_max).abs() < 1e-7 * a.sigma_max,
+        "σmax {} vs {}",
+        a.sigma_max,
+        b.sigma_max
+    );
+    for (sa, sb) in plain.curve.stress.iter().zip(&fast.curve.stress) {
+        assert!((sa - sb).abs() < 1e-7 * a.sigma_max, "{sa} vs {sb}");
+    }
+    let l = plain.box_l;
+    for (ra, rb) in plain
+        .snapshots
+        .last()
+        .unwrap()
+        .iter()
+        .zip(fast.snapshots.last().unwrap())
+    {
+        let dx = (ra[0] - rb[0]).abs();
+        let dx = dx.min(l - dx);
+        assert!(dx < 1e-9 && (ra[1] - rb[1]).abs() < 1e-9);
+    }
+}

@@ -43,6 +43,10 @@ pub struct BenchReport {
     pub ns_per_particle_force: f64,
     pub ns_per_particle_force_static: f64,
     pub fire_iterations_per_aqs_step: f64,
+    pub hessian_products_per_aqs_step: f64,
+    pub hessian_products_per_aqrd_step: f64,
+    pub warm_start: bool,
+    pub polish_below: f64,
     pub ms_per_aqs_step: f64,
     pub fire_iterations_per_aqrd_step: f64,
     pub ms_per_aqrd_step: f64,
@@ -107,7 +111,8 @@ pub fn bench(args: &BenchArgs) -> Result<BenchReport, CommandError> {
             strain_offset: 0.0,
         },
     );
-    let mut iters = 0u64;
+    d.warm_start = c.minimizer.warm_start;
+    let (mut iters, mut hp) = (0u64, 0u64);
     let evals_before = d.ff.evaluations();
     let t = Instant::now();
     for s in 1..=args.steps as i64 {
@@ -115,6 +120,7 @@ pub fn bench(args: &BenchArgs) -> Result<BenchReport, CommandError> {
             .step_to(s, None)
             .map_err(|st| minimization_error("bench AQS", s as usize, &st, c.minimizer.ftol))?;
         iters += r.iterations;
+        hp += r.hessian_products;
     }
     let aqs_s = t.elapsed().as_secs_f64();
     let evals = d.ff.evaluations() - evals_before;
@@ -159,13 +165,15 @@ pub fn bench(args: &BenchArgs) -> Result<BenchReport, CommandError> {
             step: c.drive.displacement_step * p0.box_l,
         },
     );
-    let mut iters2 = 0u64;
+    d2.warm_start = c.minimizer.warm_start;
+    let (mut iters2, mut hp2) = (0u64, 0u64);
     let t = Instant::now();
     for s in 1..=args.steps as i64 {
         let r = d2
             .step_to(s, None)
             .map_err(|st| minimization_error("bench AQRD", s as usize, &st, c.minimizer.ftol))?;
         iters2 += r.iterations;
+        hp2 += r.hessian_products;
     }
     let aqrd_s = t.elapsed().as_secs_f64();
 
@@ -197,6 +205,10 @@ pub fn bench(args: &BenchArgs) -> Result<BenchReport, CommandError> {
         ns_per_particle_force: ns_run,
         ns_per_particle_force_static: ns_static,
         fire_iterations_per_aqs_step: iters as f64 / args.steps as f64,
+        hessian_products_per_aqs_step: hp as f64 / args.steps as f64,
+        hessian_products_per_aqrd_step: hp2 as f64 / args.steps as f64,
+        warm_start: c.minimizer.warm_start,
+        polish_below: c.minimizer.polish_below,
         ms_per_aqs_step: aqs_s * 1000.0 / args.steps as f64,
         fire_iterations_per_aqrd_step: iters2 as f64 / args.steps as f64,
         ms_per_aqrd_step: aqrd_s * 1000.0 / args.steps as f64,
@@ -256,8 +268,8 @@ pub fn print(r: &BenchReport, json_out: bool) {
         println!("{}", json!(r));
     } else {
         println!(
-            "memsweep bench @ {} (N = {}, ftol = {:.0e}, {} steps):\n  force + energy: {:.2} ns/particle (in the run, rebuilds amortized; static {:.2})\n  AQS step: {:.1} FIRE iterations, {:.2} ms\n  AQRD step: {:.1} FIRE iterations, {:.2} ms\n  exact moduli (μ_AQS, μ_AQRD): {:.3} s, {} CG iterations\n  scheduler: {:.0} tasks/s ({} ranks)",
-            r.commit, r.n, r.ftol, r.steps, r.ns_per_particle_force, r.ns_per_particle_force_static, r.fire_iterations_per_aqs_step, r.ms_per_aqs_step, r.fire_iterations_per_aqrd_step, r.ms_per_aqrd_step, r.seconds_exact_moduli, r.cg_iterations_moduli, r.scheduler_tasks_per_second, r.scheduler_ranks
+            "memsweep bench @ {} (N = {}, ftol = {:.0e}, {} steps):\n  force + energy: {:.2} ns/particle (in the run, rebuilds amortized; static {:.2})\n  AQS step: {:.1} FIRE iterations (+{:.1} Hessian products), {:.2} ms\n  AQRD step: {:.1} FIRE iterations (+{:.1} Hessian products), {:.2} ms\n  exact moduli (μ_AQS, μ_AQRD): {:.3} s, {} CG iterations\n  scheduler: {:.0} tasks/s ({} ranks)",
+            r.commit, r.n, r.ftol, r.steps, r.ns_per_particle_force, r.ns_per_particle_force_static, r.fire_iterations_per_aqs_step, r.hessian_products_per_aqs_step, r.ms_per_aqs_step, r.fire_iterations_per_aqrd_step, r.hessian_products_per_aqrd_step, r.ms_per_aqrd_step, r.seconds_exact_moduli, r.cg_iterations_moduli, r.scheduler_tasks_per_second, r.scheduler_ranks
         );
     }
 }

@@ -33,6 +33,8 @@ pub struct StepRecord {
     pub stress: f64,
     pub energy: f64,
     pub iterations: u64,
+    /// Hessian-vector products of the Newton polish (0 without).
+    pub hessian_products: u64,
     /// Residual max|F| (projected for AQRD).
     pub max_force: f64,
     pub contacts: usize,
@@ -46,6 +48,14 @@ pub struct Driver {
     pub fire: Fire,
     pub mode: Mode,
     position: i64,
+    /// Start each step from the previous step's non-affine relaxation, extrapolated
+    /// (`[minimizer] warm_start`; off by default, see BENCHMARKS.md).
+    pub warm_start: bool,
+    /// The non-affine change of the reduced positions in the last step, and that step's
+    /// position increment.
+    last_relaxation: Option<(Vec<f64>, Vec<f64>, i64)>,
+    before: (Vec<f64>, Vec<f64>),
+    scratch: (Vec<f64>, Vec<f64>),
 }
 
 impl Driver {
@@ -57,6 +67,10 @@ impl Driver {
             fire,
             mode,
             position: 0,
+            warm_start: false,
+            last_relaxation: None,
+            before: (Vec::new(), Vec::new()),
+            scratch: (Vec::new(), Vec::new()),
         }
     }
 
@@ -89,6 +103,7 @@ impl Driver {
             stress,
             energy: stats.evaluation.energy,
             iterations: stats.iterations,
+            hessian_products: stats.hessian_products,
             max_force: stats.max_force,
             contacts: stats.evaluation.contacts,
         }
@@ -119,24 +134,106 @@ impl Driver {
         position: i64,
         stop: Option<&AtomicBool>,
     ) -> Result<StepRecord, FireStats> {
+        let delta = position - self.position;
+        let n = self.packing.n();
+        if self.warm_start {
+            self.before.0.clone_from(&self.packing.sx);
+            self.before.1.clone_from(&self.packing.sy);
+        }
         match &self.mode {
             Mode::Aqs { .. } => {
                 self.packing.strain = self.strain_of(position);
             }
             Mode::Aqrd { pattern, step } => {
-                let delta = (position - self.position) as f64 * step;
-                for i in 0..self.packing.n() {
-                    self.packing.sx[i] += delta * pattern.cx[i];
-                    self.packing.sy[i] += delta * pattern.cy[i];
+                let d = delta as f64 * step;
+                for i in 0..n {
+                    self.packing.sx[i] += d * pattern.cx[i];
+                    self.packing.sy[i] += d * pattern.cy[i];
                 }
             }
         }
         self.position = position;
+        if self.warm_start {
+            self.predict(delta);
+        }
         let stats = self.minimize(stop);
         if stats.termination != Termination::Converged {
             return Err(stats);
         }
+        if self.warm_start {
+            // The non-affine part of this step's change (AQRD: minus the imposed Δũ c).
+            let (mut dx, mut dy) = self
+                .last_relaxation
+                .take()
+                .map(|(x, y, _)| (x, y))
+                .unwrap_or_default();
+            dx.resize(n, 0.0);
+            dy.resize(n, 0.0);
+            let d = match &self.mode {
+                Mode::Aqs { .. } => 0.0,
+                Mode::Aqrd { step, .. } => delta as f64 * step,
+            };
+            for i in 0..n {
+                let (cx, cy) = match &self.mode {
+                    Mode::Aqrd { pattern, .. } => (pattern.cx[i], pattern.cy[i]),
+                    Mode::Aqs { .. } => (0.0, 0.0),
+                };
+                dx[i] = self.packing.sx[i] - self.before.0[i] - d * cx;
+                dy[i] = self.packing.sy[i] - self.before.1[i] - d * cy;
+            }
+            self.last_relaxation = Some((dx, dy, delta));
+        }
         Ok(self.record(&stats))
+    }
+
+    /// Warm start: add the last step's non-affine relaxation, scaled by the ratio of the
+    /// increments (linear response: the non-affine displacement is ∝ the drive), if that lowers
+    /// the max force of the starting point; otherwise start from the affinely driven point.
+    fn predict(&mut self, delta: i64) {
+        let Some((dx, dy, last)) = &self.last_relaxation else {
+            return;
+        };
+        if *last == 0 || delta == 0 {
+            return;
+        }
+        let ratio = delta as f64 / *last as f64;
+        let n = self.packing.n();
+        self.scratch.0.resize(n, 0.0);
+        self.scratch.1.resize(n, 0.0);
+        let fmax = |ff: &mut ForceField,
+                    p: &Packing,
+                    s: &mut (Vec<f64>, Vec<f64>),
+                    c: Option<(&[f64], &[f64])>|
+         -> f64 {
+            ff.compute(p, &mut s.0, &mut s.1);
+            if let Some((cx, cy)) = c {
+                let fc: f64 = (0..p.n()).map(|i| s.0[i] * cx[i] + s.1[i] * cy[i]).sum();
+                for i in 0..p.n() {
+                    s.0[i] -= fc * cx[i];
+                    s.1[i] -= fc * cy[i];
+                }
+            }
+            s.0.iter()
+                .zip(&s.1)
+                .map(|(a, b)| a * a + b * b)
+                .fold(0.0, f64::max)
+        };
+        let constraint = match &self.mode {
+            Mode::Aqs { .. } => None,
+            Mode::Aqrd { pattern, .. } => Some((&pattern.cx[..], &pattern.cy[..])),
+        };
+        let plain = fmax(&mut self.ff, &self.packing, &mut self.scratch, constraint);
+        for i in 0..n {
+            self.packing.sx[i] += ratio * dx[i];
+            self.packing.sy[i] += ratio * dy[i];
+        }
+        let predicted = fmax(&mut self.ff, &self.packing, &mut self.scratch, constraint);
+        if predicted.is_nan() || predicted >= plain {
+            for i in 0..n {
+                self.packing.sx[i] -= ratio * dx[i];
+                self.packing.sy[i] -= ratio * dy[i];
+            }
+        }
     }
 
     /// Current position in units of the step.

@@ -7,4 +7,7 @@ pub mod fd;
 pub mod loops;
 pub mod memory;
 pub mod moduli;
-pub mod structure;
+/// Contact structure and rattlers live with the model; re-exported here for the observables.
+pub mod structure {
+    pub use crate::model::structure::*;
+}

@@ -34,6 +34,8 @@ pub struct FireParams {
     pub f_dec: f64,
     pub alpha0: f64,
     pub f_alpha: f64,
+    /// Newton–CG polish once max|F| < polish_below (0 = off; see `minimize::newton`).
+    pub polish_below: f64,
 }
 
 impl FireParams {
@@ -49,6 +51,7 @@ impl FireParams {
             f_dec: m.f_dec,
             alpha0: m.alpha0,
             f_alpha: m.f_alpha,
+            polish_below: m.polish_below,
         }
     }
 }
@@ -65,6 +68,8 @@ pub struct FireStats {
     pub evaluation: Evaluation,
     /// ⟨F|c⟩ of the full force at the final positions (0 without constraint).
     pub force_along_pattern: f64,
+    /// Hessian-vector products of the Newton polish (0 without polish).
+    pub hessian_products: u64,
 }
 
 /// FIRE with its work buffers (reused between minimizations: no allocation per step).
@@ -80,6 +85,11 @@ pub struct Fire {
 
 /// Polls for a stop request every this many iterations (an atomic load is cheap, but not free).
 const STOP_POLL_INTERVAL: u64 = 256;
+
+/// Polish attempts per minimization (each may fail and hand back to FIRE).
+const MAX_POLISH_ATTEMPTS: u32 = 3;
+/// CG budget of one Newton step of the polish.
+const POLISH_CG_MAX_ITERATIONS: usize = 20_000;
 
 /// Constrained minimizations re-project v ⊥ c every this many iterations (rounding drift only).
 const VELOCITY_REPROJECT_INTERVAL: u64 = 64;
@@ -116,18 +126,23 @@ impl Fire {
         let mut ev = ff.compute(p, &mut self.fx, &mut self.fy);
         let (mut fc, mut fmax2, mut fnorm2, _) =
             project(&mut self.fx, &mut self.fy, constraint, &self.vx, &self.vy);
-        let stats = |termination, iterations, fmax2: f64, ev, fc| FireStats {
-            termination,
-            iterations,
-            max_force: fmax2.sqrt(),
-            evaluation: ev,
-            force_along_pattern: fc,
-        };
+        let mut hessian_products = 0u64;
+        let mut extra_evaluations = 0u64;
+        let mut polish_attempts = 0;
+        let stats =
+            |termination, iterations: u64, fmax2: f64, ev, fc, hp: u64, extra: u64| FireStats {
+                termination,
+                iterations: iterations + extra,
+                max_force: fmax2.sqrt(),
+                evaluation: ev,
+                force_along_pattern: fc,
+                hessian_products: hp,
+            };
         if !ev.energy.is_finite() || !fmax2.is_finite() {
-            return stats(Termination::NonFinite, 0, fmax2, ev, fc);
+            return stats(Termination::NonFinite, 0, fmax2, ev, fc, 0, 0);
         }
         if fmax2 < ftol2 {
-            return stats(Termination::Converged, 0, fmax2, ev, fc);
+            return stats(Termination::Converged, 0, fmax2, ev, fc, 0, 0);
         }
 
         let mut dt = prm.dt0;
@@ -201,13 +216,82 @@ impl Fire {
             (fc, fmax2, fnorm2, power) =
                 project(&mut self.fx, &mut self.fy, constraint, &self.vx, &self.vy);
             if !ev.energy.is_finite() || !fmax2.is_finite() {
-                return stats(Termination::NonFinite, it, fmax2, ev, fc);
+                return stats(
+                    Termination::NonFinite,
+                    it,
+                    fmax2,
+                    ev,
+                    fc,
+                    hessian_products,
+                    extra_evaluations,
+                );
             }
             if fmax2 < ftol2 {
-                return stats(Termination::Converged, it, fmax2, ev, fc);
+                return stats(
+                    Termination::Converged,
+                    it,
+                    fmax2,
+                    ev,
+                    fc,
+                    hessian_products,
+                    extra_evaluations,
+                );
+            }
+            if prm.polish_below > 0.0
+                && fmax2 < prm.polish_below * prm.polish_below
+                && polish_attempts < MAX_POLISH_ATTEMPTS
+            {
+                polish_attempts += 1;
+                let pol = super::newton::polish(
+                    p,
+                    ff,
+                    constraint,
+                    &mut self.fx,
+                    &mut self.fy,
+                    fmax2,
+                    ev,
+                    fc,
+                    prm.ftol,
+                    POLISH_CG_MAX_ITERATIONS,
+                );
+                hessian_products += pol.hessian_products;
+                extra_evaluations += pol.evaluations;
+                (fmax2, ev, fc) = (pol.fmax2, pol.evaluation, pol.force_along_pattern);
+                if pol.converged {
+                    return stats(
+                        Termination::Converged,
+                        it,
+                        fmax2,
+                        ev,
+                        fc,
+                        hessian_products,
+                        extra_evaluations,
+                    );
+                }
+                // FIRE goes on from the best point, afresh.
+                self.vx.fill(0.0);
+                self.vy.fill(0.0);
+                (vv, power) = (0.0, 0.0);
+                fnorm2 = self
+                    .fx
+                    .iter()
+                    .zip(&self.fy)
+                    .map(|(a, b)| a * a + b * b)
+                    .sum();
+                dt = prm.dt0;
+                alpha = prm.alpha0;
+                n_pos = 0;
             }
             if it % STOP_POLL_INTERVAL == 0 && stop.is_some_and(|s| s.load(Ordering::Relaxed)) {
-                return stats(Termination::Interrupted, it, fmax2, ev, fc);
+                return stats(
+                    Termination::Interrupted,
+                    it,
+                    fmax2,
+                    ev,
+                    fc,
+                    hessian_products,
+                    extra_evaluations,
+                );
             }
         }
         stats(
@@ -216,6 +300,8 @@ impl Fire {
             fmax2,
             ev,
             fc,
+            hessian_products,
+            extra_evaluations,
         )
     }
 }

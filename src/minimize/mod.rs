@@ -2,6 +2,7 @@
 //! pattern, §7), returning a typed termination and its statistics.
 
 pub mod fire;
+pub mod newton;
 
 pub use crate::error::Termination;
 pub use fire::{Fire, FireParams, FireStats};

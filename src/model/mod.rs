@@ -2,10 +2,13 @@
 //! neighbor lists and the force/energy/virial evaluation built on them.
 
 pub mod forces;
+pub mod hessian;
 pub mod neighbors;
 pub mod packing;
 pub mod potential;
 pub mod snapshot;
+pub mod structure;
+pub mod sums;
 
 pub use forces::{Contact, Evaluation, ForceField};
 pub use neighbors::NeighborList;

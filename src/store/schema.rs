@@ -233,6 +233,11 @@ pub const INT_FIELDS: &[IntField] = &[
         get: |r| r.fire_iterations,
     },
     IntField {
+        name: "hessian_products",
+        doc: "Hessian-vector products of the Newton polish over all driving steps (0 without `polish_below`) (§5)",
+        get: |r| r.hessian_products,
+    },
+    IntField {
         name: "quench_iterations",
         doc: "FIRE iterations of the quench to the initial state (§4)",
         get: |r| r.quench_iterations,

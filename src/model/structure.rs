@@ -1,6 +1,6 @@
 //! Contact structure: contact numbers and rattlers (PHYSICS.md §2).
 
-use crate::model::Contact;
+use super::Contact;
 
 /// Number of contacts of each particle.
 pub fn contact_numbers(n: usize, contacts: &[Contact]) -> Vec<u32> {

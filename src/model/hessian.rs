@@ -1,0 +1,369 @@
+//! The Hessian H = ∂²U/∂r∂r of a configuration (PHYSICS.md §9), restricted to its non-rattlers,
+//! applied matrix-free, with the projection onto the non-rattler, translation-free space (and
+//! optionally ⊥ an AQRD constraint direction), and its solvers: block-Jacobi-preconditioned CG,
+//! MINRES for indefinite states. Used by the exact moduli (`measure::moduli`) and the Newton
+//! polish of the minimizer (`minimize::newton`).
+//!
+//! Pair block of a contact with unit vector n̂: K = V'' n̂n̂ᵀ + (V'/r)(I − n̂n̂ᵀ).
+
+use super::sums::dot;
+use super::{Contact, Potential};
+use crate::error::SimError;
+
+/// The Hessian of a configuration restricted to its non-rattlers.
+#[derive(Debug, Clone)]
+pub struct Hessian {
+    n: usize,
+    /// Contacts between two distinct non-rattlers, with their pair blocks.
+    pi: Vec<u32>,
+    pj: Vec<u32>,
+    kxx: Vec<f64>,
+    kxy: Vec<f64>,
+    kyy: Vec<f64>,
+    /// Diagonal blocks that contacts with rattlers add to a non-rattler (deleting the rattler's
+    /// rows and columns leaves exactly these): (particle, [K_xx, K_xy, K_yy]).
+    edge: Vec<(u32, [f64; 3])>,
+    active: Vec<bool>,
+    n_active: usize,
+    /// Inverses of the 2×2 diagonal blocks (block-Jacobi preconditioner).
+    dinv: Vec<[f64; 3]>,
+    /// An extra unit direction removed by the projection (an AQRD constraint c, orthogonalized
+    /// against the other removed directions), interleaved.
+    extra: Option<Vec<f64>>,
+}
+
+/// (V'(r), V''(r)) of a contact.
+pub fn derivatives(potential: Potential, c: &Contact) -> (f64, f64) {
+    let eps = c.eps();
+    (
+        -potential.g(eps) / c.sigma,
+        potential.g_prime(eps) / (c.sigma * c.sigma),
+    )
+}
+
+/// The pair block K = V'' n̂n̂ᵀ + (V'/r)(I − n̂n̂ᵀ) as (K_xx, K_xy, K_yy).
+pub fn pair_block(potential: Potential, c: &Contact) -> (f64, f64, f64) {
+    let (v1, v2) = derivatives(potential, c);
+    let (nx, ny) = (c.dx / c.r, c.dy / c.r);
+    let t = v1 / c.r;
+    (
+        v2 * nx * nx + t * (1.0 - nx * nx),
+        (v2 - t) * nx * ny,
+        v2 * ny * ny + t * (1.0 - ny * ny),
+    )
+}
+
+impl Hessian {
+    /// Builds H from the contacts; `rattler[i]` removes particle i's dofs.
+    pub fn new(potential: Potential, n: usize, contacts: &[Contact], rattler: &[bool]) -> Hessian {
+        let active: Vec<bool> = rattler.iter().map(|&r| !r).collect();
+        let mut h = Hessian {
+            n,
+            pi: Vec::with_capacity(contacts.len()),
+            pj: Vec::with_capacity(contacts.len()),
+            kxx: Vec::with_capacity(contacts.len()),
+            kxy: Vec::with_capacity(contacts.len()),
+            kyy: Vec::with_capacity(contacts.len()),
+            edge: Vec::new(),
+            n_active: active.iter().filter(|&&a| a).count(),
+            active,
+            dinv: vec![[0.0; 3]; n],
+            extra: None,
+        };
+        let mut diag = vec![[0.0f64; 3]; n];
+        for c in contacts {
+            let (ai, aj) = (h.active[c.i], h.active[c.j]);
+            // A contact with the particle's own image moves both ends together: no stiffness.
+            if (!ai && !aj) || c.i == c.j {
+                continue;
+            }
+            let (a, b, d) = pair_block(potential, c);
+            for (k, act) in [(c.i, ai), (c.j, aj)] {
+                if act {
+                    diag[k][0] += a;
+                    diag[k][1] += b;
+                    diag[k][2] += d;
+                }
+            }
+            if ai && aj {
+                h.pi.push(c.i as u32);
+                h.pj.push(c.j as u32);
+                h.kxx.push(a);
+                h.kxy.push(b);
+                h.kyy.push(d);
+            } else {
+                let k = if ai { c.i } else { c.j };
+                h.edge.push((k as u32, [a, b, d]));
+            }
+        }
+        for i in 0..n {
+            let [a, b, d] = diag[i];
+            let det = a * d - b * b;
+            h.dinv[i] = if h.active[i] && det > 0.0 && a > 0.0 {
+                [d / det, -b / det, a / det]
+            } else {
+                [1.0, 0.0, 1.0]
+            };
+        }
+        h
+    }
+
+    /// Also removes direction c (columns c_x, c_y) in [`Hessian::project`]: P becomes the
+    /// orthogonal projector onto the non-rattler, translation-free vectors ⊥ c — the tangent
+    /// space of an AQRD constraint.
+    pub fn with_direction(mut self, cx: &[f64], cy: &[f64]) -> Hessian {
+        let mut c: Vec<f64> = (0..self.n).flat_map(|i| [cx[i], cy[i]]).collect();
+        self.project(&mut c);
+        let norm = dot(&c, &c).sqrt();
+        if norm > 0.0 {
+            c.iter_mut().for_each(|v| *v /= norm);
+            self.extra = Some(c);
+        }
+        self
+    }
+
+    /// Number of non-rattlers.
+    pub fn active_particles(&self) -> usize {
+        self.n_active
+    }
+
+    /// out = H v on the non-rattler dofs (rattler components of v are ignored, of out zero).
+    pub fn apply(&self, v: &[f64], out: &mut [f64]) {
+        let m = 2 * self.n;
+        let (v, out) = (&v[..m], &mut out[..m]);
+        out.fill(0.0);
+        let np = self.pi.len();
+        let (pi, pj) = (&self.pi[..np], &self.pj[..np]);
+        let (kxx, kxy, kyy) = (&self.kxx[..np], &self.kxy[..np], &self.kyy[..np]);
+        for k in 0..np {
+            let (i, j) = (pi[k] as usize, pj[k] as usize);
+            let (dx, dy) = (v[2 * i] - v[2 * j], v[2 * i + 1] - v[2 * j + 1]);
+            let fx = kxx[k] * dx + kxy[k] * dy;
+            let fy = kxy[k] * dx + kyy[k] * dy;
+            out[2 * i] += fx;
+            out[2 * i + 1] += fy;
+            out[2 * j] -= fx;
+            out[2 * j + 1] -= fy;
+        }
+        for &(i, [a, b, d]) in &self.edge {
+            let i = i as usize;
+            let (x, y) = (v[2 * i], v[2 * i + 1]);
+            out[2 * i] += a * x + b * y;
+            out[2 * i + 1] += b * x + d * y;
+        }
+    }
+
+    /// P: zero the rattler components and subtract the non-rattler mean of each component
+    /// (and the extra direction, if any).
+    pub fn project(&self, v: &mut [f64]) {
+        let n = self.n;
+        let v = &mut v[..2 * n];
+        let all_active = self.n_active == n;
+        // Rattler components are zeroed first, so the sums run over all particles.
+        if !all_active {
+            for i in 0..n {
+                if !self.active[i] {
+                    v[2 * i] = 0.0;
+                    v[2 * i + 1] = 0.0;
+                }
+            }
+        }
+        let (mut mx, mut my) = ([0.0f64; 4], [0.0f64; 4]);
+        for i in 0..n {
+            mx[i & 3] += v[2 * i];
+            my[i & 3] += v[2 * i + 1];
+        }
+        let m = self.n_active.max(1) as f64;
+        let mx = ((mx[0] + mx[1]) + (mx[2] + mx[3])) / m;
+        let my = ((my[0] + my[1]) + (my[2] + my[3])) / m;
+        if all_active {
+            for i in 0..n {
+                v[2 * i] -= mx;
+                v[2 * i + 1] -= my;
+            }
+        } else {
+            for i in 0..n {
+                // Rattlers stay at zero: subtract the mean only where active.
+                let a = if self.active[i] { 1.0 } else { 0.0 };
+                v[2 * i] -= a * mx;
+                v[2 * i + 1] -= a * my;
+            }
+        }
+        if let Some(c) = &self.extra {
+            // c lies in the range of the projection above, so this keeps P an orthogonal
+            // projector.
+            let a = dot(c, v);
+            for (x, &ck) in v.iter_mut().zip(c) {
+                *x -= a * ck;
+            }
+        }
+    }
+
+    fn precondition(&self, r: &[f64], z: &mut [f64]) {
+        for i in 0..self.n {
+            let [a, b, d] = self.dinv[i];
+            let (x, y) = (r[2 * i], r[2 * i + 1]);
+            z[2 * i] = a * x + b * y;
+            z[2 * i + 1] = b * x + d * y;
+        }
+        self.project(z);
+    }
+
+    /// Solves P H P x = P b by preconditioned CG; returns (x, iterations, relative residual).
+    pub fn solve(&self, b: &[f64], rtol: f64, max_iterations: usize) -> (Vec<f64>, usize, f64) {
+        let m = 2 * self.n;
+        let mut r = b.to_vec();
+        self.project(&mut r);
+        let bnorm = dot(&r, &r).sqrt();
+        let mut x = vec![0.0; m];
+        if bnorm == 0.0 {
+            return (x, 0, 0.0);
+        }
+        let tol2 = (rtol * bnorm) * (rtol * bnorm);
+        let mut z = vec![0.0; m];
+        self.precondition(&r, &mut z);
+        let mut p = z.clone();
+        let mut q = vec![0.0; m];
+        let mut rz = dot(&r, &z);
+        let mut rr = bnorm * bnorm;
+        for it in 1..=max_iterations {
+            self.apply(&p, &mut q);
+            self.project(&mut q);
+            let pq = dot(&p, &q);
+            if pq.is_nan() || pq <= 0.0 {
+                // Not positive definite on the subspace (an unstable state) or breakdown.
+                return (x, it, f64::INFINITY);
+            }
+            let a = rz / pq;
+            for k in 0..m {
+                x[k] += a * p[k];
+                r[k] -= a * q[k];
+            }
+            rr = dot(&r, &r);
+            if rr <= tol2 {
+                return (x, it, rr.sqrt() / bnorm);
+            }
+            self.precondition(&r, &mut z);
+            let rz_new = dot(&r, &z);
+            let beta = rz_new / rz;
+            rz = rz_new;
+            for k in 0..m {
+                p[k] = z[k] + beta * p[k];
+            }
+        }
+        (x, max_iterations, rr.sqrt() / bnorm)
+    }
+
+    /// Solves P H P x = P b by MINRES (Paige & Saunders 1975), for states where H is
+    /// indefinite on the subspace: the constrained equilibria of AQRD (a minimum only within the
+    /// hyperplane ⊥ c, with a residual force along c) can have one negative eigenvalue, where CG
+    /// breaks down. Unpreconditioned (MINRES needs a positive-definite preconditioner, and the
+    /// diagonal blocks need not be). Returns (x, iterations, true relative residual).
+    pub fn solve_minres(
+        &self,
+        b: &[f64],
+        rtol: f64,
+        max_iterations: usize,
+    ) -> (Vec<f64>, usize, f64) {
+        let m = 2 * self.n;
+        let mut r2 = b.to_vec();
+        self.project(&mut r2);
+        let beta1 = dot(&r2, &r2).sqrt();
+        let mut x = vec![0.0; m];
+        if beta1 == 0.0 {
+            return (x, 0, 0.0);
+        }
+        let mut r1 = r2.clone();
+        let mut y = r2.clone();
+        let (mut w, mut w1, mut w2) = (vec![0.0; m], vec![0.0; m], vec![0.0; m]);
+        let mut v = vec![0.0; m];
+        let (mut oldb, mut beta, mut dbar, mut epsln, mut phibar) = (0.0, beta1, 0.0, 0.0, beta1);
+        let (mut cs, mut sn) = (-1.0f64, 0.0f64);
+        let mut it = 0;
+        while it < max_iterations {
+            it += 1;
+            let sc = 1.0 / beta;
+            for k in 0..m {
+                v[k] = sc * y[k];
+            }
+            self.apply(&v, &mut y);
+            self.project(&mut y);
+            if it >= 2 {
+                let f = beta / oldb;
+                for k in 0..m {
+                    y[k] -= f * r1[k];
+                }
+            }
+            let alfa = dot(&v, &y);
+            let f = alfa / beta;
+            for k in 0..m {
+                y[k] -= f * r2[k];
+            }
+            std::mem::swap(&mut r1, &mut r2);
+            r2.copy_from_slice(&y);
+            oldb = beta;
+            beta = dot(&r2, &r2).sqrt();
+            let oldeps = epsln;
+            let delta = cs * dbar + sn * alfa;
+            let gbar = sn * dbar - cs * alfa;
+            epsln = sn * beta;
+            dbar = -cs * beta;
+            let gamma = gbar.hypot(beta).max(f64::EPSILON);
+            cs = gbar / gamma;
+            sn = beta / gamma;
+            let phi = cs * phibar;
+            phibar *= sn;
+            std::mem::swap(&mut w1, &mut w2);
+            std::mem::swap(&mut w2, &mut w);
+            for k in 0..m {
+                w[k] = (v[k] - oldeps * w1[k] - delta * w2[k]) / gamma;
+                x[k] += phi * w[k];
+            }
+            if phibar <= rtol * beta1 || beta == 0.0 {
+                break;
+            }
+        }
+        // The recursion's residual estimate can drift: report the true one.
+        let mut hx = vec![0.0; m];
+        self.apply(&x, &mut hx);
+        self.project(&mut hx);
+        let mut bp = b.to_vec();
+        self.project(&mut bp);
+        let res = hx
+            .iter()
+            .zip(&bp)
+            .map(|(a, c)| (a - c) * (a - c))
+            .sum::<f64>()
+            .sqrt()
+            / beta1;
+        (x, it, res)
+    }
+
+    /// bᵀ H⁺ b for b projected onto the non-rattler, zero-mean subspace: CG, or MINRES where
+    /// CG breaks down (H indefinite on the subspace; see [`Hessian::solve_minres`]). MINRES is
+    /// accepted to 100 × rtol of the true residual, since its error in the quadratic form is
+    /// first order in the residual (CG's is second order).
+    pub fn compliance(
+        &self,
+        b: &[f64],
+        rtol: f64,
+        max_iterations: usize,
+        what: &str,
+    ) -> Result<(f64, usize), SimError> {
+        let mut bp = b.to_vec();
+        self.project(&mut bp);
+        let (x, it, res) = self.solve(&bp, rtol, max_iterations);
+        if res <= rtol {
+            return Ok((dot(&bp, &x), it));
+        }
+        let (x2, it2, res2) = self.solve_minres(&bp, rtol * 1e-2, max_iterations);
+        if res2 <= 100.0 * rtol {
+            return Ok((dot(&bp, &x2), it + it2));
+        }
+        Err(SimError::LinearResponse {
+            what: what.to_string(),
+            iterations: it + it2,
+            residual: if res.is_finite() { res.min(res2) } else { res2 },
+        })
+    }
+}
