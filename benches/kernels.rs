@@ -15,7 +15,8 @@ use memsweep::Config;
 use std::hint::black_box;
 
 fn standard() -> (Config, Packing) {
-    let c = Config::from_toml_str(include_str!("../configs/paper.toml"), "configs/paper.toml").unwrap();
+    let c =
+        Config::from_toml_str(include_str!("../configs/paper.toml"), "configs/paper.toml").unwrap();
     let (p, _) = initial_state(&c, 0, 0, None).unwrap();
     (c, p)
 }
@@ -48,20 +49,48 @@ fn kernels(cr: &mut Criterion) {
                 || {
                     let mut params = FireParams::from_config(&c.minimizer);
                     params.ftol = ftol;
-                    Driver::new(p.clone(), ForceField::new(potential, c.neighbors.skin), Fire::new(params), Mode::Aqs { strain_step: 1e-4, strain_offset: 0.0 })
+                    Driver::new(
+                        p.clone(),
+                        ForceField::new(potential, c.neighbors.skin),
+                        Fire::new(params),
+                        Mode::Aqs {
+                            strain_step: 1e-4,
+                            strain_offset: 0.0,
+                        },
+                    )
                 },
                 |mut d| black_box(d.step_to(1, None).unwrap()),
                 criterion::BatchSize::LargeInput,
             )
         });
     }
-    let task = Task { id: 0, protocol: Protocol::Aqrd, xi: Some(3.5), amplitude: 1e-4, seed: 0, job_seed: 0 };
-    let pattern = task_pattern(&c, &task, &p, &mut ForceField::new(potential, c.neighbors.skin));
+    let task = Task {
+        id: 0,
+        protocol: Protocol::Aqrd,
+        xi: Some(3.5),
+        amplitude: 1e-4,
+        seed: 0,
+        job_seed: 0,
+    };
+    let pattern = task_pattern(
+        &c,
+        &task,
+        &p,
+        &mut ForceField::new(potential, c.neighbors.skin),
+    );
     g.bench_function("aqrd_step_ftol_1e-12", |b| {
         b.iter_batched(
             || {
-                let mode = Mode::Aqrd { pattern: pattern.clone(), step: 1e-4 * p.box_l };
-                Driver::new(p.clone(), ForceField::new(potential, c.neighbors.skin), Fire::new(FireParams::from_config(&c.minimizer)), mode)
+                let mode = Mode::Aqrd {
+                    pattern: pattern.clone(),
+                    step: 1e-4 * p.box_l,
+                };
+                Driver::new(
+                    p.clone(),
+                    ForceField::new(potential, c.neighbors.skin),
+                    Fire::new(FireParams::from_config(&c.minimizer)),
+                    mode,
+                )
             },
             |mut d| black_box(d.step_to(1, None).unwrap()),
             criterion::BatchSize::LargeInput,
