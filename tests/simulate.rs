@@ -352,6 +352,9 @@ fn warm_start_and_polish_keep_elastic_trajectories() {
     let mut c = config("configs/small.toml");
     c.minimizer.ftol = 1e-13;
     c.drive.cycles = 2;
+    // The presets switch both options on; the reference is plain FIRE.
+    c.minimizer.warm_start = false;
+    c.minimizer.polish_below = 0.0;
     let t = task(Protocol::Aqs, None, 0.001, 2);
     let plain = simulate(&c, &t).unwrap();
     c.minimizer.warm_start = true;

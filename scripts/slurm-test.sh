@@ -1,0 +1,249 @@
+#!/usr/bin/env bash
+# Acceptance test of the SLURM scripts (slurm/) on a real, single-node SLURM cluster
+# (scripts/slurm-local.sh), as root:
+#
+#   scripts/slurm-test.sh [--keep]      (--keep: leave the work directory for inspection)
+#
+# 1. Results: slurm/submit-array.sh with 3 shards of tests/jobs/tiny.toml plus the merge,
+#    slurm/sweep.sbatch with srun --mpi=pmix on 2 ranks, and with mpirun on 2 ranks, must all be
+#    bit-identical to a plain single-rank `memsweep sweep tests/jobs/tiny.toml -o ref.h5`.
+# 2. Pre-emption, on tests/jobs/term.toml, once a few tasks are done:
+#    a. srun,   SIGUSR1 to the batch shell (what `--signal=B:USR1@120` does near the walltime)
+#    b. mpirun, the same
+#    c. srun,   SIGTERM to the ranks (what `sbatch --signal=TERM@120` would do)
+#    d. srun,   a plain scancel (no requeue), then the same sbatch submitted again
+#    e. an array of 2 shards, SIGUSR1 to shard 0's batch shell; the merge must wait for its rerun
+#    Each must drain within 30 s, leave a consistent file (memsweep status: nothing finished is
+#    lost, nothing left "running" after a clean stop), requeue itself (a-c, e) with its rerun
+#    resuming the file, and end with results bit-identical to an uninterrupted single-rank run.
+#    SLURM delays a requeued job's start by ~2 minutes; the test moves it to "now"
+#    (scontrol update StartTime=now) so as not to wait.
+#
+# Builds memsweep and the comparison helper (examples/compare.rs) if needed, starts the local
+# cluster unless one runs already (and stops it at the end if it started it), prints one
+# PASS/FAIL line per check and a summary; exit status 0 only if every check passed.
+# (SC2317: shellcheck takes the functions called through `trap` and `wait_for` for dead code.)
+# shellcheck disable=SC2317
+set -euo pipefail
+cd "$(dirname "$0")/.."
+repo=$PWD
+
+keep=0
+[[ ${1:-} == --keep ]] && keep=1
+[[ $(id -u) -eq 0 ]] || { echo "slurm-test: must run as root (the local SLURM cluster needs it)" >&2; exit 2; }
+
+t_start=$SECONDS
+say() { printf 'slurm-test [%3ds]: %s\n' $((SECONDS - t_start)) "$*" >&2; }
+checks=0
+failures=()
+pass() { checks=$((checks + 1)); echo "PASS $1${2:+ ($2)}"; }
+fail() { checks=$((checks + 1)); failures+=("$1"); echo "FAIL $1${2:+ ($2)}"; }
+
+# --- set-up -------------------------------------------------------------------------------
+work=$(mktemp -d /tmp/memsweep-slurm-test.XXXXXX)
+started_cluster=0
+jobs_submitted=()
+cleanup() {
+  local rc=$?
+  if ((${#jobs_submitted[@]})); then scancel "${jobs_submitted[@]}" 2>/dev/null || true; fi
+  if ((started_cluster)); then "$repo/scripts/slurm-local.sh" stop || true; fi
+  if ((keep)) || ((rc != 0)); then
+    echo "slurm-test: work directory kept: $work" >&2
+  else
+    rm -rf "$work"
+  fi
+}
+trap cleanup EXIT
+
+say "building memsweep and examples/compare (cargo build --release)"
+cargo build --release --quiet --bin memsweep --example compare
+export MEMSWEEP=$repo/target/release/memsweep
+compare=$repo/target/release/examples/compare
+# Serial readers (memsweep status, the comparison) next to a running sweep.
+export HDF5_USE_FILE_LOCKING=FALSE
+
+if [[ $(scripts/slurm-local.sh status) == *"slurmctld: running"* ]]; then
+  say "using the local SLURM cluster that already runs"
+  eval "$(scripts/slurm-local.sh env)"
+else
+  say "starting the local SLURM cluster"
+  started_cluster=1
+  eval "$(scripts/slurm-local.sh start)"
+fi
+export SLURM_CONF
+
+tiny=$repo/tests/jobs/tiny.toml
+term=$repo/tests/jobs/term.toml
+cd "$work"
+
+# --- helpers ------------------------------------------------------------------------------
+# A job's field from `scontrol show job -o` (first line: for an array, its first element).
+jfield() { scontrol show job -o "$1" 2>/dev/null | head -n 1 | tr ' ' '\n' | sed -n "s/^$2=//p" | head -n 1; }
+jstate() { jfield "$1" JobState; }
+# Every state of a job (all elements of an array), one per line.
+jstates() { scontrol show job -o "$1" 2>/dev/null | sed -n 's/.* JobState=\([A-Z_]*\) .*/\1/p'; }
+is_final() {  # all of the job's elements ended
+  local s
+  s=$(jstates "$1")
+  [[ -n $s ]] && ! grep -qvE '^(COMPLETED|FAILED|CANCELLED|TIMEOUT|NODE_FAIL|OUT_OF_MEMORY|BOOT_FAIL|DEADLINE|PREEMPTED)$' <<<"$s"
+}
+# wait_for SECONDS COMMAND...: polls every 0.2 s; fails after SECONDS.
+wait_for() {
+  local limit=$1 t0=$SECONDS
+  shift
+  until "$@"; do
+    ((SECONDS - t0 < limit)) || return 1
+    sleep 0.2
+  done
+}
+submit() {  # sbatch ...: sets $job_id (and remembers it for the clean-up)
+  job_id=$(sbatch --parsable "$@")
+  job_id=${job_id%%;*}
+  jobs_submitted+=("$job_id")
+}
+ended_run() { local s; s=$(jstate "$1"); [[ -n $s && $s != RUNNING && $s != COMPLETING ]]; }
+is_pending() { [[ $(jstate "$1") == PENDING ]]; }
+# Counts of a file from `memsweep status`: "done failed running pending" (empty if unreadable).
+counts() {
+  "$MEMSWEEP" status "$1" 2>/dev/null |
+    sed -n 's/^tasks: .* done \([0-9]*\), failed \([0-9]*\), running \([0-9]*\), pending \([0-9]*\).*/\1 \2 \3 \4/p'
+}
+done_at_least() { local c; c=$(counts "$1"); [[ -n $c ]] && (( ${c%% *} >= $2 )); }
+identical() {  # identical NAME A B
+  local out
+  if out=$("$compare" "$2" "$3" 2>&1); then pass "$1" "bit-identical to $(basename "$3")"; else fail "$1" "$out"; fi
+}
+show_log() { say "--- $1 ---"; sed 's/^/    /' "$1" >&2 || true; }
+
+# --- 1. results ---------------------------------------------------------------------------
+say "submitting: array of 3 shards + merge, sweep.sbatch srun -n 2, sweep.sbatch mpirun -n 2 (tiny.toml)"
+ids=$("$repo/slurm/submit-array.sh" "$tiny" arr 3 2>/dev/null)
+read -r arr_id merge_id <<<"$ids"
+jobs_submitted+=("$arr_id" "$merge_id")
+JOB=$tiny OUT=srun.h5 submit -n 2 "$repo/slurm/sweep.sbatch"
+srun_id=$job_id
+JOB=$tiny OUT=mpirun.h5 MEMSWEEP_LAUNCHER=mpirun submit -n 2 "$repo/slurm/sweep.sbatch"
+mpirun_id=$job_id
+# The references run meanwhile, outside SLURM, on one rank (no mpirun).
+say "references: memsweep sweep tiny.toml / term.toml on one rank"
+"$MEMSWEEP" sweep "$tiny" -o ref.h5 --quiet
+"$MEMSWEEP" sweep "$term" -o term-ref.h5 --quiet
+
+for id in "$arr_id" "$merge_id" "$srun_id" "$mpirun_id"; do
+  wait_for 120 is_final "$id" || say "job $id did not end within 120 s"
+done
+for pair in "array:$arr_id" "merge:$merge_id" "srun:$srun_id" "mpirun:$mpirun_id"; do
+  name=${pair%%:*} id=${pair#*:}
+  st=$(jstates "$id" | sort -u | tr '\n' ' ')
+  if [[ $st == "COMPLETED " ]]; then pass "tiny/$name job completed" "job $id"; else
+    fail "tiny/$name job completed" "job $id: $st"; fi
+done
+identical "tiny/array of 3 shards + merge" arr.h5 ref.h5
+identical "tiny/sweep.sbatch srun --mpi=pmix -n 2" srun.h5 ref.h5
+identical "tiny/sweep.sbatch mpirun -n 2" mpirun.h5 ref.h5
+
+# --- 2. pre-emption -----------------------------------------------------------------------
+# preempt NAME HOW LAUNCHER: HOW = usr1-batch | term-ranks | cancel
+preempt() {
+  local name=$1 how=$2 launcher=$3 out=$1.h5 id c0 c1 t0 dt st log
+  say "pre-emption $name: $launcher, $how"
+  JOB=$term OUT=$out MEMSWEEP_LAUNCHER=$launcher submit -n 2 "$repo/slurm/sweep.sbatch"
+  id=$job_id log=memsweep-$job_id.out
+  if ! wait_for 60 done_at_least "$out" 3; then
+    fail "$name: got going" "no 3 tasks done within 60 s"; show_log "$log"; return
+  fi
+  c0=$(counts "$out")
+  t0=$SECONDS
+  case $how in
+    usr1-batch) scancel --batch --signal=USR1 "$id" ;;
+    term-ranks) scancel --signal=TERM "$id" ;;
+    cancel) scancel "$id" ;;
+  esac
+  # Drained: the run is over (requeued: PENDING; cancelled: CANCELLED once every process ended).
+  if ! wait_for 30 ended_run "$id"; then
+    fail "$name: drained within 30 s" "still $(jstate "$id")"; show_log "$log"; return
+  fi
+  dt=$((SECONDS - t0))
+  c1=$(counts "$out")
+  read -r d0 _ _ _ <<<"$c0"
+  read -r d1 f1 r1 p1 <<<"${c1:-x x x x}"
+  if [[ -z $c1 ]]; then
+    fail "$name: file consistent after the stop" "memsweep status cannot read $out"; show_log "$log"; return
+  fi
+  local what="done $d0 at the signal → done $d1, failed $f1, running $r1, pending $p1 after, $dt s"
+  if ((d1 < d0 || p1 + r1 == 0)); then
+    fail "$name: drained, file consistent" "$what"
+  elif [[ $how != cancel ]] && ((r1 != 0)); then
+    fail "$name: drained, file consistent" "$what (tasks left 'running' after a clean stop)"
+  else
+    pass "$name: drained within 30 s, file consistent" "$what"
+  fi
+  if [[ $how == cancel ]]; then
+    st=$(jstate "$id")
+    if [[ $st == CANCELLED ]] && ! grep -q 'requeued job' "$log"; then pass "$name: cancelled, not requeued"; else
+      fail "$name: cancelled, not requeued" "state $st"; fi
+    say "resubmitting the same sbatch"
+    JOB=$term OUT=$out MEMSWEEP_LAUNCHER=$launcher submit -n 2 "$repo/slurm/sweep.sbatch"
+    id=$job_id log=memsweep-$job_id.out
+  else
+    st=$(jstate "$id")
+    if [[ $st == PENDING ]] && grep -q 'memsweep ended with exit code 3' "$log" && grep -q 'requeued job' "$log"; then
+      pass "$name: exit 3, requeued itself" "$(jfield "$id" Reason), restarts $(jfield "$id" Restarts)"
+    else
+      fail "$name: exit 3, requeued itself" "state $st"; show_log "$log"; return
+    fi
+    scontrol update JobId="$id" StartTime=now
+  fi
+  if ! wait_for 120 is_final "$id"; then
+    fail "$name: rerun finished" "job $id still $(jstate "$id") after 120 s"; show_log "$log"; return
+  fi
+  st="$(jstate "$id") exit $(jfield "$id" ExitCode), restarts $(jfield "$id" Restarts)"
+  if [[ $(jstate "$id") == COMPLETED ]] && grep -qE 'run [0-9]+ .* [1-9][0-9]* tasks finished in .* before' "$log"; then
+    pass "$name: rerun resumed and finished" "$st"
+  else
+    fail "$name: rerun resumed and finished" "$st"; show_log "$log"
+  fi
+  identical "$name: results" "$out" term-ref.h5
+}
+preempt term-srun-usr1 usr1-batch srun
+preempt term-mpirun-usr1 usr1-batch mpirun
+preempt term-srun-term term-ranks srun
+preempt term-srun-cancel cancel srun
+
+say "pre-emption term-array: 2 shards + merge, SIGUSR1 to shard 0"
+ids=$("$repo/slurm/submit-array.sh" "$term" tarr 2 2>/dev/null)
+read -r tarr_id tmerge_id <<<"$ids"
+jobs_submitted+=("$tarr_id" "$tmerge_id")
+if wait_for 60 done_at_least tarr.0.h5 2; then
+  t0=$SECONDS
+  scancel --batch --signal=USR1 "${tarr_id}_0"
+  if wait_for 30 is_pending "${tarr_id}_0"; then
+    pass "term-array: shard 0 drained and requeued itself" "$((SECONDS - t0)) s; merge job $(jstate "$tmerge_id") ($(jfield "$tmerge_id" Reason))"
+    # The merge must not have run on the unfinished shard meanwhile.
+    wait_for 60 is_final "${tarr_id}_1" || true
+    if [[ $(jstate "$tmerge_id") == PENDING ]]; then pass "term-array: merge waits for the requeued shard"; else
+      fail "term-array: merge waits for the requeued shard" "merge $(jstate "$tmerge_id")"; fi
+    scontrol update JobId="${tarr_id}_0" StartTime=now
+  else
+    fail "term-array: shard 0 drained and requeued itself" "state $(jstate "${tarr_id}_0")"
+  fi
+else
+  fail "term-array: got going" "no 2 tasks done in shard 0 within 60 s"
+fi
+if wait_for 120 is_final "$tmerge_id" && [[ $(jstate "$tmerge_id") == COMPLETED ]]; then
+  pass "term-array: merge ran after the rerun" "shard 0 restarts $(jfield "${tarr_id}_0" Restarts)"
+  identical "term-array: results" tarr.h5 term-ref.h5
+else
+  fail "term-array: merge ran after the rerun" "merge $(jstate "$tmerge_id")"
+  for f in memsweep-"$tarr_id"_*.out memsweep-merge-"$tmerge_id".out; do show_log "$f"; done
+fi
+
+# --- summary ------------------------------------------------------------------------------
+elapsed=$((SECONDS - t_start))
+if ((${#failures[@]} == 0)); then
+  echo "slurm-test: PASS ($checks checks, ${elapsed} s)"
+  exit 0
+fi
+echo "slurm-test: FAIL (${#failures[@]} of $checks checks failed, ${elapsed} s): ${failures[*]}"
+keep=1
+exit 1
