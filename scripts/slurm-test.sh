@@ -17,7 +17,7 @@
 #    lost, nothing left "running" after a clean stop), requeue itself (a-c, e) with its rerun
 #    resuming the file, and end with results bit-identical to an uninterrupted single-rank run.
 #    SLURM delays a requeued job's start by ~2 minutes; the test moves it to "now"
-#    (scontrol update StartTime=now) so as not to wait.
+#    (scontrol update StartTime=now, via start_now) so as not to wait.
 #
 # Builds memsweep and the comparison helper (examples/compare.rs) if needed, starts the local
 # cluster unless one runs already (and stops it at the end if it started it), prints one
@@ -113,6 +113,11 @@ identical() {  # identical NAME A B
   local out
   if out=$("$compare" "$2" "$3" 2>&1); then pass "$1" "bit-identical to $(basename "$3")"; else fail "$1" "$out"; fi
 }
+# Moves a requeued job's start to now. Not at once: on the requeue slurmd revokes the job's
+# credential with a time stamp of whole seconds and refuses a launch whose credential is from the
+# same second ("Job credential revoked": the job FAILS, exit 1). SLURM's own ~2 min requeue delay
+# exists for this; 2 s are enough.
+start_now() { sleep 2; scontrol update JobId="$1" StartTime=now; }
 show_log() { say "--- $1 ---"; sed 's/^/    /' "$1" >&2 || true; }
 
 # --- 1. results ---------------------------------------------------------------------------
@@ -192,7 +197,7 @@ preempt() {
     else
       fail "$name: exit 3, requeued itself" "state $st"; show_log "$log"; return
     fi
-    scontrol update JobId="$id" StartTime=now
+    start_now "$id"
   fi
   if ! wait_for 120 is_final "$id"; then
     fail "$name: rerun finished" "job $id still $(jstate "$id") after 120 s"; show_log "$log"; return
@@ -223,7 +228,7 @@ if wait_for 60 done_at_least tarr.0.h5 2; then
     wait_for 60 is_final "${tarr_id}_1" || true
     if [[ $(jstate "$tmerge_id") == PENDING ]]; then pass "term-array: merge waits for the requeued shard"; else
       fail "term-array: merge waits for the requeued shard" "merge $(jstate "$tmerge_id")"; fi
-    scontrol update JobId="${tarr_id}_0" StartTime=now
+    start_now "${tarr_id}_0"
   else
     fail "term-array: shard 0 drained and requeued itself" "state $(jstate "${tarr_id}_0")"
   fi
