@@ -7,9 +7,11 @@ use crate::sweep::job::LoadedJob;
 use std::fmt::Write as _;
 
 /// Recorded cost of one AQS step per particle, in microseconds, on one core of the reference
-/// machine (2-core Debian 12 VM; N = 2048, φ = 0.95, ftol = 1e-12, FIRE defaults). Source:
-/// `memsweep bench`, recorded in BENCHMARKS.md. Used when `--measure` is not given.
-pub const RECORDED_US_PER_PARTICLE_STEP: f64 = 30.0;
+/// machine (2-core Debian 12 VM; `configs/paper.toml`: N = 2048, φ = 0.95, ftol = 1e-12, warm
+/// start + Newton polish below 1e-9). Source: `memsweep plan jobs/paper.toml --measure` at
+/// commit e882a76, three runs: 23.5, 23.7, 25.4 ms per step (BENCHMARKS.md). AQRD steps cost
+/// about 0.7× as much (`memsweep bench`), so the estimate errs high. Used without `--measure`.
+pub const RECORDED_US_PER_PARTICLE_STEP: f64 = 12.0;
 
 /// What `plan` prints.
 pub struct PlanReport {
