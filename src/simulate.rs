@@ -278,15 +278,7 @@ fn response(
     ff: &mut ForceField,
     pattern: Option<&Pattern>,
 ) -> LinearResponse {
-    solve_response(config, p, ff, pattern).unwrap_or(LinearResponse {
-        mu_born: f64::NAN,
-        mu_aqs: f64::NAN,
-        mu_aqrd: f64::NAN,
-        kappa: f64::NAN,
-        pattern_variance: f64::NAN,
-        pattern_variance_aqs: f64::NAN,
-        ..Default::default()
-    })
+    solve_response(config, p, ff, pattern).unwrap_or_else(|_| LinearResponse::unavailable())
 }
 
 fn solve_response(
@@ -296,15 +288,7 @@ fn solve_response(
     pattern: Option<&Pattern>,
 ) -> Result<LinearResponse, SimError> {
     if !config.moduli.enabled {
-        return Ok(LinearResponse {
-            mu_born: f64::NAN,
-            mu_aqs: f64::NAN,
-            mu_aqrd: f64::NAN,
-            kappa: f64::NAN,
-            pattern_variance: f64::NAN,
-            pattern_variance_aqs: f64::NAN,
-            ..Default::default()
-        });
+        return Ok(LinearResponse::unavailable());
     }
     let contacts = ff.contacts(p);
     let opts = SolveOptions {

@@ -127,13 +127,9 @@ pub fn check_task_memory(
     ))
 }
 
-/// Refuses an existing output unless `force`. `force` is None for a command without a `--force`
-/// flag (`merge`), so that the message does not offer one.
-pub fn check_output(
-    path: &std::path::Path,
-    force: Option<bool>,
-    what: &str,
-) -> Result<(), InputError> {
+/// Refuses an output path that cannot be a new file: its directory is missing, or it is a
+/// directory itself.
+pub fn check_output_location(path: &std::path::Path) -> Result<(), InputError> {
     let shown = path.display().to_string();
     if let Some(parent) = path.parent().filter(|p| !p.as_os_str().is_empty()) {
         if !parent.is_dir() {
@@ -154,6 +150,19 @@ pub fn check_output(
             "is a directory; give a file name".to_string(),
         ));
     }
+    Ok(())
+}
+
+/// Refuses an existing output unless `force`, and an output that cannot be created
+/// ([`check_output_location`]). `force` is None for a command without a `--force` flag
+/// (`merge`), so that the message does not offer one.
+pub fn check_output(
+    path: &std::path::Path,
+    force: Option<bool>,
+    what: &str,
+) -> Result<(), InputError> {
+    check_output_location(path)?;
+    let shown = path.display().to_string();
     if path.exists() && force != Some(true) {
         let unless = if force.is_some() {
             " without --force"

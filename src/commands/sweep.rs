@@ -146,22 +146,7 @@ fn decide(
     let shown = out.display().to_string();
     let k_max = layout.k.iter().copied().max().unwrap_or(0);
     super::check_task_memory(&job.source, &job.config, k_max, super::available_memory())?;
-    if let Some(parent) = out.parent().filter(|p| !p.as_os_str().is_empty()) {
-        if !parent.is_dir() {
-            return Err(InputError::new(
-                shown,
-                "-o",
-                format!(
-                    "cannot be written: directory '{}' does not exist",
-                    parent.display()
-                ),
-            )
-            .into());
-        }
-    }
-    if out.is_dir() {
-        return Err(InputError::new(shown, "-o", "is a directory; give a file name").into());
-    }
+    super::check_output_location(out)?;
     let create_checked = || -> Result<Action, CommandError> {
         if let Some(free) = free_bytes(out) {
             let need = layout.bytes();

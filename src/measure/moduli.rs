@@ -94,6 +94,21 @@ pub struct LinearResponse {
     pub cg_iterations: usize,
 }
 
+impl LinearResponse {
+    /// Every modulus NaN (not computed, or the solve failed); counts zero.
+    pub fn unavailable() -> Self {
+        LinearResponse {
+            mu_born: f64::NAN,
+            mu_aqs: f64::NAN,
+            mu_aqrd: f64::NAN,
+            kappa: f64::NAN,
+            pattern_variance: f64::NAN,
+            pattern_variance_aqs: f64::NAN,
+            ..Default::default()
+        }
+    }
+}
+
 /// Options of the CG solves.
 #[derive(Debug, Clone, Copy)]
 pub struct SolveOptions {
