@@ -220,8 +220,8 @@ fn main() {
                 } else {
                     None
                 };
-                let (ms, src) = measured.map_or((None, String::new()), |(m, s)| (Some(m), s));
-                commands::plan::plan(&j, ms, &src)
+                let (cost, src) = measured.map_or((None, String::new()), |(m, s)| (Some(m), s));
+                commands::plan::plan(&j, cost, &src)
             })
             .map(|r| print!("{}", r.text)),
         Command::Bench {

@@ -8,36 +8,66 @@ use std::fmt::Write as _;
 
 /// Recorded cost of one AQS step per particle, in microseconds, on one core of the reference
 /// machine (2-core Debian 12 VM; `configs/paper.toml`: N = 2048, φ = 0.95, ftol = 1e-12, warm
-/// start + Newton polish below 1e-9). Source: `memsweep plan jobs/paper.toml --measure` at
-/// commit e882a76, three runs: 23.5, 23.7, 25.4 ms per step (BENCHMARKS.md). AQRD steps cost
-/// about 0.7× as much (`memsweep bench`), so the estimate errs high. Used without `--measure`.
-pub const RECORDED_US_PER_PARTICLE_STEP: f64 = 12.0;
+/// start + Newton polish below 1e-9). Source: `memsweep plan jobs/paper.toml --measure`
+/// (BENCHMARKS.md, "plan"). Used without `--measure`.
+pub const RECORDED_US_PER_PARTICLE_AQS_STEP: f64 = 10.0;
+/// The same for one AQRD step (ξ = 1, the job's first ξ; the same source).
+pub const RECORDED_US_PER_PARTICLE_AQRD_STEP: f64 = 8.7;
+
+/// Cost of one quasistatic step at a job's N, per protocol, in milliseconds.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StepCost {
+    pub aqs_ms: f64,
+    pub aqrd_ms: f64,
+}
+
+impl StepCost {
+    /// The recorded costs, scaled linearly to N particles.
+    pub fn recorded(n: usize) -> StepCost {
+        StepCost {
+            aqs_ms: RECORDED_US_PER_PARTICLE_AQS_STEP * n as f64 / 1000.0,
+            aqrd_ms: RECORDED_US_PER_PARTICLE_AQRD_STEP * n as f64 / 1000.0,
+        }
+    }
+
+    fn of(&self, protocol: Protocol) -> f64 {
+        match protocol {
+            Protocol::Aqs => self.aqs_ms,
+            Protocol::Aqrd => self.aqrd_ms,
+        }
+    }
+}
 
 /// What `plan` prints.
 pub struct PlanReport {
     pub tasks: usize,
     pub steps: u64,
     pub core_hours: f64,
-    pub ms_per_step: f64,
+    pub cost: StepCost,
     pub text: String,
 }
 
-/// Builds the plan; `ms_per_step` is the cost of one step at this job's N (measured or scaled).
+/// Builds the plan; `cost` is the cost of one step at this job's N (measured), or None for the
+/// recorded one. Core-hours = Σ over tasks of (steps × cost per step of its protocol).
 pub fn plan(
     job: &LoadedJob,
-    ms_per_step: Option<f64>,
+    cost: Option<StepCost>,
     source: &str,
 ) -> Result<PlanReport, CommandError> {
     let n = job.config.system.n;
-    let (ms, how) = match ms_per_step {
-        Some(m) => (m, source.to_string()),
+    let (cost, how) = match cost {
+        Some(c) => (c, source.to_string()),
         None => (
-            RECORDED_US_PER_PARTICLE_STEP * n as f64 / 1000.0,
-            format!("recorded {RECORDED_US_PER_PARTICLE_STEP} µs per particle per step, scaled linearly to N = {n}; run with --measure for this machine"),
+            StepCost::recorded(n),
+            format!("recorded {RECORDED_US_PER_PARTICLE_AQS_STEP} / {RECORDED_US_PER_PARTICLE_AQRD_STEP} µs per particle per AQS / AQRD step, scaled linearly to N = {n}; run with --measure for this machine"),
         ),
     };
+    let core_hours = (0..job.tasks.len())
+        .map(|i| job.steps(i) as f64 * cost.of(job.tasks[i].protocol))
+        .sum::<f64>()
+        / 1000.0
+        / 3600.0;
     let steps = job.total_steps();
-    let core_hours = steps as f64 * ms / 1000.0 / 3600.0;
     let mut s = String::new();
     let aqs = job
         .tasks
@@ -65,7 +95,11 @@ pub fn plan(
             .max()
             .unwrap_or(0)
     );
-    let _ = writeln!(s, "  cost per step: {ms:.2} ms ({how})");
+    let _ = writeln!(
+        s,
+        "  cost per step: AQS {:.2} ms, AQRD {:.2} ms ({how})",
+        cost.aqs_ms, cost.aqrd_ms
+    );
     let _ = writeln!(
         s,
         "  estimated: {core_hours:.1} core-hours (+ one quench and two moduli per task)"
@@ -93,35 +127,83 @@ pub fn plan(
         tasks: job.tasks.len(),
         steps,
         core_hours,
-        ms_per_step: ms,
+        cost,
         text: s,
     })
 }
 
-/// Measures ms per AQS step at the job's config on this machine: the seed-0 inherent state, then
-/// 50 steps of Δγ from γ = 0 (after 10 warm-up steps). Returns (ms per step, description).
-pub fn measure(job: &LoadedJob) -> Result<(f64, String), CommandError> {
-    use crate::drive::step::{minimization_error, Mode};
-    use crate::drive::Driver;
-    use crate::minimize::{Fire, FireParams};
+/// Measures the cost per step of both protocols at the job's config on this machine, from the
+/// seed-0 inherent state: 50 steps of Δγ from γ = 0 after 10 warm-up steps, and the same along
+/// the pattern of the job's first ξ (ξ = 3.5 for a job without AQRD), with the config's
+/// minimizer options. Returns (cost, description).
+pub fn measure(job: &LoadedJob) -> Result<(StepCost, String), CommandError> {
+    use crate::drive::step::Mode;
     use crate::model::{ForceField, Potential};
     let c = &job.config;
     eprintln!(
-        "memsweep plan: measuring the cost per step at N = {} (quench + 60 AQS steps) ...",
+        "memsweep plan: measuring the cost per step at N = {} (quench, then 60 AQS and 60 AQRD steps) ...",
         c.system.n
     );
     let (p, _) = crate::simulate::initial_state(c, job.job.job_seed, 0, None)?;
-    let ff = ForceField::new(Potential::from_alpha(c.system.alpha), c.neighbors.skin);
-    let fire = Fire::new(FireParams::from_config(&c.minimizer));
-    let mut d = Driver::new(
-        p,
-        ff,
-        fire,
+    let ff = || ForceField::new(Potential::from_alpha(c.system.alpha), c.neighbors.skin);
+    let (aqs_ms, aqs_it) = time_steps(
+        job,
+        &p,
         Mode::Aqs {
             strain_step: c.drive.strain_step,
             strain_offset: 0.0,
         },
+    )?;
+    let xi = job
+        .tasks
+        .iter()
+        .find_map(|t| t.xi.filter(|_| t.protocol == Protocol::Aqrd))
+        .unwrap_or(3.5);
+    let task = crate::simulate::Task {
+        id: 0,
+        protocol: Protocol::Aqrd,
+        xi: Some(xi),
+        amplitude: c.drive.displacement_step,
+        seed: 0,
+        job_seed: job.job.job_seed,
+    };
+    let pattern = crate::simulate::task_pattern(c, &task, &p, &mut ff());
+    let (aqrd_ms, aqrd_it) = time_steps(
+        job,
+        &p,
+        Mode::Aqrd {
+            pattern,
+            step: c.drive.displacement_step * p.box_l,
+        },
+    )?;
+    Ok((
+        StepCost { aqs_ms, aqrd_ms },
+        format!(
+            "measured here: 50 steps each at N = {}; FIRE iterations per step: AQS {aqs_it:.0}, AQRD (ξ = {xi}) {aqrd_it:.0}",
+            c.system.n
+        ),
+    ))
+}
+
+/// ms and FIRE iterations per step over steps 11..=60 of `mode` from `p`.
+fn time_steps(
+    job: &LoadedJob,
+    p: &crate::model::Packing,
+    mode: crate::drive::step::Mode,
+) -> Result<(f64, f64), CommandError> {
+    use crate::drive::step::minimization_error;
+    use crate::drive::Driver;
+    use crate::minimize::{Fire, FireParams};
+    use crate::model::{ForceField, Potential};
+    let c = &job.config;
+    let ff = ForceField::new(Potential::from_alpha(c.system.alpha), c.neighbors.skin);
+    let mut d = Driver::new(
+        p.clone(),
+        ff,
+        Fire::new(FireParams::from_config(&c.minimizer)),
+        mode,
     );
+    d.warm_start = c.minimizer.warm_start;
     let mut t0 = std::time::Instant::now();
     let mut iters = 0u64;
     for s in 1..=60i64 {
@@ -134,13 +216,8 @@ pub fn measure(job: &LoadedJob) -> Result<(f64, String), CommandError> {
         })?;
         iters += r.iterations;
     }
-    let ms = t0.elapsed().as_secs_f64() * 1000.0 / 50.0;
     Ok((
-        ms,
-        format!(
-            "measured here: 50 AQS steps at N = {}, {:.0} FIRE iterations per step",
-            c.system.n,
-            iters as f64 / 50.0
-        ),
+        t0.elapsed().as_secs_f64() * 1000.0 / 50.0,
+        iters as f64 / 50.0,
     ))
 }
