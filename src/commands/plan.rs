@@ -221,3 +221,54 @@ fn time_steps(
         iters as f64 / 50.0,
     ))
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::path::PathBuf;
+
+    /// Core-hours are Σ steps × cost of the task's protocol: with one protocol priced at 1 ms
+    /// and the other free, the estimate is that protocol's step count / 3.6e6, computed
+    /// independently from the amplitudes: a task of amplitude A has K = A/Δ steps per quarter
+    /// cycle and K(1 + 4T) steps (ramp + T cycles, PHYSICS.md §8).
+    #[test]
+    fn core_hours_sum_each_protocols_steps_at_its_own_cost() {
+        let j = LoadedJob::load(&PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("jobs/paper.toml"))
+            .unwrap();
+        let t = j.config.drive.cycles as f64;
+        let steps_of = |p: Protocol| -> f64 {
+            j.tasks
+                .iter()
+                .filter(|x| x.protocol == p)
+                .map(|x| {
+                    let d = match p {
+                        Protocol::Aqs => j.config.drive.strain_step,
+                        Protocol::Aqrd => j.config.drive.displacement_step,
+                    };
+                    (x.amplitude / d).round() * (1.0 + 4.0 * t)
+                })
+                .sum()
+        };
+        let only_aqs = StepCost {
+            aqs_ms: 1.0,
+            aqrd_ms: 0.0,
+        };
+        let only_aqrd = StepCost {
+            aqs_ms: 0.0,
+            aqrd_ms: 1.0,
+        };
+        let a = plan(&j, Some(only_aqs), "test").unwrap();
+        let b = plan(&j, Some(only_aqrd), "test").unwrap();
+        assert!((a.core_hours - steps_of(Protocol::Aqs) / 3.6e6).abs() < 1e-9);
+        assert!((b.core_hours - steps_of(Protocol::Aqrd) / 3.6e6).abs() < 1e-9);
+        assert_eq!(
+            a.steps as f64,
+            steps_of(Protocol::Aqs) + steps_of(Protocol::Aqrd)
+        );
+        assert!(
+            a.text.contains("3270 tasks (480 AQS, 2790 AQRD)"),
+            "{}",
+            a.text
+        );
+    }
+}
