@@ -6,7 +6,7 @@
 //!
 //! Pair block of a contact with unit vector n̂: K = V'' n̂n̂ᵀ + (V'/r)(I − n̂n̂ᵀ).
 
-use super::sums::dot;
+use super::sums::{combine8, dot};
 use super::{Contact, Potential};
 use crate::error::SimError;
 
@@ -51,6 +51,48 @@ pub fn pair_block(potential: Potential, c: &Contact) -> (f64, f64, f64) {
         (v2 - t) * nx * ny,
         v2 * ny * ny + t * (1.0 - ny * ny),
     )
+}
+
+/// v ← v − a·u, returning ⟨w, v⟩ over the new v in the lane order of [`dot`] (⟨v, v⟩ when
+/// `w` is None).
+#[inline]
+fn sub_scaled_dot(v: &mut [f64], a: f64, u: &[f64], w: Option<&[f64]>) -> f64 {
+    let m = v.len();
+    let u = &u[..m];
+    let mut acc = [0.0f64; 8];
+    let m8 = m / 8 * 8;
+    match w {
+        None => {
+            for (vc, uc) in v[..m8].chunks_exact_mut(8).zip(u.chunks_exact(8)) {
+                for k in 0..8 {
+                    vc[k] -= a * uc[k];
+                    acc[k] += vc[k] * vc[k];
+                }
+            }
+            for k in m8..m {
+                v[k] -= a * u[k];
+                acc[k - m8] += v[k] * v[k];
+            }
+        }
+        Some(w) => {
+            let w = &w[..m];
+            for ((vc, uc), wc) in v[..m8]
+                .chunks_exact_mut(8)
+                .zip(u.chunks_exact(8))
+                .zip(w.chunks_exact(8))
+            {
+                for k in 0..8 {
+                    vc[k] -= a * uc[k];
+                    acc[k] += wc[k] * vc[k];
+                }
+            }
+            for k in m8..m {
+                v[k] -= a * u[k];
+                acc[k - m8] += w[k] * v[k];
+            }
+        }
+    }
+    combine8(acc)
 }
 
 impl Hessian {
@@ -210,6 +252,13 @@ impl Hessian {
     }
 
     /// Solves P H P x = P b by preconditioned CG; returns (x, iterations, relative residual).
+    ///
+    /// The textbook iteration (q = P H p, α = ⟨r,z⟩/⟨p,q⟩, x += αp, r −= αq, z = P D⁻¹ r,
+    /// β = ⟨r,z⟩new/⟨r,z⟩, p = z + βp) with the projections fused into the passes that follow
+    /// them: the same arithmetic in the same order as [`Hessian::project`] and
+    /// [`crate::model::sums::dot`] (mean by particle lanes i mod 4, dots by element lanes
+    /// k mod 8), so the result is bit-identical to the unfused loop — only the number of passes
+    /// over the vectors drops (12 → 7 per iteration, 16 → 9 with an AQRD direction).
     pub fn solve(&self, b: &[f64], rtol: f64, max_iterations: usize) -> (Vec<f64>, usize, f64) {
         let m = 2 * self.n;
         let mut r = b.to_vec();
@@ -228,8 +277,8 @@ impl Hessian {
         let mut rr = bnorm * bnorm;
         for it in 1..=max_iterations {
             self.apply(&p, &mut q);
-            self.project(&mut q);
-            let pq = dot(&p, &q);
+            // q ← P q and ⟨p, q⟩.
+            let pq = self.project_then_dot(&mut q, &p, None);
             if pq.is_nan() || pq <= 0.0 {
                 // Not positive definite on the subspace (an unstable state) or breakdown.
                 return (x, it, f64::INFINITY);
@@ -237,14 +286,14 @@ impl Hessian {
             let a = rz / pq;
             for k in 0..m {
                 x[k] += a * p[k];
-                r[k] -= a * q[k];
             }
-            rr = dot(&r, &r);
+            // r −= αq and rr = ⟨r, r⟩ in one pass (the lane order of `dot`).
+            rr = sub_scaled_dot(&mut r, a, &q, None);
             if rr <= tol2 {
                 return (x, it, rr.sqrt() / bnorm);
             }
-            self.precondition(&r, &mut z);
-            let rz_new = dot(&r, &z);
+            // z ← P D⁻¹ r and ⟨r, z⟩.
+            let rz_new = self.project_then_dot(&mut z, &r, Some(&r));
             let beta = rz_new / rz;
             rz = rz_new;
             for k in 0..m {
@@ -252,6 +301,73 @@ impl Hessian {
             }
         }
         (x, max_iterations, rr.sqrt() / bnorm)
+    }
+
+    /// v ← P v (with v ← D⁻¹ `precondition_from` first, if given), returning ⟨w, P v⟩: exactly
+    /// what [`Hessian::precondition`] / [`Hessian::project`] followed by `dot(w, v)` compute.
+    /// Fused for the common case (no rattlers, N a multiple of 4), in blocks of four particles
+    /// so that the mean lanes (i mod 4) and the dot lanes (k mod 8) are fixed within a block;
+    /// otherwise the unfused functions.
+    fn project_then_dot(&self, v: &mut [f64], w: &[f64], precondition_from: Option<&[f64]>) -> f64 {
+        let n = self.n;
+        if self.n_active != n || !n.is_multiple_of(4) {
+            match precondition_from {
+                Some(r) => self.precondition(r, v),
+                None => self.project(v),
+            }
+            return dot(w, v);
+        }
+        let v = &mut v[..2 * n];
+        let w = &w[..2 * n];
+        // Pass 1: (z = D⁻¹ r,) sums for the mean.
+        let (mut mx, mut my) = ([0.0f64; 4], [0.0f64; 4]);
+        match precondition_from {
+            Some(r) => {
+                for ((vc, rc), dc) in v
+                    .chunks_exact_mut(8)
+                    .zip(r[..2 * n].chunks_exact(8))
+                    .zip(self.dinv.chunks_exact(4))
+                {
+                    for l in 0..4 {
+                        let [a, b, d] = dc[l];
+                        let (x, y) = (rc[2 * l], rc[2 * l + 1]);
+                        let (zx, zy) = (a * x + b * y, b * x + d * y);
+                        vc[2 * l] = zx;
+                        vc[2 * l + 1] = zy;
+                        mx[l] += zx;
+                        my[l] += zy;
+                    }
+                }
+            }
+            None => {
+                for vc in v.chunks_exact(8) {
+                    for l in 0..4 {
+                        mx[l] += vc[2 * l];
+                        my[l] += vc[2 * l + 1];
+                    }
+                }
+            }
+        }
+        let cnt = n as f64;
+        let mx = ((mx[0] + mx[1]) + (mx[2] + mx[3])) / cnt;
+        let my = ((my[0] + my[1]) + (my[2] + my[3])) / cnt;
+        // Pass 2: subtract the mean; accumulate ⟨c, v⟩ (AQRD) or ⟨w, v⟩.
+        let u: &[f64] = self.extra.as_deref().unwrap_or(w);
+        let mut acc = [0.0f64; 8];
+        for (vc, uc) in v.chunks_exact_mut(8).zip(u.chunks_exact(8)) {
+            for l in 0..4 {
+                vc[2 * l] -= mx;
+                vc[2 * l + 1] -= my;
+            }
+            for k in 0..8 {
+                acc[k] += uc[k] * vc[k];
+            }
+        }
+        let Some(c) = &self.extra else {
+            return combine8(acc);
+        };
+        // Pass 3 (AQRD): remove c; accumulate ⟨w, v⟩.
+        sub_scaled_dot(v, combine8(acc), c, Some(w))
     }
 
     /// Solves P H P x = P b by MINRES (Paige & Saunders 1975), for states where H is
@@ -365,5 +481,86 @@ impl Hessian {
             iterations: it + it2,
             residual: if res.is_finite() { res.min(res2) } else { res2 },
         })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::model::ForceField;
+
+    impl Hessian {
+        /// The textbook, unfused PCG loop (project, precondition and dot as separate passes):
+        /// the reference that the fused [`Hessian::solve`] must reproduce bit for bit.
+        fn solve_unfused(&self, b: &[f64], rtol: f64, max_iterations: usize) -> (Vec<f64>, usize) {
+            let m = 2 * self.n;
+            let mut r = b.to_vec();
+            self.project(&mut r);
+            let bnorm = dot(&r, &r).sqrt();
+            let tol2 = (rtol * bnorm) * (rtol * bnorm);
+            let (mut x, mut z, mut q) = (vec![0.0; m], vec![0.0; m], vec![0.0; m]);
+            self.precondition(&r, &mut z);
+            let mut p = z.clone();
+            let mut rz = dot(&r, &z);
+            for it in 1..=max_iterations {
+                self.apply(&p, &mut q);
+                self.project(&mut q);
+                let a = rz / dot(&p, &q);
+                for k in 0..m {
+                    x[k] += a * p[k];
+                    r[k] -= a * q[k];
+                }
+                if dot(&r, &r) <= tol2 {
+                    return (x, it);
+                }
+                self.precondition(&r, &mut z);
+                let rz_new = dot(&r, &z);
+                let beta = rz_new / rz;
+                rz = rz_new;
+                for k in 0..m {
+                    p[k] = z[k] + beta * p[k];
+                }
+            }
+            (x, max_iterations)
+        }
+    }
+
+    /// The fused CG gives the same bits as the unfused one: on an inherent state (N = 64, no
+    /// rattlers: the fused passes), with an AQRD direction (the third pass), and with two
+    /// particles marked as rattlers (the unfused fallback). Exact equality, not a tolerance:
+    /// the fused loops promise the same operations in the same order.
+    #[test]
+    fn fused_cg_is_bit_identical_to_the_unfused_loop() {
+        let path = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/configs/tiny.toml");
+        let (c, _) = crate::config::Config::load(std::path::Path::new(path)).unwrap();
+        let (p, _) = crate::simulate::initial_state(&c, 0, 1, None).unwrap();
+        let n = p.n();
+        let pot = Potential::from_alpha(c.system.alpha);
+        let contacts = ForceField::new(pot, c.neighbors.skin).contacts(&p);
+        let b: Vec<f64> = (0..2 * n).map(|k| ((k * 37) % 17) as f64 - 8.0).collect();
+        let cx: Vec<f64> = (0..n).map(|i| ((i * 13) % 7) as f64 - 3.0).collect();
+        let cy: Vec<f64> = (0..n).map(|i| ((i * 5) % 11) as f64 - 5.0).collect();
+        let mut marked = vec![false; n];
+        (marked[3], marked[40]) = (true, true);
+        let free = crate::model::structure::rattlers(n, &contacts);
+        for (name, rattler, direction) in [
+            ("no rattlers", &free, false),
+            ("AQRD direction", &free, true),
+            ("two rattlers", &marked, false),
+            ("two rattlers + direction", &marked, true),
+        ] {
+            let mut h = Hessian::new(pot, n, &contacts, rattler);
+            if direction {
+                h = h.with_direction(&cx, &cy);
+            }
+            let (x, it, _) = h.solve(&b, 1e-12, 10_000);
+            let (x_ref, it_ref) = h.solve_unfused(&b, 1e-12, 10_000);
+            assert_eq!(it, it_ref, "{name}: iterations");
+            assert!(it > 10, "{name}: a real solve ({it} iterations)");
+            for k in 0..2 * n {
+                assert_eq!(x[k].to_bits(), x_ref[k].to_bits(), "{name}: x[{k}]");
+            }
+        }
+        assert!(free.iter().all(|&r| !r), "the state has no rattlers");
     }
 }

@@ -5,8 +5,10 @@
 
 const LANES: usize = 8;
 
+/// The final pairwise sum of eight lanes, in the order of [`dot`] and [`sum`] (for loops that
+/// fuse a reduction into other work and must give the same bits).
 #[inline(always)]
-fn combine(acc: [f64; LANES]) -> f64 {
+pub fn combine8(acc: [f64; LANES]) -> f64 {
     ((acc[0] + acc[1]) + (acc[2] + acc[3])) + ((acc[4] + acc[5]) + (acc[6] + acc[7]))
 }
 
@@ -25,7 +27,7 @@ pub fn dot(a: &[f64], b: &[f64]) -> f64 {
     for k in full..n {
         acc[k - full] += a[k] * b[k];
     }
-    combine(acc)
+    combine8(acc)
 }
 
 /// Σ aₖ.
@@ -42,7 +44,7 @@ pub fn sum(a: &[f64]) -> f64 {
     for k in full..n {
         acc[k - full] += a[k];
     }
-    combine(acc)
+    combine8(acc)
 }
 
 #[cfg(test)]
