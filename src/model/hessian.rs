@@ -24,6 +24,8 @@ pub struct Hessian {
     /// rows and columns leaves exactly these): (particle, [K_xx, K_xy, K_yy]).
     edge: Vec<(u32, [f64; 3])>,
     active: Vec<bool>,
+    /// 1.0 for a non-rattler, 0.0 for a rattler (the weight of the mean in [`Hessian::project`]).
+    weight: Vec<f64>,
     n_active: usize,
     /// Inverses of the 2×2 diagonal blocks (block-Jacobi preconditioner).
     dinv: Vec<[f64; 3]>,
@@ -108,6 +110,7 @@ impl Hessian {
             kyy: Vec::with_capacity(contacts.len()),
             edge: Vec::new(),
             n_active: active.iter().filter(|&&a| a).count(),
+            weight: active.iter().map(|&a| if a { 1.0 } else { 0.0 }).collect(),
             active,
             dinv: vec![[0.0; 3]; n],
             extra: None,
@@ -305,12 +308,12 @@ impl Hessian {
 
     /// v ← P v (with v ← D⁻¹ `precondition_from` first, if given), returning ⟨w, P v⟩: exactly
     /// what [`Hessian::precondition`] / [`Hessian::project`] followed by `dot(w, v)` compute.
-    /// Fused for the common case (no rattlers, N a multiple of 4), in blocks of four particles
-    /// so that the mean lanes (i mod 4) and the dot lanes (k mod 8) are fixed within a block;
-    /// otherwise the unfused functions.
+    /// Fused for N a multiple of 4, in blocks of four particles so that the mean lanes
+    /// (i mod 4) and the dot lanes (k mod 8) are fixed within a block; otherwise the unfused
+    /// functions.
     fn project_then_dot(&self, v: &mut [f64], w: &[f64], precondition_from: Option<&[f64]>) -> f64 {
         let n = self.n;
-        if self.n_active != n || !n.is_multiple_of(4) {
+        if !n.is_multiple_of(4) {
             match precondition_from {
                 Some(r) => self.precondition(r, v),
                 None => self.project(v),
@@ -323,15 +326,19 @@ impl Hessian {
         let (mut mx, mut my) = ([0.0f64; 4], [0.0f64; 4]);
         match precondition_from {
             Some(r) => {
-                for ((vc, rc), dc) in v
+                for (((vc, rc), dc), ac) in v
                     .chunks_exact_mut(8)
                     .zip(r[..2 * n].chunks_exact(8))
                     .zip(self.dinv.chunks_exact(4))
+                    .zip(self.active.chunks_exact(4))
                 {
                     for l in 0..4 {
                         let [a, b, d] = dc[l];
                         let (x, y) = (rc[2 * l], rc[2 * l + 1]);
-                        let (zx, zy) = (a * x + b * y, b * x + d * y);
+                        let (mut zx, mut zy) = (a * x + b * y, b * x + d * y);
+                        if !ac[l] {
+                            (zx, zy) = (0.0, 0.0);
+                        }
                         vc[2 * l] = zx;
                         vc[2 * l + 1] = zy;
                         mx[l] += zx;
@@ -340,27 +347,48 @@ impl Hessian {
                 }
             }
             None => {
-                for vc in v.chunks_exact(8) {
+                for (vc, ac) in v.chunks_exact_mut(8).zip(self.active.chunks_exact(4)) {
                     for l in 0..4 {
+                        if !ac[l] {
+                            vc[2 * l] = 0.0;
+                            vc[2 * l + 1] = 0.0;
+                        }
                         mx[l] += vc[2 * l];
                         my[l] += vc[2 * l + 1];
                     }
                 }
             }
         }
-        let cnt = n as f64;
+        let cnt = self.n_active.max(1) as f64;
         let mx = ((mx[0] + mx[1]) + (mx[2] + mx[3])) / cnt;
         let my = ((my[0] + my[1]) + (my[2] + my[3])) / cnt;
         // Pass 2: subtract the mean; accumulate ⟨c, v⟩ (AQRD) or ⟨w, v⟩.
         let u: &[f64] = self.extra.as_deref().unwrap_or(w);
         let mut acc = [0.0f64; 8];
-        for (vc, uc) in v.chunks_exact_mut(8).zip(u.chunks_exact(8)) {
-            for l in 0..4 {
-                vc[2 * l] -= mx;
-                vc[2 * l + 1] -= my;
+        if self.n_active == n {
+            for (vc, uc) in v.chunks_exact_mut(8).zip(u.chunks_exact(8)) {
+                for l in 0..4 {
+                    vc[2 * l] -= mx;
+                    vc[2 * l + 1] -= my;
+                }
+                for k in 0..8 {
+                    acc[k] += uc[k] * vc[k];
+                }
             }
-            for k in 0..8 {
-                acc[k] += uc[k] * vc[k];
+        } else {
+            // Rattlers stay at zero: the mean is subtracted with weight 1 (active) or 0.
+            for ((vc, uc), gc) in v
+                .chunks_exact_mut(8)
+                .zip(u.chunks_exact(8))
+                .zip(self.weight.chunks_exact(4))
+            {
+                for l in 0..4 {
+                    vc[2 * l] -= gc[l] * mx;
+                    vc[2 * l + 1] -= gc[l] * my;
+                }
+                for k in 0..8 {
+                    acc[k] += uc[k] * vc[k];
+                }
             }
         }
         let Some(c) = &self.extra else {
@@ -526,41 +554,47 @@ mod tests {
     }
 
     /// The fused CG gives the same bits as the unfused one: on an inherent state (N = 64, no
-    /// rattlers: the fused passes), with an AQRD direction (the third pass), and with two
-    /// particles marked as rattlers (the unfused fallback). Exact equality, not a tolerance:
-    /// the fused loops promise the same operations in the same order.
+    /// rattlers), with an AQRD direction (the third pass), with two particles marked as
+    /// rattlers (the masked passes), and at N = 66 (not a multiple of 4: the unfused fallback).
+    /// Exact equality, not a tolerance: the fused loops promise the same operations in the same
+    /// order.
     #[test]
     fn fused_cg_is_bit_identical_to_the_unfused_loop() {
         let path = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/configs/tiny.toml");
-        let (c, _) = crate::config::Config::load(std::path::Path::new(path)).unwrap();
-        let (p, _) = crate::simulate::initial_state(&c, 0, 1, None).unwrap();
-        let n = p.n();
-        let pot = Potential::from_alpha(c.system.alpha);
-        let contacts = ForceField::new(pot, c.neighbors.skin).contacts(&p);
-        let b: Vec<f64> = (0..2 * n).map(|k| ((k * 37) % 17) as f64 - 8.0).collect();
-        let cx: Vec<f64> = (0..n).map(|i| ((i * 13) % 7) as f64 - 3.0).collect();
-        let cy: Vec<f64> = (0..n).map(|i| ((i * 5) % 11) as f64 - 5.0).collect();
-        let mut marked = vec![false; n];
-        (marked[3], marked[40]) = (true, true);
-        let free = crate::model::structure::rattlers(n, &contacts);
-        for (name, rattler, direction) in [
-            ("no rattlers", &free, false),
-            ("AQRD direction", &free, true),
-            ("two rattlers", &marked, false),
-            ("two rattlers + direction", &marked, true),
-        ] {
-            let mut h = Hessian::new(pot, n, &contacts, rattler);
-            if direction {
-                h = h.with_direction(&cx, &cy);
-            }
-            let (x, it, _) = h.solve(&b, 1e-12, 10_000);
-            let (x_ref, it_ref) = h.solve_unfused(&b, 1e-12, 10_000);
-            assert_eq!(it, it_ref, "{name}: iterations");
-            assert!(it > 10, "{name}: a real solve ({it} iterations)");
-            for k in 0..2 * n {
-                assert_eq!(x[k].to_bits(), x_ref[k].to_bits(), "{name}: x[{k}]");
+        let (mut c, _) = crate::config::Config::load(std::path::Path::new(path)).unwrap();
+        for n in [64, 66] {
+            c.system.n = n;
+            let (p, _) = crate::simulate::initial_state(&c, 0, 1, None).unwrap();
+            let pot = Potential::from_alpha(c.system.alpha);
+            let contacts = ForceField::new(pot, c.neighbors.skin).contacts(&p);
+            let b: Vec<f64> = (0..2 * n).map(|k| ((k * 37) % 17) as f64 - 8.0).collect();
+            let cx: Vec<f64> = (0..n).map(|i| ((i * 13) % 7) as f64 - 3.0).collect();
+            let cy: Vec<f64> = (0..n).map(|i| ((i * 5) % 11) as f64 - 5.0).collect();
+            let free = crate::model::structure::rattlers(n, &contacts);
+            let mut marked = free.clone();
+            (marked[3], marked[40]) = (true, true);
+            for (name, rattler, direction) in [
+                ("as found", &free, false),
+                ("AQRD direction", &free, true),
+                ("two more rattlers", &marked, false),
+                ("two more rattlers + direction", &marked, true),
+            ] {
+                let mut h = Hessian::new(pot, n, &contacts, rattler);
+                if direction {
+                    h = h.with_direction(&cx, &cy);
+                }
+                let (x, it, _) = h.solve(&b, 1e-12, 10_000);
+                let (x_ref, it_ref) = h.solve_unfused(&b, 1e-12, 10_000);
+                assert_eq!(it, it_ref, "N = {n}, {name}: iterations");
+                assert!(it > 10, "N = {n}, {name}: a real solve ({it} iterations)");
+                for k in 0..2 * n {
+                    assert_eq!(
+                        x[k].to_bits(),
+                        x_ref[k].to_bits(),
+                        "N = {n}, {name}: x[{k}]"
+                    );
+                }
             }
         }
-        assert!(free.iter().all(|&r| !r), "the state has no rattlers");
     }
 }
