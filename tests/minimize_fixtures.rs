@@ -7,24 +7,12 @@
 mod common;
 use common::*;
 use memsweep::error::Termination;
-use memsweep::minimize::{Fire, FireParams};
+use memsweep::minimize::Fire;
 use memsweep::model::{ForceField, Packing, Potential};
 use rand::{RngExt, SeedableRng};
 
 fn fire(ftol: f64) -> Fire {
-    Fire::new(FireParams {
-        ftol,
-        max_iterations: 500_000,
-        dt0: 0.1,
-        dt_max: 1.0,
-        dt_min: 1e-4,
-        n_delay: 5,
-        f_inc: 1.1,
-        f_dec: 0.5,
-        alpha0: 0.1,
-        f_alpha: 0.99,
-        polish_below: 0.0,
-    })
+    Fire::new(plain_fire_params(ftol))
 }
 
 /// A small random perturbation (uniform in ±5e-4 per coordinate: far inside the basin, though it

@@ -125,20 +125,7 @@ fn moduli_kappa_and_pattern_variance_n256_with_rattler() {
 #[test]
 fn finite_difference_route_agrees_with_hessian_route() {
     use memsweep::measure::fd;
-    use memsweep::minimize::FireParams;
-    let params = FireParams {
-        ftol: 1e-12,
-        max_iterations: 500_000,
-        dt0: 0.1,
-        dt_max: 1.0,
-        dt_min: 1e-4,
-        n_delay: 5,
-        f_inc: 1.1,
-        f_dec: 0.5,
-        alpha0: 0.1,
-        f_alpha: 0.99,
-        polish_below: 0.0,
-    };
+    let params = plain_fire_params(1e-12);
     for name in ["packing_N64.json", "packing_N256.json"] {
         let fix = load(name);
         let p = packing(&fix, "positions", 0.0);
@@ -164,7 +151,6 @@ fn finite_difference_route_agrees_with_hessian_route() {
 #[test]
 fn constrained_end_states_with_indefinite_hessian_match_finite_differences() {
     use memsweep::measure::fd;
-    use memsweep::minimize::FireParams;
     use memsweep::model::Packing;
     use memsweep::simulate::{simulate, task_pattern, Protocol, Task};
     let text = std::fs::read_to_string(
@@ -174,19 +160,7 @@ fn constrained_end_states_with_indefinite_hessian_match_finite_differences() {
     let mut c = memsweep::Config::from_toml_str(&text, "tiny").unwrap();
     c.moduli.enabled = false;
     c.minimizer.ftol = 1e-12;
-    let params = FireParams {
-        ftol: 1e-13,
-        max_iterations: 500_000,
-        dt0: 0.1,
-        dt_max: 1.0,
-        dt_min: 1e-4,
-        n_delay: 5,
-        f_inc: 1.1,
-        f_dec: 0.5,
-        alpha0: 0.1,
-        f_alpha: 0.99,
-        polish_below: 0.0,
-    };
+    let params = plain_fire_params(1e-13);
     let mut checked = 0;
     for seed in 0..40 {
         let t = Task {

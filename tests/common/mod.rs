@@ -2,6 +2,7 @@
 //! independent reference implementation; see tests/data/FIXTURES.md) and small utilities.
 #![allow(dead_code)]
 
+use memsweep::minimize::FireParams;
 use memsweep::model::Packing;
 use serde_json::Value;
 use std::path::PathBuf;
@@ -186,4 +187,14 @@ pub fn kill_all(child: &mut std::process::Child, tag: &str) {
         std::thread::sleep(std::time::Duration::from_millis(5));
     }
     let _ = child.wait();
+}
+
+/// Plain FIRE 2.0 with the config's default parameters (no polish), to `ftol`, with a generous
+/// iteration cap for the fixture minimizations.
+pub fn plain_fire_params(ftol: f64) -> FireParams {
+    FireParams {
+        ftol,
+        max_iterations: 500_000,
+        ..FireParams::from_config(&memsweep::config::Minimizer::default())
+    }
 }
