@@ -117,6 +117,12 @@ pub struct Minimizer {
     /// The polish converges to the same minimum FIRE is heading for (it only starts inside the
     /// basin); see BENCHMARKS.md for the equivalence study.
     pub polish_below: f64,
+    /// Inexact-Newton forcing η of the polish: each Newton step's CG stops at the relative
+    /// residual max(0.1 ftol/max|F|, η max|F|) (0 = off: the first term only).
+    pub polish_forcing: f64,
+    /// Precondition the polish's CG by a sparse LDLᵀ factor of an earlier Hessian, refactored
+    /// when it gets slow, instead of block-Jacobi (off by default; see BENCHMARKS.md).
+    pub polish_factor: bool,
 }
 
 impl Default for Minimizer {
@@ -134,6 +140,8 @@ impl Default for Minimizer {
             f_alpha: 0.99,
             warm_start: false,
             polish_below: 0.0,
+            polish_forcing: 0.0,
+            polish_factor: false,
         }
     }
 }
@@ -362,6 +370,15 @@ impl Config {
             1.0,
             false,
             true,
+        )?;
+        check_range(
+            source,
+            "[minimizer] polish_forcing",
+            m.polish_forcing,
+            0.0,
+            1e12,
+            false,
+            false,
         )?;
         if self.quench.max_iterations == 0 {
             return Err(err(

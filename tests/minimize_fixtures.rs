@@ -250,7 +250,8 @@ fn fire_reports_max_iterations_and_non_finite() {
     assert_eq!(st.termination, Termination::NonFinite);
 }
 
-/// The Newton–CG polish (FIRE to 1e-8, then Newton) reaches the same minimum as plain FIRE: from
+/// The Newton–CG polish (FIRE to 1e-8, then Newton; and the presets' variant: from 1e-5, inexact
+/// Newton, CG preconditioned by a sparse factor) reaches the same minimum as plain FIRE: from
 /// the same perturbed start both end below ftol = 1e-13 with the reference energy and stress,
 /// and their positions agree to |Δr| ≲ ftol/λ_min (λ_min ≈ 1e-3 for these packings, FIXTURES.md
 /// eigenvalues): 1e-9 with margin. Also constrained (AQRD, ⊥ c): the same ⟨F|c⟩, hence σ̃, within
@@ -275,10 +276,12 @@ fn newton_polish_reaches_the_same_minimum_as_fire() {
             } else {
                 None
             };
-            let run = |polish: f64| {
+            let run = |polish: f64, forcing: f64, factor: bool| {
                 let mut p = start.clone();
                 let mut f = fire(1e-13);
                 f.params.polish_below = polish;
+                f.params.polish_forcing = forcing;
+                f.params.polish_factor = factor;
                 let st = f.minimize(
                     &mut p,
                     &mut ForceField::new(Potential::Hertz, 0.25),
@@ -292,39 +295,42 @@ fn newton_polish_reaches_the_same_minimum_as_fire() {
                 );
                 (p, st)
             };
-            let (p1, s1) = run(0.0);
-            let (p2, s2) = run(1e-8);
-            assert!(s2.hessian_products > 0, "the polish ran");
-            assert!(
-                s2.iterations < s1.iterations,
-                "fewer force evaluations: {} vs {}",
-                s2.iterations,
-                s1.iterations
-            );
-            assert!(s2.max_force < 1e-13);
-            let dmax = (0..p1.n())
-                .map(|i| ((p1.sx[i] - p2.sx[i]).powi(2) + (p1.sy[i] - p2.sy[i]).powi(2)).sqrt())
-                .fold(0.0, f64::max);
-            assert!(
-                dmax < 1e-9,
-                "{name} constrained={constrained}: positions differ by {dmax:e}"
-            );
-            assert_rel(s2.evaluation.energy, s1.evaluation.energy, 1e-12, "energy");
-            if constrained {
+            let (p1, s1) = run(0.0, 0.0, false);
+            // The presets' polish (from 1e-5, inexact, lagged-factor CG) and the plain one.
+            for (polish, forcing, factor) in [(1e-8, 0.0, false), (1e-5, 1e3, true)] {
+                let (p2, s2) = run(polish, forcing, factor);
+                assert!(s2.hessian_products > 0, "the polish ran");
                 assert!(
-                    (s2.force_along_pattern - s1.force_along_pattern).abs()
-                        < 1e-7 * s1.force_along_pattern.abs().max(1e-12),
-                    "F·c {} vs {}",
-                    s1.force_along_pattern,
-                    s2.force_along_pattern
+                    s2.iterations < s1.iterations,
+                    "fewer force evaluations: {} vs {}",
+                    s2.iterations,
+                    s1.iterations
                 );
-            } else {
-                assert_rel(
-                    s2.evaluation.shear_stress(p2.box_l),
-                    f(&fix["shear_stress"]),
-                    1e-8,
-                    "σ",
+                assert!(s2.max_force < 1e-13);
+                let dmax = (0..p1.n())
+                    .map(|i| ((p1.sx[i] - p2.sx[i]).powi(2) + (p1.sy[i] - p2.sy[i]).powi(2)).sqrt())
+                    .fold(0.0, f64::max);
+                assert!(
+                    dmax < 1e-9,
+                    "{name} constrained={constrained}: positions differ by {dmax:e}"
                 );
+                assert_rel(s2.evaluation.energy, s1.evaluation.energy, 1e-12, "energy");
+                if constrained {
+                    assert!(
+                        (s2.force_along_pattern - s1.force_along_pattern).abs()
+                            < 1e-7 * s1.force_along_pattern.abs().max(1e-12),
+                        "F·c {} vs {}",
+                        s1.force_along_pattern,
+                        s2.force_along_pattern
+                    );
+                } else {
+                    assert_rel(
+                        s2.evaluation.shear_stress(p2.box_l),
+                        f(&fix["shear_stress"]),
+                        1e-8,
+                        "σ",
+                    );
+                }
             }
         }
     }

@@ -189,6 +189,8 @@ const CONFIG: &[(&str, &str, &str)] = &[
     ("minimizer", "alpha0", "0.1"),
     ("minimizer", "f_alpha", "0.99"),
     ("minimizer", "polish_below", "0.0"),
+    ("minimizer", "polish_forcing", "0.0"),
+    ("minimizer", "polish_factor", "false"),
     ("quench", "max_iterations", "5000000"),
     ("drive", "strain_step", "5e-4"),
     ("drive", "displacement_step", "5e-4"),

@@ -47,6 +47,11 @@ pub struct BenchReport {
     pub hessian_products_per_aqrd_step: f64,
     pub warm_start: bool,
     pub polish_below: f64,
+    pub polish_forcing: f64,
+    pub polish_factor: bool,
+    /// Sparse factorizations of the polish (`polish_factor`) in the AQS / AQRD runs.
+    pub factorizations_aqs: u64,
+    pub factorizations_aqrd: u64,
     pub ms_per_aqs_step: f64,
     pub fire_iterations_per_aqrd_step: f64,
     pub ms_per_aqrd_step: f64,
@@ -123,6 +128,7 @@ pub fn bench(args: &BenchArgs) -> Result<BenchReport, CommandError> {
         hp += r.hessian_products;
     }
     let aqs_s = t.elapsed().as_secs_f64();
+    let factorizations_aqs = d.fire.factor_cache.factorizations;
     let evals = d.ff.evaluations() - evals_before;
     // Force time in the run: re-time the evaluations at the final state with the list as the run
     // left it, plus the run's rebuilds (counted by the list), per evaluation of the run.
@@ -209,6 +215,10 @@ pub fn bench(args: &BenchArgs) -> Result<BenchReport, CommandError> {
         hessian_products_per_aqrd_step: hp2 as f64 / args.steps as f64,
         warm_start: c.minimizer.warm_start,
         polish_below: c.minimizer.polish_below,
+        polish_forcing: c.minimizer.polish_forcing,
+        polish_factor: c.minimizer.polish_factor,
+        factorizations_aqs,
+        factorizations_aqrd: d2.fire.factor_cache.factorizations,
         ms_per_aqs_step: aqs_s * 1000.0 / args.steps as f64,
         fire_iterations_per_aqrd_step: iters2 as f64 / args.steps as f64,
         ms_per_aqrd_step: aqrd_s * 1000.0 / args.steps as f64,

@@ -36,6 +36,10 @@ pub struct FireParams {
     pub f_alpha: f64,
     /// Newton–CG polish once max|F| < polish_below (0 = off; see `minimize::newton`).
     pub polish_below: f64,
+    /// Inexact-Newton forcing η of the polish (0 = off; see `minimize::newton`).
+    pub polish_forcing: f64,
+    /// Precondition the polish's CG by a lagged sparse LDLᵀ factor (see `minimize::newton`).
+    pub polish_factor: bool,
 }
 
 impl FireParams {
@@ -52,6 +56,8 @@ impl FireParams {
             alpha0: m.alpha0,
             f_alpha: m.f_alpha,
             polish_below: m.polish_below,
+            polish_forcing: m.polish_forcing,
+            polish_factor: m.polish_factor,
         }
     }
 }
@@ -81,13 +87,19 @@ pub struct Fire {
     /// Forces at the last evaluated positions (projected when constrained).
     pub fx: Vec<f64>,
     pub fy: Vec<f64>,
+    /// The polish's lagged factor (`polish_factor`), kept from one minimization to the next.
+    pub factor_cache: super::newton::FactorCache,
 }
 
 /// Polls for a stop request every this many iterations (an atomic load is cheap, but not free).
 const STOP_POLL_INTERVAL: u64 = 256;
 
 /// Polish attempts per minimization (each may fail and hand back to FIRE).
-const MAX_POLISH_ATTEMPTS: u32 = 3;
+const MAX_POLISH_ATTEMPTS: u32 = 6;
+/// After a failed attempt (Newton steps not accepted or not positive definite: the state is
+/// still near an instability) the next one waits until FIRE has brought max|F| this factor
+/// below the failure point.
+const POLISH_RETRY_FACTOR: f64 = 1e-2;
 /// CG budget of one Newton step of the polish.
 const POLISH_CG_MAX_ITERATIONS: usize = 20_000;
 
@@ -102,6 +114,7 @@ impl Fire {
             vy: Vec::new(),
             fx: Vec::new(),
             fy: Vec::new(),
+            factor_cache: Default::default(),
         }
     }
 
@@ -129,6 +142,8 @@ impl Fire {
         let mut hessian_products = 0u64;
         let mut extra_evaluations = 0u64;
         let mut polish_attempts = 0;
+        // max|F|² below which the next polish attempt starts.
+        let mut polish_gate2 = prm.polish_below * prm.polish_below;
         let stats =
             |termination, iterations: u64, fmax2: f64, ev, fc, hp: u64, extra: u64| FireStats {
                 termination,
@@ -238,7 +253,7 @@ impl Fire {
                 );
             }
             if prm.polish_below > 0.0
-                && fmax2 < prm.polish_below * prm.polish_below
+                && fmax2 < polish_gate2
                 && polish_attempts < MAX_POLISH_ATTEMPTS
             {
                 polish_attempts += 1;
@@ -252,7 +267,9 @@ impl Fire {
                     ev,
                     fc,
                     prm.ftol,
+                    prm.polish_forcing,
                     POLISH_CG_MAX_ITERATIONS,
+                    prm.polish_factor.then_some(&mut self.factor_cache),
                 );
                 hessian_products += pol.hessian_products;
                 extra_evaluations += pol.evaluations;
@@ -269,6 +286,7 @@ impl Fire {
                     );
                 }
                 // FIRE goes on from the best point, afresh.
+                polish_gate2 = fmax2 * (POLISH_RETRY_FACTOR * POLISH_RETRY_FACTOR);
                 self.vx.fill(0.0);
                 self.vy.fill(0.0);
                 (vv, power) = (0.0, 0.0);

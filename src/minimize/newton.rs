@@ -6,7 +6,19 @@
 //! max|Fᵢ| (halving it up to four times); otherwise the polish gives up and FIRE continues from
 //! the best point, so the polish never ends anywhere FIRE would not: it only shortens the way to
 //! the same minimum.
+//!
+//! Two options of the polish (`[minimizer]`):
+//! * `polish_forcing` = η: each Newton step solves to the relative residual
+//!   max(0.1 ftol / max|F|, η max|F|) (clamped to [1e-10, 1e-2]) instead of the first term only —
+//!   an inexact Newton method whose forcing term shrinks with |F|, so convergence stays
+//!   quadratic while the early steps, whose error is dominated by the quadratic part anyway,
+//!   stop CG decades earlier. 0 = off.
+//! * `polish_factor`: CG preconditioned by a sparse LDLᵀ factor of an earlier Hessian
+//!   ([`crate::model::factor`]) instead of block-Jacobi. The factor is kept between
+//!   minimizations (in the [`FactorCache`] of the minimizer) and rebuilt at the current state
+//!   when a solve needed more than [`REFACTOR_ABOVE`] iterations, or failed with it.
 
+use crate::model::factor::HessianFactor;
 use crate::model::hessian::Hessian;
 use crate::model::structure::rattlers;
 use crate::model::{Evaluation, ForceField, Packing};
@@ -15,6 +27,28 @@ use crate::model::{Evaluation, ForceField, Packing};
 const MAX_NEWTON_STEPS: usize = 6;
 /// Step halvings of the acceptance test.
 const MAX_HALVINGS: usize = 4;
+
+/// A lagged factor solve slower than this many CG iterations marks the factor stale: the next
+/// solve refactors at its own state. A factorization costs about as much as 40 factor-
+/// preconditioned iterations at N = 2048 (BENCHMARKS.md).
+pub const REFACTOR_ABOVE: usize = 10;
+
+/// The factor of `polish_factor`, carried from one minimization to the next.
+#[derive(Debug, Clone, Default)]
+pub struct FactorCache {
+    factor: Option<HessianFactor>,
+    stale: bool,
+    /// Factorizations made.
+    pub factorizations: u64,
+}
+
+impl FactorCache {
+    /// Drops the factor (the next solve factors afresh).
+    pub fn clear(&mut self) {
+        self.factor = None;
+        self.stale = false;
+    }
+}
 
 /// The result of a polish attempt.
 pub struct Polish {
@@ -59,7 +93,9 @@ pub fn polish(
     mut evaluation: Evaluation,
     mut fc: f64,
     ftol: f64,
+    forcing: f64,
     cg_max_iterations: usize,
+    mut cache: Option<&mut FactorCache>,
 ) -> Polish {
     let n = p.n();
     let mut out = Polish {
@@ -79,11 +115,42 @@ pub fn polish(
             h = h.with_direction(cx, cy);
         }
         let b: Vec<f64> = (0..n).flat_map(|i| [fx[i], fy[i]]).collect();
-        // Aim one step below ftol in the linear part (the quadratic part shrinks with |F|²).
-        let rtol = (0.1 * ftol / fmax2.sqrt()).clamp(1e-10, 1e-2);
-        let (delta, its, res) = h.solve(&b, rtol, cg_max_iterations);
+        // Aim one step below ftol in the linear part (the quadratic part shrinks with |F|²),
+        // or, inexactly, at η |F| when that is looser.
+        let fnow = fmax2.sqrt();
+        let rtol = (0.1 * ftol / fnow).max(forcing * fnow).clamp(1e-10, 1e-2);
+        let failed = |res: f64| res.is_nan() || res > 10.0 * rtol;
+        let (delta, its, res) = match cache.as_deref_mut() {
+            None => h.solve(&b, rtol, cg_max_iterations),
+            Some(cache) => {
+                let mut fresh = false;
+                if cache.factor.is_none() || cache.stale {
+                    cache.factor = HessianFactor::new(ff.potential, p, &contacts);
+                    cache.factorizations += 1;
+                    cache.stale = false;
+                    fresh = true;
+                }
+                let solve = |f: &Option<HessianFactor>| match f {
+                    Some(f) => h.solve_with(&b, rtol, cg_max_iterations, &|r, z| f.apply(r, z)),
+                    None => h.solve(&b, rtol, cg_max_iterations),
+                };
+                let (mut delta, mut its, mut res) = solve(&cache.factor);
+                if failed(res) && !fresh {
+                    // A lagged factor may be too far off (contacts changed): once more with a
+                    // factor of this state.
+                    out.hessian_products += its as u64;
+                    cache.factor = HessianFactor::new(ff.potential, p, &contacts);
+                    cache.factorizations += 1;
+                    (delta, its, res) = solve(&cache.factor);
+                }
+                if its > REFACTOR_ABOVE {
+                    cache.stale = true;
+                }
+                (delta, its, res)
+            }
+        };
         out.hessian_products += its as u64;
-        if res.is_nan() || res > 10.0 * rtol {
+        if failed(res) {
             return out; // not positive definite here, or no convergence: leave it to FIRE
         }
         x0.copy_from_slice(&p.sx);

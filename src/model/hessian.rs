@@ -306,6 +306,60 @@ impl Hessian {
         (x, max_iterations, rr.sqrt() / bnorm)
     }
 
+    /// Solves P H P x = P b by CG preconditioned with z = P M⁻¹ r, M⁻¹ given by `pc`
+    /// (a [`crate::model::factor::HessianFactor`] of an earlier Hessian): the textbook loop,
+    /// with the fixed-order sums of [`dot`]. Returns (x, iterations, relative residual), the
+    /// residual ∞ on a breakdown (⟨p, Hp⟩ ≤ 0: not positive definite on the subspace).
+    pub fn solve_with(
+        &self,
+        b: &[f64],
+        rtol: f64,
+        max_iterations: usize,
+        pc: &dyn Fn(&[f64], &mut [f64]),
+    ) -> (Vec<f64>, usize, f64) {
+        let m = 2 * self.n;
+        let mut r = b.to_vec();
+        self.project(&mut r);
+        let bnorm = dot(&r, &r).sqrt();
+        let mut x = vec![0.0; m];
+        if bnorm == 0.0 {
+            return (x, 0, 0.0);
+        }
+        let tol2 = (rtol * bnorm) * (rtol * bnorm);
+        let mut z = vec![0.0; m];
+        pc(&r, &mut z);
+        self.project(&mut z);
+        let mut p = z.clone();
+        let mut q = vec![0.0; m];
+        let mut rz = dot(&r, &z);
+        let mut rr = bnorm * bnorm;
+        for it in 1..=max_iterations {
+            self.apply(&p, &mut q);
+            self.project(&mut q);
+            let pq = dot(&p, &q);
+            if pq.is_nan() || pq <= 0.0 || rz.is_nan() || rz <= 0.0 {
+                return (x, it, f64::INFINITY);
+            }
+            let a = rz / pq;
+            for k in 0..m {
+                x[k] += a * p[k];
+            }
+            rr = sub_scaled_dot(&mut r, a, &q, None);
+            if rr <= tol2 {
+                return (x, it, rr.sqrt() / bnorm);
+            }
+            pc(&r, &mut z);
+            self.project(&mut z);
+            let rz_new = dot(&r, &z);
+            let beta = rz_new / rz;
+            rz = rz_new;
+            for k in 0..m {
+                p[k] = z[k] + beta * p[k];
+            }
+        }
+        (x, max_iterations, rr.sqrt() / bnorm)
+    }
+
     /// v ← P v (with v ← D⁻¹ `precondition_from` first, if given), returning ⟨w, P v⟩: exactly
     /// what [`Hessian::precondition`] / [`Hessian::project`] followed by `dot(w, v)` compute.
     /// Fused for N a multiple of 4, in blocks of four particles so that the mean lanes
