@@ -307,6 +307,19 @@ fn newton_polish_reaches_the_same_minimum_as_fire() {
                     s1.iterations
                 );
                 assert!(s2.max_force < 1e-13);
+                // The centre of mass does not move (Σ F = 0 under FIRE; the polish's steps,
+                // rattlers' included, are made translation-free): to rounding, 1e-12.
+                let (mut mx, mut my) = (0.0, 0.0);
+                for i in 0..p2.n() {
+                    let (x1, y1) = p2.real_position(i);
+                    let (x0, y0) = start.real_position(i);
+                    mx += (x1 - x0) / p2.n() as f64;
+                    my += (y1 - y0) / p2.n() as f64;
+                }
+                assert!(
+                    mx.abs() < 1e-12 && my.abs() < 1e-12,
+                    "{name} polish {polish}: centre of mass moved by ({mx:e}, {my:e})"
+                );
                 let dmax = (0..p1.n())
                     .map(|i| ((p1.sx[i] - p2.sx[i]).powi(2) + (p1.sy[i] - p2.sy[i]).powi(2)).sqrt())
                     .fold(0.0, f64::max);
@@ -334,4 +347,48 @@ fn newton_polish_reaches_the_same_minimum_as_fire() {
             }
         }
     }
+}
+
+/// The centre of mass in reduced coordinates is invariant under AQS driving (the affine strain
+/// does not move s; FIRE conserves Σ Δr since Σ F = 0), so it must stay put through a stretch of
+/// steps with the presets' minimizer (warm start, polish from 1e-5 with rattler steps, factor
+/// CG). Before the polish's steps were made translation-free, the rattlers' steps shifted it
+/// a little every step and the warm start carried the shift on: a uniform drift that showed as
+/// MSD ≈ 1e-8 between cycles of a task in its limit cycle. Tolerance 1e-12: rounding of the
+/// position updates over the run.
+#[test]
+fn driving_with_the_polish_keeps_the_centre_of_mass() {
+    use memsweep::drive::step::Mode;
+    use memsweep::drive::Driver;
+    let fix = load("packing_N256.json");
+    let p0 = packing(&fix, "positions", 0.0);
+    let n = p0.n() as f64;
+    let mut f = fire(1e-12);
+    f.params.polish_below = 1e-5;
+    f.params.polish_forcing = 1e3;
+    f.params.polish_factor = true;
+    let mut d = Driver::new(
+        p0.clone(),
+        ForceField::new(Potential::Hertz, 0.25),
+        f,
+        Mode::Aqs {
+            strain_step: 1e-3,
+            strain_offset: 0.0,
+        },
+    );
+    d.warm_start = true;
+    let com = |p: &Packing| (p.sx.iter().sum::<f64>() / n, p.sy.iter().sum::<f64>() / n);
+    let (x0, y0) = com(&p0);
+    let mut hp = 0;
+    for s in 1..=40 {
+        hp += d.step_to(s, None).expect("step").hessian_products;
+    }
+    assert!(hp > 0, "the polish ran");
+    let (x1, y1) = com(&d.packing);
+    assert!(
+        (x1 - x0).abs() < 1e-12 && (y1 - y0).abs() < 1e-12,
+        "centre of mass moved by ({:e}, {:e})",
+        x1 - x0,
+        y1 - y0
+    );
 }

@@ -97,8 +97,18 @@ def main():
     hb = sum(v["hessian_products"] for v in b.values())
     wa = sum(v["wall"] for v in a.values())
     wb = sum(v["wall"] for v in b.values())
+    # Tasks that reach a limit cycle (reference MSD of the last cycle below 1e-15) must reach it
+    # in the other file too: a drift in a few tasks (e.g. a translation of the packing per
+    # cycle) can hide inside a wide interval of the mean.
+    floor = 1e-15
+    cyc = [k for k in a if k in b and a[k]["msd"][-1] < floor]
+    worst = max((b[k]["msd"][-1] for k in cyc), default=0.0)
+    off = [k for k in cyc if b[k]["msd"][-1] >= floor]
     print()
     print(f"{n_eq} of {n_all} comparisons equivalent (paired 95 % interval contains 0).")
+    print(f"Limit cycles: {len(cyc)} tasks have MSD(T) < {floor:g} in the reference; "
+          f"in the other file the largest of theirs is {worst:.2g}"
+          + (f", and {len(off)} are above {floor:g}: **check**." if off else " (all below)."))
     print(f"Force evaluations: {ia:.3g} → {ib:.3g} ({ib / ia:.2f}×); Hessian products: {ha:.3g} → {hb:.3g}; "
           f"task wall time: {wa:.0f} s → {wb:.0f} s ({wb / wa:.2f}×).")
 

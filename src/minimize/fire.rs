@@ -285,20 +285,24 @@ impl Fire {
                         extra_evaluations,
                     );
                 }
-                // FIRE goes on from the best point, afresh.
                 polish_gate2 = fmax2 * (POLISH_RETRY_FACTOR * POLISH_RETRY_FACTOR);
-                self.vx.fill(0.0);
-                self.vy.fill(0.0);
-                (vv, power) = (0.0, 0.0);
-                fnorm2 = self
-                    .fx
-                    .iter()
-                    .zip(&self.fy)
-                    .map(|(a, b)| a * a + b * b)
-                    .sum();
-                dt = prm.dt0;
-                alpha = prm.alpha0;
-                n_pos = 0;
+                // FIRE goes on from the best point, afresh — or, if the polish moved nothing
+                // (no Newton step accepted: positions and forces are as they were), as if the
+                // attempt had not been made.
+                if pol.moved {
+                    self.vx.fill(0.0);
+                    self.vy.fill(0.0);
+                    (vv, power) = (0.0, 0.0);
+                    fnorm2 = self
+                        .fx
+                        .iter()
+                        .zip(&self.fy)
+                        .map(|(a, b)| a * a + b * b)
+                        .sum();
+                    dt = prm.dt0;
+                    alpha = prm.alpha0;
+                    n_pos = 0;
+                }
             }
             if it % STOP_POLL_INTERVAL == 0 && stop.is_some_and(|s| s.load(Ordering::Relaxed)) {
                 return stats(

@@ -2,10 +2,14 @@
 //! `[minimizer] polish_below`): the last decades of the tolerance cost FIRE most of its
 //! iterations (its convergence is linear, set by the softest modes), while Newton steps
 //! H δ = F, solved by block-Jacobi-preconditioned CG on the non-rattler, translation-free space
-//! (⊥ c for an AQRD constraint), converge quadratically. Each step is accepted only if it lowers
-//! max|Fᵢ| (halving it up to four times); otherwise the polish gives up and FIRE continues from
-//! the best point, so the polish never ends anywhere FIRE would not: it only shortens the way to
-//! the same minimum.
+//! (⊥ c for an AQRD constraint), converge quadratically. Rattlers, whose rows H leaves out,
+//! take their own Newton step with the normal stiffness of their contacts (`rattler_steps`):
+//! without it a rattler's residual force stops the polish. Each step is accepted only if it
+//! lowers max|Fᵢ| (halving it up to four times); otherwise the polish gives up and FIRE
+//! continues from the best point (FIRE waits for max|F| to fall 100× below the failure point
+//! before the next attempt: `fire::POLISH_RETRY_FACTOR`). Inside the basin the polish ends where
+//! FIRE would, to within ftol; started high (the presets' 1e-5), close to an instability, it can
+//! end in another minimum than FIRE — a trajectory-changing option (BENCHMARKS.md).
 //!
 //! Two options of the polish (`[minimizer]`):
 //! * `polish_forcing` = η: each Newton step solves to the relative residual
@@ -23,8 +27,9 @@ use crate::model::hessian::Hessian;
 use crate::model::structure::rattlers;
 use crate::model::{Evaluation, ForceField, Packing};
 
-/// Newton steps per polish attempt.
-const MAX_NEWTON_STEPS: usize = 6;
+/// Newton steps per polish attempt (damped steps near an instability need more than the
+/// two or three of the quadratic regime).
+const MAX_NEWTON_STEPS: usize = 12;
 /// Step halvings of the acceptance test.
 const MAX_HALVINGS: usize = 4;
 
@@ -53,6 +58,8 @@ impl FactorCache {
 /// The result of a polish attempt.
 pub struct Polish {
     pub converged: bool,
+    /// Whether any Newton step was accepted (otherwise `p` and the forces are as they came).
+    pub moved: bool,
     /// Force evaluations made.
     pub evaluations: u64,
     /// Hessian-vector products (CG iterations) made.
@@ -81,6 +88,57 @@ fn project(fx: &mut [f64], fy: &mut [f64], c: Option<(&[f64], &[f64])>) -> (f64,
     (m, fc)
 }
 
+/// Newton steps of the rattlers, which the Hessian leaves out (their forces would otherwise stop
+/// the polish at max|F| of a rattler): each rattler i moves by δᵢ = Kᵢ⁺ Fᵢ with the normal
+/// stiffness of its contacts, Kᵢ = Σ V'' n̂n̂ᵀ — positive semidefinite, and Fᵢ lies in the span
+/// of the n̂ (the tangential term V'/r (I − n̂n̂ᵀ) is negative for a compressed contact, which
+/// is what makes a rattler a rattler). Kᵢ⁺ is the inverse when Kᵢ has full rank, else
+/// Kᵢ/tr(Kᵢ)² (exact for rank one: a single contact, or parallel ones).
+fn rattler_steps(
+    potential: crate::model::Potential,
+    contacts: &[crate::model::Contact],
+    rattler: &[bool],
+    fx: &[f64],
+    fy: &[f64],
+    delta: &mut [f64],
+) {
+    let n = rattler.len();
+    let mut k = vec![[0.0f64; 3]; n];
+    for c in contacts {
+        if c.i == c.j || !(rattler[c.i] || rattler[c.j]) {
+            continue;
+        }
+        let (_, v2) = crate::model::hessian::derivatives(potential, c);
+        let (nx, ny) = (c.dx / c.r, c.dy / c.r);
+        for e in [c.i, c.j] {
+            if rattler[e] {
+                k[e][0] += v2 * nx * nx;
+                k[e][1] += v2 * nx * ny;
+                k[e][2] += v2 * ny * ny;
+            }
+        }
+    }
+    for i in 0..n {
+        if !rattler[i] {
+            continue;
+        }
+        let [a, b, d] = k[i];
+        let tr = a + d;
+        if !(tr > 0.0 && tr.is_finite()) {
+            continue;
+        }
+        let det = a * d - b * b;
+        let (f1, f2) = (fx[i], fy[i]);
+        let (dx, dy) = if det > 1e-8 * tr * tr {
+            ((d * f1 - b * f2) / det, (a * f2 - b * f1) / det)
+        } else {
+            ((a * f1 + b * f2) / (tr * tr), (b * f1 + d * f2) / (tr * tr))
+        };
+        delta[2 * i] = dx;
+        delta[2 * i + 1] = dy;
+    }
+}
+
 /// Polishes `p` (forces at p in fx, fy, projected; their max² is `fmax2`) towards ftol.
 #[allow(clippy::too_many_arguments)]
 pub fn polish(
@@ -100,6 +158,7 @@ pub fn polish(
     let n = p.n();
     let mut out = Polish {
         converged: false,
+        moved: false,
         evaluations: 0,
         hessian_products: 0,
         fmax2,
@@ -120,7 +179,7 @@ pub fn polish(
         let fnow = fmax2.sqrt();
         let rtol = (0.1 * ftol / fnow).max(forcing * fnow).clamp(1e-10, 1e-2);
         let failed = |res: f64| res.is_nan() || res > 10.0 * rtol;
-        let (delta, its, res) = match cache.as_deref_mut() {
+        let (mut delta, its, res) = match cache.as_deref_mut() {
             None => h.solve(&b, rtol, cg_max_iterations),
             Some(cache) => {
                 let mut fresh = false;
@@ -153,6 +212,31 @@ pub fn polish(
         if failed(res) {
             return out; // not positive definite here, or no convergence: leave it to FIRE
         }
+        if rattler.iter().any(|&r| r) {
+            rattler_steps(ff.potential, &contacts, &rattler, fx, fy, &mut delta);
+            // The centre of mass stays where it is, as under FIRE (Σ F = 0): without this the
+            // rattlers' steps would translate the packing a little every step, and the warm
+            // start would carry the drift on (seen as a spurious MSD between cycles).
+            let (mx, my) = (0..n).fold((0.0, 0.0), |(a, b), i| {
+                (a + delta[2 * i], b + delta[2 * i + 1])
+            });
+            let (mx, my) = (mx / n as f64, my / n as f64);
+            for i in 0..n {
+                delta[2 * i] -= mx;
+                delta[2 * i + 1] -= my;
+            }
+            if let Some((cx, cy)) = constraint {
+                // Keep the step in the constraint's hyperplane (c may be non-zero on a particle
+                // that has become a rattler since the pattern was made).
+                let dc: f64 = (0..n)
+                    .map(|i| delta[2 * i] * cx[i] + delta[2 * i + 1] * cy[i])
+                    .sum();
+                for i in 0..n {
+                    delta[2 * i] -= dc * cx[i];
+                    delta[2 * i + 1] -= dc * cy[i];
+                }
+            }
+        }
         x0.copy_from_slice(&p.sx);
         y0.copy_from_slice(&p.sy);
         let g = p.strain;
@@ -172,6 +256,7 @@ pub fn polish(
                 evaluation = ev;
                 fc = c;
                 accepted = true;
+                out.moved = true;
                 break;
             }
             t *= 0.5;
