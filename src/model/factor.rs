@@ -12,16 +12,18 @@
 //! The factored matrix is M = H₀ (non-rattler rows and columns; PHYSICS.md §9 pair blocks) with
 //! rattler dofs replaced by the mean diagonal entry d̄, plus δ d̄ I with δ = 1e-8 to lift the two
 //! translations (M⁻¹ is only ever applied to translation-free vectors, and the result is projected
-//! again, so δ only fixes the null space). Fill-reducing order: geometric nested dissection of
+//! again, so δ only fixes the null space; it is far below the softest non-zero mode, λ/d̄ ≳ 1e-4).
+//! Fill-reducing order: geometric nested dissection of
 //! the contact graph (bisect at the median coordinate, alternating x and y; the separator is the
 //! smaller of the two sides' boundary sets, numbered after both halves), both dofs of a particle
-//! kept together. The numeric LDLᵀ is `sprs-ldl` (Tim Davis's LDL: scalar code, no pivoting,
-//! a fixed operation order, hence the same bits on every CPU).
+//! kept together. The matrix is assembled straight into CSC with `u32` indices; the numeric
+//! LDLᵀ is `sprs-ldl` (Tim Davis's LDL: scalar code, no pivoting, a fixed operation order, hence
+//! the same bits on every CPU); L is then kept in 2×2 blocks for the solves ([`HessianFactor`]).
 
 use super::hessian::pair_block;
 use super::structure::rattlers;
 use super::{Contact, Packing, Potential};
-use sprs::{PermOwnedI, SymmetryCheck, TriMat};
+use sprs::{PermOwnedI, SymmetryCheck};
 use sprs_ldl::LdlNumeric;
 
 /// Relative shift δ of the factored matrix (see the module doc).
@@ -29,30 +31,39 @@ const SHIFT: f64 = 1e-8;
 /// Nested dissection stops at parts of this many particles.
 const LEAF: usize = 8;
 
-/// The factor M = L D Lᵀ (in nested-dissection order) of a Hessian, stored for fast solves:
-/// L column-wise with `u32` row indices and `f32` entries (the solves run in f64; a
-/// preconditioner needs no more than single-precision entries, and half the bytes per entry is
-/// half the memory traffic of the two triangular sweeps, which bound their speed).
+/// The factor M = L D Lᵀ (in nested-dissection order) of a Hessian, stored for fast solves in
+/// 2×2 blocks — the two dofs of a particle stay adjacent in the order, so L is block-sparse —
+/// with one `u32` index per block and `f32` entries (the solves run in f64; a preconditioner
+/// needs no more than single precision). Both triangular solves are then gathers of particle
+/// pairs: a quarter of the index loads and 10 bytes per entry instead of 16 for f64 CSC plus
+/// CSR (BENCHMARKS.md).
 #[derive(Clone)]
 pub struct HessianFactor {
     /// perm[k] = the original dof of position k.
     perm: Vec<u32>,
-    /// L by columns (for Lᵀ v = w) ...
-    colptr: Vec<u32>,
-    rows: Vec<u32>,
-    vals: Vec<f32>,
-    /// ... and by rows (for L y = x): both solves are then gathers (dot products), which run
-    /// with independent partial sums instead of a chain of dependent updates.
+    /// The strictly lower blocks by block rows (for L y = x) ...
     rowptr: Vec<u32>,
     cols: Vec<u32>,
-    rvals: Vec<f32>,
+    rvals: Vec<[f32; 4]>,
+    /// ... and by block columns (for Lᵀ v = w); a block is [L₀₀, L₀₁, L₁₀, L₁₁].
+    colptr: Vec<u32>,
+    rows: Vec<u32>,
+    cvals: Vec<[f32; 4]>,
+    /// L₁₀ of each diagonal block (its L₀₀ = L₁₁ = 1, L₀₁ = 0).
+    ldiag: Vec<f64>,
     /// 1/D.
     dinv: Vec<f64>,
+    nnz: usize,
 }
 
 impl std::fmt::Debug for HessianFactor {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        write!(f, "HessianFactor {{ nnz(L): {} }}", self.rows.len())
+        write!(
+            f,
+            "HessianFactor {{ nnz(L): {}, blocks: {} }}",
+            self.nnz,
+            self.rows.len()
+        )
     }
 }
 
@@ -123,23 +134,44 @@ impl HessianFactor {
         if !(mean > 0.0 && mean.is_finite()) {
             return None;
         }
-        // A particle may touch another more than once only through different images; the
-        // triplets of repeated (i, j) are summed by the conversion, as they should be.
-        let mut tri = TriMat::with_capacity((2 * n, 2 * n), 4 * n + 8 * off.len());
+        // CSC of the 2N × 2N matrix, assembled per particle: its blocks sorted by neighbour, a
+        // neighbour touched through two images summed into one block.
+        let mut blocks: Vec<Vec<(usize, [f64; 3])>> = vec![Vec::new(); n];
         for &(i, j, a, b, d) in &off {
-            for (u, v) in [(i, j), (j, i)] {
-                tri.add_triplet(2 * u, 2 * v, -a);
-                tri.add_triplet(2 * u, 2 * v + 1, -b);
-                tri.add_triplet(2 * u + 1, 2 * v, -b);
-                tri.add_triplet(2 * u + 1, 2 * v + 1, -d);
-            }
+            blocks[i].push((j, [-a, -b, -d]));
+            blocks[j].push((i, [-a, -b, -d]));
         }
-        for i in 0..n {
+        let (mut indptr, mut indices, mut data) = (
+            Vec::with_capacity(2 * n + 1),
+            Vec::with_capacity(4 * n + 8 * off.len()),
+            Vec::with_capacity(4 * n + 8 * off.len()),
+        );
+        indptr.push(0u32);
+        for (i, list) in blocks.iter_mut().enumerate() {
             let [a, b, d] = if rat[i] { [mean, 0.0, mean] } else { diag[i] };
-            tri.add_triplet(2 * i, 2 * i, a + SHIFT * mean);
-            tri.add_triplet(2 * i, 2 * i + 1, b);
-            tri.add_triplet(2 * i + 1, 2 * i, b);
-            tri.add_triplet(2 * i + 1, 2 * i + 1, d + SHIFT * mean);
+            list.push((i, [a + SHIFT * mean, b, d + SHIFT * mean]));
+            list.sort_unstable_by_key(|e| e.0);
+            let mut merged: Vec<(usize, [f64; 3])> = Vec::with_capacity(list.len());
+            for &(j, k) in list.iter() {
+                match merged.last_mut() {
+                    Some((lj, lk)) if *lj == j => {
+                        for t in 0..3 {
+                            lk[t] += k[t];
+                        }
+                    }
+                    _ => merged.push((j, k)),
+                }
+            }
+            for col in 0..2 {
+                for &(j, [a, b, d]) in &merged {
+                    let (upper, lower) = if col == 0 { (a, b) } else { (b, d) };
+                    indices.push((2 * j) as u32);
+                    data.push(upper);
+                    indices.push((2 * j + 1) as u32);
+                    data.push(lower);
+                }
+                indptr.push(indices.len() as u32);
+            }
         }
         if let Some(o) = order {
             let mut seen = vec![false; n];
@@ -158,10 +190,10 @@ impl HessianFactor {
                 .flat_map(|&i| [2 * i, 2 * i + 1])
                 .collect(),
         };
-        let mat: sprs::CsMat<f64> = tri.to_csc();
+        let mat = sprs::CsMatI::<f64, u32>::new_csc((2 * n, 2 * n), indptr, indices, data);
         let ldl = LdlNumeric::new_perm(
             mat.view(),
-            PermOwnedI::new(perm.clone()),
+            PermOwnedI::new(perm.iter().map(|&k| k as u32).collect::<Vec<u32>>()),
             SymmetryCheck::DontCheckSymmetry,
         )
         .ok()?;
@@ -169,66 +201,109 @@ impl HessianFactor {
             return None;
         }
         let l = ldl.l();
-        let vals: Vec<f32> = l.data().iter().map(|&v| v as f32).collect();
-        if !vals.iter().all(|v| v.is_finite()) {
+        if !l.data().iter().all(|v| v.is_finite()) {
             return None;
         }
-        let colptr: Vec<u32> = l.indptr().raw_storage().iter().map(|&k| k as u32).collect();
-        let rows: Vec<u32> = l.indices().iter().map(|&k| k as u32).collect();
-        // The transpose, rows in increasing column order.
         let m = perm.len();
-        let mut rowptr = vec![0u32; m + 1];
+        let nb = m / 2;
+        let indptr = l.indptr();
+        let cp: Vec<usize> = indptr.raw_storage().iter().map(|&k| k as usize).collect();
+        let li: Vec<usize> = l.indices().iter().map(|&k| k as usize).collect();
+        let lv = l.data();
+        // Block columns: merge the sorted row lists of columns 2k and 2k + 1.
+        let mut ldiag = vec![0.0f64; nb];
+        let (mut colptr, mut rows, mut cvals) = (vec![0u32], Vec::new(), Vec::<[f32; 4]>::new());
+        for k in 0..nb {
+            let (mut p, pe) = (cp[2 * k], cp[2 * k + 1]);
+            let (mut q, qe) = (cp[2 * k + 1], cp[2 * k + 2]);
+            if p < pe && li[p] == 2 * k + 1 {
+                ldiag[k] = lv[p];
+                p += 1;
+            }
+            while p < pe || q < qe {
+                let bi = match (p < pe, q < qe) {
+                    (true, true) => (li[p] / 2).min(li[q] / 2),
+                    (true, false) => li[p] / 2,
+                    _ => li[q] / 2,
+                };
+                let mut blk = [0.0f32; 4];
+                while p < pe && li[p] / 2 == bi {
+                    blk[2 * (li[p] % 2)] = lv[p] as f32;
+                    p += 1;
+                }
+                while q < qe && li[q] / 2 == bi {
+                    blk[2 * (li[q] % 2) + 1] = lv[q] as f32;
+                    q += 1;
+                }
+                rows.push(bi as u32);
+                cvals.push(blk);
+            }
+            colptr.push(rows.len() as u32);
+        }
+        // The transpose, block columns in increasing order within each block row.
+        let mut rowptr = vec![0u32; nb + 1];
         for &i in &rows {
             rowptr[i as usize + 1] += 1;
         }
-        for i in 0..m {
+        for i in 0..nb {
             rowptr[i + 1] += rowptr[i];
         }
-        let mut fill: Vec<u32> = rowptr[..m].to_vec();
+        let mut fill: Vec<u32> = rowptr[..nb].to_vec();
         let mut cols = vec![0u32; rows.len()];
-        let mut rvals = vec![0f32; rows.len()];
-        for j in 0..m {
-            for k in colptr[j] as usize..colptr[j + 1] as usize {
-                let i = rows[k] as usize;
-                cols[fill[i] as usize] = j as u32;
-                rvals[fill[i] as usize] = vals[k];
+        let mut rvals = vec![[0f32; 4]; rows.len()];
+        for k in 0..nb {
+            for e in colptr[k] as usize..colptr[k + 1] as usize {
+                let i = rows[e] as usize;
+                cols[fill[i] as usize] = k as u32;
+                rvals[fill[i] as usize] = cvals[e];
                 fill[i] += 1;
             }
         }
         Some(HessianFactor {
             perm: perm.iter().map(|&k| k as u32).collect(),
-            colptr,
-            rows,
-            vals,
             rowptr,
             cols,
             rvals,
+            colptr,
+            rows,
+            cvals,
+            ldiag,
             dinv: ldl.d().iter().map(|&d| 1.0 / d).collect(),
+            nnz: li.len(),
         })
     }
 
     /// Entries of L below the diagonal.
     pub fn nnz(&self) -> usize {
-        self.rows.len()
+        self.nnz
     }
 
-    /// z = M⁻¹ r (interleaved 2N vectors): x = Pr, L y = x, D w = y, Lᵀ v = w, z = Pᵀ v.
+    /// z = M⁻¹ r (interleaved 2N vectors): x = Pr, L y = x, D w = y, Lᵀ v = w, z = Pᵀ v. Every
+    /// sum runs in a fixed order (two partial sums per component, even and odd blocks), so the
+    /// result has the same bits on every machine.
     pub fn apply(&self, r: &[f64], z: &mut [f64]) {
         let m = self.perm.len();
+        let nb = m / 2;
         let perm = &self.perm[..m];
         let mut x: Vec<f64> = perm.iter().map(|&k| r[k as usize]).collect();
-        let (rowptr, cols, rvals) = (&self.rowptr[..m + 1], &self.cols[..], &self.rvals[..]);
-        for i in 0..m {
+        let (rowptr, cols, rvals) = (&self.rowptr[..nb + 1], &self.cols[..], &self.rvals[..]);
+        for i in 0..nb {
             let (a, b) = (rowptr[i] as usize, rowptr[i + 1] as usize);
-            x[i] -= gather_dot(&cols[a..b], &rvals[a..b], &x);
+            let (s0, s1) = block_gather::<false>(&cols[a..b], &rvals[a..b], &x);
+            let y0 = x[2 * i] - s0;
+            x[2 * i] = y0;
+            x[2 * i + 1] -= s1 + self.ldiag[i] * y0;
         }
         for (xj, d) in x.iter_mut().zip(&self.dinv[..m]) {
             *xj *= d;
         }
-        let (colptr, rows, vals) = (&self.colptr[..m + 1], &self.rows[..], &self.vals[..]);
-        for j in (0..m).rev() {
-            let (a, b) = (colptr[j] as usize, colptr[j + 1] as usize);
-            x[j] -= gather_dot(&rows[a..b], &vals[a..b], &x);
+        let (colptr, rows, cvals) = (&self.colptr[..nb + 1], &self.rows[..], &self.cvals[..]);
+        for k in (0..nb).rev() {
+            let (a, b) = (colptr[k] as usize, colptr[k + 1] as usize);
+            let (t0, t1) = block_gather::<true>(&rows[a..b], &cvals[a..b], &x);
+            let x1 = x[2 * k + 1] - t1;
+            x[2 * k + 1] = x1;
+            x[2 * k] -= t0 + self.ldiag[k] * x1;
         }
         for (k, &v) in perm.iter().zip(&x) {
             z[*k as usize] = v;
@@ -236,22 +311,42 @@ impl HessianFactor {
     }
 }
 
-/// Σ vₖ x[idxₖ] with four partial sums (lane k mod 4, combined pairwise): a fixed order.
+/// Σ_b B_b x[idx_b] over 2×2 blocks B = [b₀₀, b₀₁, b₁₀, b₁₁] and particle pairs
+/// x[idx] = (x[2 idx], x[2 idx + 1]) — or Σ B_bᵀ x[idx_b] with `TRANSPOSE` — with two partial sums
+/// per component (even and odd blocks, combined at the end): a fixed order.
 #[inline]
-fn gather_dot(idx: &[u32], v: &[f32], x: &[f64]) -> f64 {
-    let n = idx.len().min(v.len());
-    let (idx, v) = (&idx[..n], &v[..n]);
+fn block_gather<const TRANSPOSE: bool>(idx: &[u32], blocks: &[[f32; 4]], x: &[f64]) -> (f64, f64) {
+    let n = idx.len().min(blocks.len());
+    let (idx, blocks) = (&idx[..n], &blocks[..n]);
     let mut acc = [0.0f64; 4];
-    let n4 = n / 4 * 4;
-    for (ic, vc) in idx[..n4].chunks_exact(4).zip(v[..n4].chunks_exact(4)) {
-        for l in 0..4 {
-            acc[l] += f64::from(vc[l]) * x[ic[l] as usize];
+    let n2 = n / 2 * 2;
+    for (ic, bc) in idx[..n2].chunks_exact(2).zip(blocks[..n2].chunks_exact(2)) {
+        for l in 0..2 {
+            let j = ic[l] as usize;
+            let (u, v) = (x[2 * j], x[2 * j + 1]);
+            let [a, b, c, d] = bc[l].map(f64::from);
+            let (p, q) = if TRANSPOSE {
+                (a * u + c * v, b * u + d * v)
+            } else {
+                (a * u + b * v, c * u + d * v)
+            };
+            acc[2 * l] += p;
+            acc[2 * l + 1] += q;
         }
     }
-    for k in n4..n {
-        acc[k - n4] += f64::from(v[k]) * x[idx[k] as usize];
+    if n2 < n {
+        let j = idx[n2] as usize;
+        let (u, v) = (x[2 * j], x[2 * j + 1]);
+        let [a, b, c, d] = blocks[n2].map(f64::from);
+        let (p, q) = if TRANSPOSE {
+            (a * u + c * v, b * u + d * v)
+        } else {
+            (a * u + b * v, c * u + d * v)
+        };
+        acc[0] += p;
+        acc[1] += q;
     }
-    (acc[0] + acc[1]) + (acc[2] + acc[3])
+    (acc[0] + acc[2], acc[1] + acc[3])
 }
 
 /// Nested-dissection order of the particles (eliminated first → first).
