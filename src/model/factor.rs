@@ -259,6 +259,11 @@ impl HessianFactor {
                 fill[i] += 1;
             }
         }
+        // The column copy serves Lᵀ: keep its blocks transposed, [L₀₀, L₁₀, L₀₁, L₁₁], so that
+        // one kernel does both solves.
+        for b in cvals.iter_mut() {
+            b.swap(1, 2);
+        }
         Some(HessianFactor {
             perm: perm.iter().map(|&k| k as u32).collect(),
             rowptr,
@@ -279,9 +284,29 @@ impl HessianFactor {
     }
 
     /// z = M⁻¹ r (interleaved 2N vectors): x = Pr, L y = x, D w = y, Lᵀ v = w, z = Pᵀ v. Every
-    /// sum runs in a fixed order (two partial sums per component, even and odd blocks), so the
-    /// result has the same bits on every machine.
+    /// sum runs in a fixed order (see [`block_gather`]), so the result has the same bits on every
+    /// machine; on AVX2 CPUs the same operations run four lanes wide.
     pub fn apply(&self, r: &[f64], z: &mut [f64]) {
+        #[cfg(target_arch = "x86_64")]
+        {
+            if std::arch::is_x86_feature_detected!("avx2") {
+                // SAFETY: the CPU supports AVX2 (checked at run time).
+                return unsafe { self.apply_avx2(r, z) };
+            }
+        }
+        self.apply_body(r, z)
+    }
+
+    /// [`HessianFactor::apply_body`] compiled for AVX2: the same IEEE operations in the same
+    /// order per lane (no FMA), so the bits are the baseline's.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    fn apply_avx2(&self, r: &[f64], z: &mut [f64]) {
+        self.apply_body(r, z)
+    }
+
+    #[inline(always)]
+    fn apply_body(&self, r: &[f64], z: &mut [f64]) {
         let m = self.perm.len();
         let nb = m / 2;
         let perm = &self.perm[..m];
@@ -289,7 +314,7 @@ impl HessianFactor {
         let (rowptr, cols, rvals) = (&self.rowptr[..nb + 1], &self.cols[..], &self.rvals[..]);
         for i in 0..nb {
             let (a, b) = (rowptr[i] as usize, rowptr[i + 1] as usize);
-            let (s0, s1) = block_gather::<false>(&cols[a..b], &rvals[a..b], &x);
+            let (s0, s1) = block_gather(&cols[a..b], &rvals[a..b], &x);
             let y0 = x[2 * i] - s0;
             x[2 * i] = y0;
             x[2 * i + 1] -= s1 + self.ldiag[i] * y0;
@@ -300,7 +325,7 @@ impl HessianFactor {
         let (colptr, rows, cvals) = (&self.colptr[..nb + 1], &self.rows[..], &self.cvals[..]);
         for k in (0..nb).rev() {
             let (a, b) = (colptr[k] as usize, colptr[k + 1] as usize);
-            let (t0, t1) = block_gather::<true>(&rows[a..b], &cvals[a..b], &x);
+            let (t0, t1) = block_gather(&rows[a..b], &cvals[a..b], &x);
             let x1 = x[2 * k + 1] - t1;
             x[2 * k + 1] = x1;
             x[2 * k] -= t0 + self.ldiag[k] * x1;
@@ -312,41 +337,41 @@ impl HessianFactor {
 }
 
 /// Σ_b B_b x[idx_b] over 2×2 blocks B = [b₀₀, b₀₁, b₁₀, b₁₁] and particle pairs
-/// x[idx] = (x[2 idx], x[2 idx + 1]) — or Σ B_bᵀ x[idx_b] with `TRANSPOSE` — with two partial sums
-/// per component (even and odd blocks, combined at the end): a fixed order.
-#[inline]
-fn block_gather<const TRANSPOSE: bool>(idx: &[u32], blocks: &[[f32; 4]], x: &[f64]) -> (f64, f64) {
+/// x[idx] = (x[2 idx], x[2 idx + 1]), in lanes: block b adds (b₀₀u, b₀₁v, b₁₀u, b₁₁v) to the
+/// four lanes of accumulator b mod 4 (one 4-wide multiply and add per block under AVX2), and at
+/// the end row 0 = Σ over accumulators 0..4 of (lane 0 + lane 1), row 1 of (lane 2 + lane 3),
+/// pairwise in a fixed order.
+#[inline(always)]
+fn block_gather(idx: &[u32], blocks: &[[f32; 4]], x: &[f64]) -> (f64, f64) {
     let n = idx.len().min(blocks.len());
     let (idx, blocks) = (&idx[..n], &blocks[..n]);
-    let mut acc = [0.0f64; 4];
-    let n2 = n / 2 * 2;
-    for (ic, bc) in idx[..n2].chunks_exact(2).zip(blocks[..n2].chunks_exact(2)) {
-        for l in 0..2 {
-            let j = ic[l] as usize;
-            let (u, v) = (x[2 * j], x[2 * j + 1]);
-            let [a, b, c, d] = bc[l].map(f64::from);
-            let (p, q) = if TRANSPOSE {
-                (a * u + c * v, b * u + d * v)
-            } else {
-                (a * u + b * v, c * u + d * v)
-            };
-            acc[2 * l] += p;
-            acc[2 * l + 1] += q;
+    let mut acc = [[0.0f64; 4]; 4];
+    let n4 = n / 4 * 4;
+    for (ic, bc) in idx[..n4].chunks_exact(4).zip(blocks[..n4].chunks_exact(4)) {
+        for l in 0..4 {
+            let j = 2 * ic[l] as usize;
+            let (u, v) = (x[j], x[j + 1]);
+            let xv = [u, v, u, v];
+            let b = bc[l];
+            for t in 0..4 {
+                acc[l][t] += f64::from(b[t]) * xv[t];
+            }
         }
     }
-    if n2 < n {
-        let j = idx[n2] as usize;
-        let (u, v) = (x[2 * j], x[2 * j + 1]);
-        let [a, b, c, d] = blocks[n2].map(f64::from);
-        let (p, q) = if TRANSPOSE {
-            (a * u + c * v, b * u + d * v)
-        } else {
-            (a * u + b * v, c * u + d * v)
-        };
-        acc[0] += p;
-        acc[1] += q;
+    for k in n4..n {
+        let j = 2 * idx[k] as usize;
+        let (u, v) = (x[j], x[j + 1]);
+        let xv = [u, v, u, v];
+        let b = blocks[k];
+        for t in 0..4 {
+            acc[k - n4][t] += f64::from(b[t]) * xv[t];
+        }
     }
-    (acc[0] + acc[2], acc[1] + acc[3])
+    let row = |p: usize| {
+        ((acc[0][p] + acc[0][p + 1]) + (acc[1][p] + acc[1][p + 1]))
+            + ((acc[2][p] + acc[2][p + 1]) + (acc[3][p] + acc[3][p + 1]))
+    };
+    (row(0), row(2))
 }
 
 /// Nested-dissection order of the particles (eliminated first → first).
@@ -412,4 +437,137 @@ fn dissect(
     dissect(&mut left, depth + 1, pos, adjacency, side, stamp, out);
     dissect(&mut right, depth + 1, pos, adjacency, side, stamp, out);
     out.extend_from_slice(&sep);
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::{RngExt, SeedableRng};
+
+    /// A factor with random block structure and entries (nb particles), its blocks as the
+    /// factorization stores them, and the dense L (unit lower triangular, permuted order).
+    fn random_factor(nb: usize, seed: u64) -> (HessianFactor, Vec<Vec<f64>>) {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+        let m = 2 * nb;
+        let mut dense = vec![vec![0.0f64; m]; m];
+        let mut ldiag = vec![0.0; nb];
+        let (mut colptr, mut rows, mut cvals) = (vec![0u32], Vec::new(), Vec::new());
+        for k in 0..nb {
+            ldiag[k] = rng.random::<f64>() - 0.5;
+            dense[2 * k + 1][2 * k] = ldiag[k];
+            for i in k + 1..nb {
+                if rng.random::<f64>() < 0.3 {
+                    let b: [f32; 4] = std::array::from_fn(|_| rng.random::<f32>() - 0.5);
+                    dense[2 * i][2 * k] = f64::from(b[0]);
+                    dense[2 * i][2 * k + 1] = f64::from(b[1]);
+                    dense[2 * i + 1][2 * k] = f64::from(b[2]);
+                    dense[2 * i + 1][2 * k + 1] = f64::from(b[3]);
+                    rows.push(i as u32);
+                    cvals.push(b);
+                }
+            }
+            colptr.push(rows.len() as u32);
+        }
+        let mut rowptr = vec![0u32; nb + 1];
+        for &i in &rows {
+            rowptr[i as usize + 1] += 1;
+        }
+        for i in 0..nb {
+            rowptr[i + 1] += rowptr[i];
+        }
+        let mut fill: Vec<u32> = rowptr[..nb].to_vec();
+        let mut cols = vec![0u32; rows.len()];
+        let mut rvals = vec![[0f32; 4]; rows.len()];
+        for k in 0..nb {
+            for e in colptr[k] as usize..colptr[k + 1] as usize {
+                let i = rows[e] as usize;
+                cols[fill[i] as usize] = k as u32;
+                rvals[fill[i] as usize] = cvals[e];
+                fill[i] += 1;
+            }
+        }
+        for b in cvals.iter_mut() {
+            b.swap(1, 2);
+        }
+        let mut perm: Vec<u32> = (0..m as u32).collect();
+        for i in (1..m).rev() {
+            perm.swap(i, rng.random_range(0..=i));
+        }
+        let nnz = rows.len() * 4 + nb;
+        let f = HessianFactor {
+            perm,
+            rowptr,
+            cols,
+            rvals,
+            colptr,
+            rows,
+            cvals,
+            ldiag,
+            dinv: (0..m).map(|_| 0.5 + rng.random::<f64>()).collect(),
+            nnz,
+        };
+        (f, dense)
+    }
+
+    /// apply = Pᵀ L⁻ᵀ D⁻¹ L⁻¹ P against dense forward and back substitution with the same L:
+    /// agreement to 1e-12 relative (different summation orders only; the entries are O(1) and
+    /// L is well conditioned at this size).
+    #[test]
+    fn block_solves_match_dense_substitution() {
+        for (nb, seed) in [(1, 1), (7, 2), (40, 3)] {
+            let (f, l) = random_factor(nb, seed);
+            let m = 2 * nb;
+            let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed + 100);
+            let r: Vec<f64> = (0..m).map(|_| rng.random::<f64>() - 0.5).collect();
+            let mut z = vec![0.0; m];
+            f.apply(&r, &mut z);
+            let mut x: Vec<f64> = f.perm.iter().map(|&k| r[k as usize]).collect();
+            for i in 0..m {
+                let s: f64 = (0..i).map(|k| l[i][k] * x[k]).sum();
+                x[i] -= s;
+            }
+            for i in 0..m {
+                x[i] *= f.dinv[i];
+            }
+            for i in (0..m).rev() {
+                let s: f64 = (i + 1..m).map(|k| l[k][i] * x[k]).sum();
+                x[i] -= s;
+            }
+            let mut want = vec![0.0; m];
+            for (k, &p) in f.perm.iter().enumerate() {
+                want[p as usize] = x[k];
+            }
+            let norm = want.iter().map(|v| v * v).sum::<f64>().sqrt();
+            for k in 0..m {
+                assert!(
+                    (z[k] - want[k]).abs() <= 1e-12 * norm,
+                    "nb {nb}, dof {k}: {} vs {}",
+                    z[k],
+                    want[k]
+                );
+            }
+        }
+    }
+
+    /// The AVX2 build of the solves gives the baseline's bits (the same operations per lane).
+    #[cfg(target_arch = "x86_64")]
+    #[test]
+    fn avx2_solves_are_bit_identical_to_baseline() {
+        if !std::arch::is_x86_feature_detected!("avx2") {
+            eprintln!("no AVX2 on this CPU: nothing to compare");
+            return;
+        }
+        for (nb, seed) in [(3, 4), (50, 5), (123, 6)] {
+            let (f, _) = random_factor(nb, seed);
+            let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+            let r: Vec<f64> = (0..2 * nb).map(|_| rng.random::<f64>() - 0.5).collect();
+            let (mut z1, mut z2) = (vec![0.0; 2 * nb], vec![0.0; 2 * nb]);
+            f.apply_body(&r, &mut z1);
+            // SAFETY: AVX2 checked above.
+            unsafe { f.apply_avx2(&r, &mut z2) };
+            for k in 0..2 * nb {
+                assert_eq!(z1[k].to_bits(), z2[k].to_bits(), "nb {nb}, dof {k}");
+            }
+        }
+    }
 }
