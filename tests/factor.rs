@@ -14,6 +14,26 @@ use memsweep::model::sums::dot;
 use memsweep::model::{ForceField, Potential};
 use rand::{RngExt, SeedableRng};
 
+/// A fixture packing with its contacts, Hessian (rattlers removed) and factor.
+fn fixture_factor(
+    name: &str,
+) -> (
+    serde_json::Value,
+    memsweep::model::Packing,
+    Vec<memsweep::model::Contact>,
+    Hessian,
+    HessianFactor,
+) {
+    let fix = load(name);
+    let p = packing(&fix, "positions", 0.0);
+    let mut ff = ForceField::new(Potential::Hertz, 0.3);
+    let contacts = ff.contacts(&p);
+    let rat = rattlers(p.n(), &contacts);
+    let h = Hessian::new(Potential::Hertz, p.n(), &contacts, &rat);
+    let factor = HessianFactor::new(Potential::Hertz, &p, &contacts).expect("factor");
+    (fix, p, contacts, h, factor)
+}
+
 /// μ_AQS = (U_γγ − Ξᵀ(PHP)⁺Ξ)/L² and μ_AQRD = (N/3)/(cᵀ(PHP)⁺c) with the CG preconditioned by
 /// the factor of the same Hessian match the reference to 1e-8 (the tolerance of the
 /// block-Jacobi route in moduli_fixtures.rs: CG to a relative residual of 1e-10 makes a
@@ -23,14 +43,8 @@ use rand::{RngExt, SeedableRng};
 #[test]
 fn factor_preconditioned_cg_gives_the_reference_moduli() {
     for name in ["packing_N64.json", "packing_N256.json"] {
-        let fix = load(name);
-        let p = packing(&fix, "positions", 0.0);
+        let (fix, p, contacts, h, factor) = fixture_factor(name);
         let n = p.n();
-        let mut ff = ForceField::new(Potential::Hertz, 0.3);
-        let contacts = ff.contacts(&p);
-        let rat = rattlers(n, &contacts);
-        let h = Hessian::new(Potential::Hertz, n, &contacts, &rat);
-        let factor = HessianFactor::new(Potential::Hertz, &p, &contacts).expect("factor");
         let pc = |r: &[f64], z: &mut [f64]| factor.apply(r, z);
         let (ugg, xi) = affine_terms(Potential::Hertz, n, &contacts);
         let (x, its, res) = h.solve_with(&xi, 1e-10, 1000, &pc);
@@ -64,14 +78,8 @@ fn factor_preconditioned_cg_gives_the_reference_moduli() {
 #[test]
 fn factor_inverts_its_hessian() {
     for name in ["packing_N64.json", "packing_N256.json"] {
-        let fix = load(name);
-        let p = packing(&fix, "positions", 0.0);
+        let (_, p, _, h, factor) = fixture_factor(name);
         let n = p.n();
-        let mut ff = ForceField::new(Potential::Hertz, 0.3);
-        let contacts = ff.contacts(&p);
-        let rat = rattlers(n, &contacts);
-        let h = Hessian::new(Potential::Hertz, n, &contacts, &rat);
-        let factor = HessianFactor::new(Potential::Hertz, &p, &contacts).expect("factor");
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
         let mut v: Vec<f64> = (0..2 * n).map(|_| rng.random::<f64>() - 0.5).collect();
         h.project(&mut v);

@@ -240,7 +240,30 @@ impl HessianFactor {
             }
             colptr.push(rows.len() as u32);
         }
-        // The transpose, block columns in increasing order within each block row.
+        Some(HessianFactor::from_block_columns(
+            perm.iter().map(|&k| k as u32).collect(),
+            colptr,
+            rows,
+            cvals,
+            ldiag,
+            ldl.d().iter().map(|&d| 1.0 / d).collect(),
+            li.len(),
+        ))
+    }
+
+    /// Completes the factor from its strictly lower blocks by block columns
+    /// ([L₀₀, L₀₁, L₁₀, L₁₁] each, rows increasing): adds the copy by block rows for L y = x and
+    /// transposes the column copy's blocks for Lᵀ v = w, so that one kernel does both solves.
+    fn from_block_columns(
+        perm: Vec<u32>,
+        colptr: Vec<u32>,
+        rows: Vec<u32>,
+        mut cvals: Vec<[f32; 4]>,
+        ldiag: Vec<f64>,
+        dinv: Vec<f64>,
+        nnz: usize,
+    ) -> HessianFactor {
+        let nb = ldiag.len();
         let mut rowptr = vec![0u32; nb + 1];
         for &i in &rows {
             rowptr[i as usize + 1] += 1;
@@ -259,13 +282,11 @@ impl HessianFactor {
                 fill[i] += 1;
             }
         }
-        // The column copy serves Lᵀ: keep its blocks transposed, [L₀₀, L₁₀, L₀₁, L₁₁], so that
-        // one kernel does both solves.
         for b in cvals.iter_mut() {
             b.swap(1, 2);
         }
-        Some(HessianFactor {
-            perm: perm.iter().map(|&k| k as u32).collect(),
+        HessianFactor {
+            perm,
             rowptr,
             cols,
             rvals,
@@ -273,9 +294,9 @@ impl HessianFactor {
             rows,
             cvals,
             ldiag,
-            dinv: ldl.d().iter().map(|&d| 1.0 / d).collect(),
-            nnz: li.len(),
-        })
+            dinv,
+            nnz,
+        }
     }
 
     /// Entries of L below the diagonal.
@@ -468,44 +489,13 @@ mod tests {
             }
             colptr.push(rows.len() as u32);
         }
-        let mut rowptr = vec![0u32; nb + 1];
-        for &i in &rows {
-            rowptr[i as usize + 1] += 1;
-        }
-        for i in 0..nb {
-            rowptr[i + 1] += rowptr[i];
-        }
-        let mut fill: Vec<u32> = rowptr[..nb].to_vec();
-        let mut cols = vec![0u32; rows.len()];
-        let mut rvals = vec![[0f32; 4]; rows.len()];
-        for k in 0..nb {
-            for e in colptr[k] as usize..colptr[k + 1] as usize {
-                let i = rows[e] as usize;
-                cols[fill[i] as usize] = k as u32;
-                rvals[fill[i] as usize] = cvals[e];
-                fill[i] += 1;
-            }
-        }
-        for b in cvals.iter_mut() {
-            b.swap(1, 2);
-        }
         let mut perm: Vec<u32> = (0..m as u32).collect();
         for i in (1..m).rev() {
             perm.swap(i, rng.random_range(0..=i));
         }
         let nnz = rows.len() * 4 + nb;
-        let f = HessianFactor {
-            perm,
-            rowptr,
-            cols,
-            rvals,
-            colptr,
-            rows,
-            cvals,
-            ldiag,
-            dinv: (0..m).map(|_| 0.5 + rng.random::<f64>()).collect(),
-            nnz,
-        };
+        let dinv = (0..m).map(|_| 0.5 + rng.random::<f64>()).collect();
+        let f = HessianFactor::from_block_columns(perm, colptr, rows, cvals, ldiag, dinv, nnz);
         (f, dense)
     }
 

@@ -264,14 +264,10 @@ impl Hessian {
     /// over the vectors drops (12 → 7 per iteration, 16 → 9 with an AQRD direction).
     pub fn solve(&self, b: &[f64], rtol: f64, max_iterations: usize) -> (Vec<f64>, usize, f64) {
         let m = 2 * self.n;
-        let mut r = b.to_vec();
-        self.project(&mut r);
-        let bnorm = dot(&r, &r).sqrt();
         let mut x = vec![0.0; m];
-        if bnorm == 0.0 {
+        let Some((mut r, bnorm, tol2)) = self.cg_start(b, rtol) else {
             return (x, 0, 0.0);
-        }
-        let tol2 = (rtol * bnorm) * (rtol * bnorm);
+        };
         let mut z = vec![0.0; m];
         self.precondition(&r, &mut z);
         let mut p = z.clone();
@@ -306,6 +302,18 @@ impl Hessian {
         (x, max_iterations, rr.sqrt() / bnorm)
     }
 
+    /// The start of a CG solve: r = P b, |r|, and the stopping threshold (rtol |r|)²; None when
+    /// P b = 0 (the solution is x = 0).
+    fn cg_start(&self, b: &[f64], rtol: f64) -> Option<(Vec<f64>, f64, f64)> {
+        let mut r = b.to_vec();
+        self.project(&mut r);
+        let bnorm = dot(&r, &r).sqrt();
+        if bnorm == 0.0 {
+            return None;
+        }
+        Some((r, bnorm, (rtol * bnorm) * (rtol * bnorm)))
+    }
+
     /// Solves P H P x = P b by CG preconditioned with z = P M⁻¹ r, M⁻¹ given by `pc`
     /// (a [`crate::model::factor::HessianFactor`] of an earlier Hessian): the textbook loop,
     /// with the fixed-order sums of [`dot`]. Returns (x, iterations, relative residual), the
@@ -318,14 +326,10 @@ impl Hessian {
         pc: &dyn Fn(&[f64], &mut [f64]),
     ) -> (Vec<f64>, usize, f64) {
         let m = 2 * self.n;
-        let mut r = b.to_vec();
-        self.project(&mut r);
-        let bnorm = dot(&r, &r).sqrt();
         let mut x = vec![0.0; m];
-        if bnorm == 0.0 {
+        let Some((mut r, bnorm, tol2)) = self.cg_start(b, rtol) else {
             return (x, 0, 0.0);
-        }
-        let tol2 = (rtol * bnorm) * (rtol * bnorm);
+        };
         let mut z = vec![0.0; m];
         pc(&r, &mut z);
         self.project(&mut z);
