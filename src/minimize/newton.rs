@@ -20,7 +20,9 @@
 //! * `polish_factor`: CG preconditioned by a sparse LDLᵀ factor of an earlier Hessian
 //!   ([`crate::model::factor`]) instead of block-Jacobi. The factor is kept between
 //!   minimizations (in the [`FactorCache`] of the minimizer) and rebuilt at the current state
-//!   when a solve needed more than [`REFACTOR_ABOVE`] iterations, or failed with it.
+//!   when a solve needed more than [`REFACTOR_ABOVE`] iterations, or failed with it; where the
+//!   current Hessian has no factor (not positive definite: near an instability) the lagged one
+//!   stays in use.
 
 use crate::model::factor::HessianFactor;
 use crate::model::hessian::Hessian;
@@ -184,10 +186,14 @@ pub fn polish(
             Some(cache) => {
                 let mut fresh = false;
                 if cache.factor.is_none() || cache.stale {
-                    cache.factor = HessianFactor::new(ff.potential, p, &contacts);
                     cache.factorizations += 1;
                     cache.stale = false;
-                    fresh = true;
+                    // No factor where H is not positive definite (close to an instability):
+                    // the lagged one, which is, goes on serving.
+                    if let Some(f) = HessianFactor::new(ff.potential, p, &contacts) {
+                        cache.factor = Some(f);
+                        fresh = true;
+                    }
                 }
                 let solve = |f: &Option<HessianFactor>| match f {
                     Some(f) => h.solve_with(&b, rtol, cg_max_iterations, &|r, z| f.apply(r, z)),
@@ -196,11 +202,13 @@ pub fn polish(
                 let (mut delta, mut its, mut res) = solve(&cache.factor);
                 if failed(res) && !fresh {
                     // A lagged factor may be too far off (contacts changed): once more with a
-                    // factor of this state.
-                    out.hessian_products += its as u64;
-                    cache.factor = HessianFactor::new(ff.potential, p, &contacts);
+                    // factor of this state, if it has one.
                     cache.factorizations += 1;
-                    (delta, its, res) = solve(&cache.factor);
+                    if let Some(f) = HessianFactor::new(ff.potential, p, &contacts) {
+                        out.hessian_products += its as u64;
+                        cache.factor = Some(f);
+                        (delta, its, res) = solve(&cache.factor);
+                    }
                 }
                 if its > REFACTOR_ABOVE {
                     cache.stale = true;
