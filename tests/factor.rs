@@ -30,7 +30,7 @@ fn fixture_factor(
     let contacts = ff.contacts(&p);
     let rat = rattlers(p.n(), &contacts);
     let h = Hessian::new(Potential::Hertz, p.n(), &contacts, &rat);
-    let factor = HessianFactor::new(Potential::Hertz, &p, &contacts).expect("factor");
+    let factor = HessianFactor::new(&h, &p).expect("factor");
     (fix, p, contacts, h, factor)
 }
 
@@ -107,11 +107,8 @@ fn factor_inverts_its_hessian() {
 /// gap grows with N, as the separators grow as √N while a random order fills in densely).
 #[test]
 fn nested_dissection_is_a_fill_reducing_permutation() {
-    let fix = load("packing_N256.json");
-    let p = packing(&fix, "positions", 0.0);
+    let (_, p, contacts, h, _) = fixture_factor("packing_N256.json");
     let n = p.n();
-    let mut ff = ForceField::new(Potential::Hertz, 0.3);
-    let contacts = ff.contacts(&p);
     let mut adjacency = vec![Vec::new(); n];
     for c in &contacts {
         if c.i != c.j {
@@ -126,14 +123,14 @@ fn nested_dissection_is_a_fill_reducing_permutation() {
         seen[i] = true;
     }
     assert_eq!(order.len(), n);
-    let nd = HessianFactor::with_order(Potential::Hertz, &p, &contacts, &order).unwrap();
+    let nd = HessianFactor::with_order(&h, &p, &order).unwrap();
     // A random order (Fisher–Yates, seeded).
     let mut random: Vec<usize> = (0..n).collect();
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
     for i in (1..n).rev() {
         random.swap(i, rng.random_range(0..=i));
     }
-    let plain = HessianFactor::with_order(Potential::Hertz, &p, &contacts, &random).unwrap();
+    let plain = HessianFactor::with_order(&h, &p, &random).unwrap();
     eprintln!(
         "nnz(L): nested dissection {}, random order {}",
         nd.nnz(),
@@ -153,11 +150,9 @@ fn nested_dissection_is_a_fill_reducing_permutation() {
 /// fewer iterations.
 #[test]
 fn lagged_factor_preconditions_a_later_hessian() {
-    let fix = load("packing_N256.json");
-    let p0 = packing(&fix, "positions", 0.0);
+    let (fix, p0, _, _, factor) = fixture_factor("packing_N256.json");
     let n = p0.n();
     let mut ff = ForceField::new(Potential::Hertz, 0.3);
-    let factor = HessianFactor::new(Potential::Hertz, &p0, &ff.contacts(&p0)).unwrap();
     let p1 = packing(&fix, "positions", 1e-3);
     let contacts = ff.contacts(&p1);
     let rat = rattlers(n, &contacts);

@@ -49,14 +49,6 @@ pub struct FactorCache {
     pub factorizations: u64,
 }
 
-impl FactorCache {
-    /// Drops the factor (the next solve factors afresh).
-    pub fn clear(&mut self) {
-        self.factor = None;
-        self.stale = false;
-    }
-}
-
 /// The result of a polish attempt.
 pub struct Polish {
     pub converged: bool,
@@ -190,7 +182,7 @@ pub fn polish(
                     cache.stale = false;
                     // No factor where H is not positive definite (close to an instability):
                     // the lagged one, which is, goes on serving.
-                    if let Some(f) = HessianFactor::new(ff.potential, p, &contacts) {
+                    if let Some(f) = HessianFactor::new(&h, p) {
                         cache.factor = Some(f);
                         fresh = true;
                     }
@@ -204,7 +196,7 @@ pub fn polish(
                     // A lagged factor may be too far off (contacts changed): once more with a
                     // factor of this state, if it has one.
                     cache.factorizations += 1;
-                    if let Some(f) = HessianFactor::new(ff.potential, p, &contacts) {
+                    if let Some(f) = HessianFactor::new(&h, p) {
                         out.hessian_products += its as u64;
                         cache.factor = Some(f);
                         (delta, its, res) = solve(&cache.factor);

@@ -20,9 +20,8 @@
 //! LDLᵀ is `sprs-ldl` (Tim Davis's LDL: scalar code, no pivoting, a fixed operation order, hence
 //! the same bits on every CPU); L is then kept in 2×2 blocks for the solves ([`HessianFactor`]).
 
-use super::hessian::pair_block;
-use super::structure::rattlers;
-use super::{Contact, Packing, Potential};
+use super::hessian::Hessian;
+use super::Packing;
 use sprs::{PermOwnedI, SymmetryCheck};
 use sprs_ldl::LdlNumeric;
 
@@ -68,87 +67,61 @@ impl std::fmt::Debug for HessianFactor {
 }
 
 impl HessianFactor {
-    /// Factors the Hessian of `p` with its contacts. None if a pivot is not positive (the state
+    /// Factors the Hessian `h` (its pair and diagonal blocks, rattlers as `h` has them) of the
+    /// packing `p` (whose positions give the order). None if a pivot is not positive (the state
     /// is not a stable minimum, or the factorization failed): the caller falls back to
     /// block-Jacobi.
-    pub fn new(potential: Potential, p: &Packing, contacts: &[Contact]) -> Option<HessianFactor> {
-        Self::build(potential, p, contacts, None)
+    pub fn new(h: &Hessian, p: &Packing) -> Option<HessianFactor> {
+        Self::build(h, p, None)
     }
 
     /// The same with a given particle order (eliminated first → first) instead of the nested
     /// dissection: for tests and experiments.
-    pub fn with_order(
-        potential: Potential,
-        p: &Packing,
-        contacts: &[Contact],
-        order: &[usize],
-    ) -> Option<HessianFactor> {
-        Self::build(potential, p, contacts, Some(order))
+    pub fn with_order(h: &Hessian, p: &Packing, order: &[usize]) -> Option<HessianFactor> {
+        Self::build(h, p, Some(order))
     }
 
-    fn build(
-        potential: Potential,
-        p: &Packing,
-        contacts: &[Contact],
-        order: Option<&[usize]>,
-    ) -> Option<HessianFactor> {
-        let n = p.n();
-        let rat = rattlers(n, contacts);
-        let mut diag = vec![[0.0f64; 3]; n];
+    fn build(h: &Hessian, p: &Packing, order: Option<&[usize]>) -> Option<HessianFactor> {
+        let n = h.n;
+        let (diag, active) = (&h.diag, &h.active);
+        let np = h.pi.len();
         let mut adjacency = vec![Vec::new(); n];
-        let mut off = Vec::with_capacity(contacts.len());
-        for c in contacts {
-            if c.i == c.j || rat[c.i] || rat[c.j] {
-                // Contacts with rattlers are not in the non-rattler Hessian except through the
-                // diagonal of the non-rattler end.
-                if c.i != c.j {
-                    let (a, b, d) = pair_block(potential, c);
-                    for k in [c.i, c.j] {
-                        if !rat[k] {
-                            diag[k][0] += a;
-                            diag[k][1] += b;
-                            diag[k][2] += d;
-                        }
-                    }
-                }
-                continue;
-            }
-            let (a, b, d) = pair_block(potential, c);
-            for k in [c.i, c.j] {
-                diag[k][0] += a;
-                diag[k][1] += b;
-                diag[k][2] += d;
-            }
-            adjacency[c.i].push(c.j);
-            adjacency[c.j].push(c.i);
-            off.push((c.i, c.j, a, b, d));
+        for k in 0..np {
+            let (i, j) = (h.pi[k] as usize, h.pj[k] as usize);
+            adjacency[i].push(j);
+            adjacency[j].push(i);
         }
-        let active = rat.iter().filter(|&&r| !r).count().max(1);
         let mean = diag
             .iter()
-            .zip(&rat)
-            .filter(|(_, &r)| !r)
+            .zip(active)
+            .filter(|(_, &a)| a)
             .map(|(d, _)| d[0] + d[2])
             .sum::<f64>()
-            / (2 * active) as f64;
+            / (2 * h.n_active.max(1)) as f64;
         if !(mean > 0.0 && mean.is_finite()) {
             return None;
         }
         // CSC of the 2N × 2N matrix, assembled per particle: its blocks sorted by neighbour, a
         // neighbour touched through two images summed into one block.
         let mut blocks: Vec<Vec<(usize, [f64; 3])>> = vec![Vec::new(); n];
-        for &(i, j, a, b, d) in &off {
-            blocks[i].push((j, [-a, -b, -d]));
-            blocks[j].push((i, [-a, -b, -d]));
+        for k in 0..np {
+            let (i, j) = (h.pi[k] as usize, h.pj[k] as usize);
+            let block = [-h.kxx[k], -h.kxy[k], -h.kyy[k]];
+            blocks[i].push((j, block));
+            blocks[j].push((i, block));
         }
         let (mut indptr, mut indices, mut data) = (
             Vec::with_capacity(2 * n + 1),
-            Vec::with_capacity(4 * n + 8 * off.len()),
-            Vec::with_capacity(4 * n + 8 * off.len()),
+            Vec::with_capacity(4 * n + 8 * np),
+            Vec::with_capacity(4 * n + 8 * np),
         );
         indptr.push(0u32);
         for (i, list) in blocks.iter_mut().enumerate() {
-            let [a, b, d] = if rat[i] { [mean, 0.0, mean] } else { diag[i] };
+            let [a, b, d] = if active[i] {
+                diag[i]
+            } else {
+                [mean, 0.0, mean]
+            };
             list.push((i, [a + SHIFT * mean, b, d + SHIFT * mean]));
             list.sort_unstable_by_key(|e| e.0);
             let mut merged: Vec<(usize, [f64; 3])> = Vec::with_capacity(list.len());

@@ -13,21 +13,23 @@ use crate::error::SimError;
 /// The Hessian of a configuration restricted to its non-rattlers.
 #[derive(Debug, Clone)]
 pub struct Hessian {
-    n: usize,
+    pub(super) n: usize,
     /// Contacts between two distinct non-rattlers, with their pair blocks.
-    pi: Vec<u32>,
-    pj: Vec<u32>,
-    kxx: Vec<f64>,
-    kxy: Vec<f64>,
-    kyy: Vec<f64>,
+    pub(super) pi: Vec<u32>,
+    pub(super) pj: Vec<u32>,
+    pub(super) kxx: Vec<f64>,
+    pub(super) kxy: Vec<f64>,
+    pub(super) kyy: Vec<f64>,
     /// Diagonal blocks that contacts with rattlers add to a non-rattler (deleting the rattler's
     /// rows and columns leaves exactly these): (particle, [K_xx, K_xy, K_yy]).
     edge: Vec<(u32, [f64; 3])>,
-    active: Vec<bool>,
+    pub(super) active: Vec<bool>,
     /// 1.0 for a non-rattler, 0.0 for a rattler (the weight of the mean in [`Hessian::project`]).
     weight: Vec<f64>,
-    n_active: usize,
-    /// Inverses of the 2×2 diagonal blocks (block-Jacobi preconditioner).
+    pub(super) n_active: usize,
+    /// The 2×2 diagonal blocks [K_xx, K_xy, K_yy] (zero for a rattler) ...
+    pub(super) diag: Vec<[f64; 3]>,
+    /// ... and their inverses (block-Jacobi preconditioner).
     dinv: Vec<[f64; 3]>,
     /// An extra unit direction removed by the projection (an AQRD constraint c, orthogonalized
     /// against the other removed directions), interleaved.
@@ -112,10 +114,11 @@ impl Hessian {
             n_active: active.iter().filter(|&&a| a).count(),
             weight: active.iter().map(|&a| if a { 1.0 } else { 0.0 }).collect(),
             active,
+            diag: vec![[0.0; 3]; n],
             dinv: vec![[0.0; 3]; n],
             extra: None,
         };
-        let mut diag = vec![[0.0f64; 3]; n];
+        let diag = &mut h.diag;
         for c in contacts {
             let (ai, aj) = (h.active[c.i], h.active[c.j]);
             // A contact with the particle's own image moves both ends together: no stiffness.
@@ -142,7 +145,7 @@ impl Hessian {
             }
         }
         for i in 0..n {
-            let [a, b, d] = diag[i];
+            let [a, b, d] = h.diag[i];
             let det = a * d - b * b;
             h.dinv[i] = if h.active[i] && det > 0.0 && a > 0.0 {
                 [d / det, -b / det, a / det]
