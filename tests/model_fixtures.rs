@@ -254,3 +254,29 @@ fn tiny_box_counts_every_image() {
         assert_rel(ev.energy, e, 1e-12, "tiny box energy");
     }
 }
+
+/// A coordinate that turns non-finite after the list was built (a diverging minimizer) is
+/// reported, never hidden: the displacement bound must see it and force the rebuild that flags
+/// the state (a NaN pair would otherwise give ε = 0 and a silently non-interacting particle).
+#[test]
+fn nan_after_the_list_was_built_is_reported() {
+    let fix = load("forces_unminimized_N64.json");
+    for (k, y) in [(3usize, false), (40, true)] {
+        let mut p = packing(&fix, "positions_reduced", 0.0);
+        let mut ff = field(0.3);
+        let (mut fx, mut fy) = (vec![0.0; p.n()], vec![0.0; p.n()]);
+        assert!(ff.compute(&p, &mut fx, &mut fy).energy.is_finite());
+        if y {
+            p.sy[k] = f64::NAN;
+        } else {
+            p.sx[k] = f64::NAN;
+        }
+        let ev = ff.compute(&p, &mut fx, &mut fy);
+        assert!(
+            ev.energy.is_nan(),
+            "NaN in particle {k} hidden: U = {}",
+            ev.energy
+        );
+        assert!(!ff.list.finite());
+    }
+}

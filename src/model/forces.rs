@@ -148,27 +148,6 @@ fn pair_law_body<L: PairLaw>(law: L, r2: &[f64], isg: &[f64], w: &mut [f64], e: 
     }
 }
 
-/// [`pair_law_body`] compiled for AVX2 (4 lanes): the same IEEE operations in the same order
-/// per element (sqrt, mul, sub, div are correctly rounded; no FMA), so the results are bit for
-/// bit those of the baseline SSE2 build — only faster.
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
-fn pair_law_avx2<L: PairLaw>(law: L, r2: &[f64], isg: &[f64], w: &mut [f64], e: &mut [f64]) {
-    pair_law_body(law, r2, isg, w, e)
-}
-
-#[inline(always)]
-fn pair_law<L: PairLaw>(law: L, r2: &[f64], isg: &[f64], w: &mut [f64], e: &mut [f64]) {
-    #[cfg(target_arch = "x86_64")]
-    {
-        if std::arch::is_x86_feature_detected!("avx2") {
-            // SAFETY: the CPU supports AVX2 (checked at run time).
-            return unsafe { pair_law_avx2(law, r2, isg, w, e) };
-        }
-    }
-    pair_law_body(law, r2, isg, w, e)
-}
-
 /// Pairs per block of the force loop: the block's work arrays (5 × 8 B × 256 = 10 KiB) stay in
 /// L1 while the vectorizable middle phase runs over them.
 const BLOCK: usize = 256;
@@ -180,8 +159,45 @@ const BLOCK: usize = 256;
 ///    vectorizes (square roots and divisions dominate the cost, and SIMD runs several at once;
 ///    every lane computes exactly what the scalar code would: no FMA, no reassociation);
 /// 3. scatter: forces, energy and virial sums in list order (fixed summation order).
-#[inline(never)]
+///
+/// Where the CPU has AVX2 the whole loop runs as [`kernel_avx2`]: the pair law in 4 lanes and
+/// three-operand instructions everywhere, with the same IEEE operations in the same order per
+/// pair (square root, multiply, subtract and divide are correctly rounded; Rust never contracts
+/// into FMA), so both builds give the same bits — a task's results do not depend on the CPU it
+/// lands on (unit test `avx2_kernel_is_bit_identical_to_baseline`).
 fn kernel<L: PairLaw>(
+    law: L,
+    p: &Packing,
+    list: &NeighborList,
+    fx: &mut [f64],
+    fy: &mut [f64],
+) -> Evaluation {
+    #[cfg(target_arch = "x86_64")]
+    {
+        if std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: the CPU supports AVX2 (checked at run time).
+            return unsafe { kernel_avx2(law, p, list, fx, fy) };
+        }
+    }
+    kernel_body(law, p, list, fx, fy)
+}
+
+/// [`kernel_body`] compiled for AVX2 (see [`kernel`]).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn kernel_avx2<L: PairLaw>(
+    law: L,
+    p: &Packing,
+    list: &NeighborList,
+    fx: &mut [f64],
+    fy: &mut [f64],
+) -> Evaluation {
+    kernel_body(law, p, list, fx, fy)
+}
+
+/// The three-phase loop (see [`kernel`]).
+#[inline(always)]
+fn kernel_body<L: PairLaw>(
     law: L,
     p: &Packing,
     list: &NeighborList,
@@ -201,6 +217,8 @@ fn kernel<L: PairLaw>(
     let shx = &list.shift_x[..m];
     let shy = &list.shift_y[..m];
     let inv_sigma = &list.inv_sigma[..m];
+    // The unchecked indexing below relies on every listed index being < n.
+    assert!(list.indices_below(n), "neighbor list built for another N");
     let (mut energy, mut vxx, mut vxy, mut vyy) = (0.0, 0.0, 0.0, 0.0);
     let mut contacts = 0usize;
     let mut bdx = [0.0f64; BLOCK];
@@ -215,14 +233,23 @@ fn kernel<L: PairLaw>(
         for c in 0..len {
             let k = a + c;
             let (i, j) = (owner[k] as usize, partner[k] as usize);
-            let dsy = sy[j] - sy[i] + shy[k];
-            let dx = sx[j] - sx[i] + shx[k] + g * dsy;
+            // SAFETY: i, j < n (list invariant, checked above).
+            let (sxi, sxj, syi, syj) = unsafe {
+                (
+                    *sx.get_unchecked(i),
+                    *sx.get_unchecked(j),
+                    *sy.get_unchecked(i),
+                    *sy.get_unchecked(j),
+                )
+            };
+            let dsy = syj - syi + shy[k];
+            let dx = sxj - sxi + shx[k] + g * dsy;
             bdx[c] = dx;
             bdy[c] = dsy;
             br2[c] = dx * dx + dsy * dsy;
         }
         // Phase 2: the pair law, element-wise.
-        pair_law(
+        pair_law_body(
             law,
             &br2[..len],
             &inv_sigma[a..a + len],
@@ -235,10 +262,13 @@ fn kernel<L: PairLaw>(
             let (i, j) = (owner[k] as usize, partner[k] as usize);
             let (dx, dy, w) = (bdx[c], bdy[c], bw[c]);
             let (ux, uy) = (w * dx, w * dy);
-            fx[i] -= ux;
-            fy[i] -= uy;
-            fx[j] += ux;
-            fy[j] += uy;
+            // SAFETY: i, j < n (list invariant, checked above).
+            unsafe {
+                *fx.get_unchecked_mut(i) -= ux;
+                *fy.get_unchecked_mut(i) -= uy;
+                *fx.get_unchecked_mut(j) += ux;
+                *fy.get_unchecked_mut(j) += uy;
+            }
             energy += be[c];
             contacts += (be[c] > 0.0) as usize;
             vxx -= ux * dx;
@@ -259,7 +289,15 @@ fn kernel<L: PairLaw>(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::model::packing::box_length;
     use rand::{RngExt, SeedableRng};
+
+    /// The pair law compiled for AVX2, for the comparison below.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    fn pair_law_avx2<L: PairLaw>(law: L, r2: &[f64], isg: &[f64], w: &mut [f64], e: &mut [f64]) {
+        pair_law_body(law, r2, isg, w, e)
+    }
 
     /// The AVX2 build of the pair law gives the same bits as the baseline (SSE2) build, for
     /// contacts, non-contacts, the r = 0 guard and every block length (lanes and remainders):
@@ -304,6 +342,70 @@ mod tests {
                     assert_eq!(bits(&w1), bits(&w2), "{law:?} len {len}");
                     assert_eq!(bits(&e1), bits(&e2), "{law:?} len {len}");
                     assert!(w1.iter().all(|x| x.is_finite()));
+                }
+            }
+        }
+    }
+
+    /// The whole force loop compiled for AVX2 gives the same bits (forces, energy, virial,
+    /// contacts) as the baseline build, on sheared random packings of several sizes (list
+    /// lengths across block boundaries and lane remainders) and all three pair laws.
+    #[test]
+    fn avx2_kernel_is_bit_identical_to_baseline() {
+        #[cfg(target_arch = "x86_64")]
+        {
+            if !std::arch::is_x86_feature_detected!("avx2") {
+                return;
+            }
+            let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
+            for n in [64usize, 100, 256, 600] {
+                let l = box_length(n, 0.9);
+                let p = Packing {
+                    box_l: l,
+                    strain: 0.37,
+                    sx: (0..n).map(|_| rng.random::<f64>() * l).collect(),
+                    sy: (0..n).map(|_| rng.random::<f64>() * l).collect(),
+                    radius: Packing::bidisperse_radii(n),
+                };
+                let mut list = NeighborList::new(0.25);
+                list.build(&p);
+                assert!(
+                    list.len() > BLOCK || n < 256,
+                    "n = {n}: {} pairs",
+                    list.len()
+                );
+                for law in [Potential::Hertz, Potential::Harmonic, Potential::Power(2.2)] {
+                    let (mut f1x, mut f1y) = (vec![0.0; n], vec![0.0; n]);
+                    let (mut f2x, mut f2y) = (vec![0.0; n], vec![0.0; n]);
+                    let (e1, e2) = match law {
+                        Potential::Hertz => (
+                            kernel_body(Hertz, &p, &list, &mut f1x, &mut f1y),
+                            // SAFETY: AVX2 checked above.
+                            unsafe { kernel_avx2(Hertz, &p, &list, &mut f2x, &mut f2y) },
+                        ),
+                        Potential::Harmonic => (
+                            kernel_body(Harmonic, &p, &list, &mut f1x, &mut f1y),
+                            // SAFETY: AVX2 checked above.
+                            unsafe { kernel_avx2(Harmonic, &p, &list, &mut f2x, &mut f2y) },
+                        ),
+                        Potential::Power(a) => (
+                            kernel_body(Power(a), &p, &list, &mut f1x, &mut f1y),
+                            // SAFETY: AVX2 checked above.
+                            unsafe { kernel_avx2(Power(a), &p, &list, &mut f2x, &mut f2y) },
+                        ),
+                    };
+                    let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+                    assert_eq!(bits(&f1x), bits(&f2x), "{law:?} n {n}");
+                    assert_eq!(bits(&f1y), bits(&f2y), "{law:?} n {n}");
+                    let sums = |e: Evaluation| {
+                        [e.energy, e.virial_xx, e.virial_xy, e.virial_yy].map(f64::to_bits)
+                    };
+                    assert_eq!(sums(e1), sums(e2), "{law:?} n {n}");
+                    assert_eq!(e1.contacts, e2.contacts);
+                    assert!(
+                        e1.contacts > n / 2 && e1.energy > 0.0,
+                        "{law:?} n {n}: {e1:?}"
+                    );
                 }
             }
         }

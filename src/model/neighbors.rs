@@ -17,6 +17,47 @@
 
 use super::packing::{min_image, Packing};
 
+/// NaN-sticky maximum: once `m` is NaN it stays NaN, and a NaN `d2` makes it NaN (`f64::max`
+/// would drop the NaN and hide a diverged coordinate from the rebuild rule).
+#[inline(always)]
+fn sticky_max(m: f64, d2: f64) -> f64 {
+    if d2 > m || d2.is_nan() {
+        d2
+    } else {
+        m
+    }
+}
+
+/// max_i |r_i − r_i(build)|² in the real frame at the current strain (NaN if any coordinate is
+/// NaN). Four independent lanes so the loop vectorizes (it runs before every force evaluation);
+/// a maximum does not depend on the order it is taken in, so the lanes change no result.
+fn max_displacement2(p: &Packing, ref_sx: &[f64], ref_sy: &[f64]) -> f64 {
+    let n = p.n();
+    let g = p.strain;
+    let (sx, sy, rx, ry) = (&p.sx[..n], &p.sy[..n], &ref_sx[..n], &ref_sy[..n]);
+    let d2 = |x: f64, y: f64, x0: f64, y0: f64| {
+        let dsx = x - x0;
+        let dsy = y - y0;
+        let dx = dsx + g * dsy;
+        dx * dx + dsy * dsy
+    };
+    let mut lanes = [0.0f64; 4];
+    let chunks = sx
+        .chunks_exact(4)
+        .zip(sy.chunks_exact(4))
+        .zip(rx.chunks_exact(4).zip(ry.chunks_exact(4)));
+    for ((x, y), (x0, y0)) in chunks {
+        for l in 0..4 {
+            lanes[l] = sticky_max(lanes[l], d2(x[l], y[l], x0[l], y0[l]));
+        }
+    }
+    let mut m = lanes.iter().fold(0.0f64, |acc, &x| sticky_max(acc, x));
+    for i in n / 4 * 4..n {
+        m = sticky_max(m, d2(sx[i], sy[i], rx[i], ry[i]));
+    }
+    m
+}
+
 /// Verlet list with Lees-Edwards images.
 #[derive(Debug, Clone)]
 pub struct NeighborList {
@@ -39,6 +80,8 @@ pub struct NeighborList {
     sigma_max: f64,
     builds: u64,
     valid: bool,
+    /// The particle count the list was built for (every index is below it).
+    built_n: usize,
     /// Whether the positions at the last build were all finite.
     finite: bool,
     /// The most pairs of one particle (row length) at the last build.
@@ -67,6 +110,7 @@ impl NeighborList {
             sigma_max: 0.0,
             builds: 0,
             valid: false,
+            built_n: 0,
             finite: true,
             longest: 0,
             cell_of: Vec::new(),
@@ -88,6 +132,12 @@ impl NeighborList {
     /// Whether the positions were finite at the last build (non-finite ones always trigger one).
     pub fn finite(&self) -> bool {
         self.finite
+    }
+
+    /// True if every listed index (owner and partner) is below `n`: the list was built for
+    /// `n` particles (O(1): the indices were checked against that count when the list was built).
+    pub(crate) fn indices_below(&self, n: usize) -> bool {
+        self.built_n == n || self.partner.is_empty()
     }
 
     /// Number of builds so far.
@@ -115,15 +165,8 @@ impl NeighborList {
         if !self.valid || p.n() != self.ref_sx.len() || p.box_l != self.ref_box {
             return true;
         }
+        let d2max = max_displacement2(p, &self.ref_sx, &self.ref_sy);
         let g = p.strain;
-        let mut d2max = 0.0f64;
-        for i in 0..p.n() {
-            let dsx = p.sx[i] - self.ref_sx[i];
-            let dsy = p.sy[i] - self.ref_sy[i];
-            let dx = dsx + g * dsy;
-            let d2 = dx * dx + dsy * dsy;
-            d2max = d2max.max(d2);
-        }
         let dg = (g - self.ref_strain).abs();
         let bound = 2.0 * d2max.sqrt() * (1.0 + dg) + dg * self.sigma_max;
         // NaN positions make the bound NaN: rebuild (and let the force loop report non-finite).
@@ -187,6 +230,7 @@ impl NeighborList {
         self.ref_sy.extend_from_slice(&p.sy);
         self.ref_strain = g;
         self.ref_box = l;
+        self.built_n = n;
         self.builds += 1;
         self.valid = true;
     }
