@@ -61,6 +61,16 @@ pub struct ForceField {
     pub potential: Potential,
     pub list: NeighborList,
     evaluations: u64,
+    scratch: Scratch,
+}
+
+/// The kernel's per-particle work arrays, kept between evaluations (no allocation in the loop):
+/// positions and forces interleaved as (x, y), so one pair's two coordinates move as one
+/// 16-byte load, add and store.
+#[derive(Debug, Clone, Default)]
+struct Scratch {
+    pos: Vec<[f64; 2]>,
+    frc: Vec<[f64; 2]>,
 }
 
 impl ForceField {
@@ -69,6 +79,7 @@ impl ForceField {
             potential,
             list: NeighborList::new(skin),
             evaluations: 0,
+            scratch: Scratch::default(),
         }
     }
 
@@ -84,9 +95,9 @@ impl ForceField {
         self.evaluations += 1;
         self.list.ensure(p);
         let mut ev = match self.potential {
-            Potential::Hertz => kernel(Hertz, p, &self.list, fx, fy),
-            Potential::Harmonic => kernel(Harmonic, p, &self.list, fx, fy),
-            Potential::Power(a) => kernel(Power(a), p, &self.list, fx, fy),
+            Potential::Hertz => kernel(Hertz, p, &self.list, &mut self.scratch, fx, fy),
+            Potential::Harmonic => kernel(Harmonic, p, &self.list, &mut self.scratch, fx, fy),
+            Potential::Power(a) => kernel(Power(a), p, &self.list, &mut self.scratch, fx, fy),
         };
         // Non-finite positions always force a rebuild (their displacement bound is NaN), and
         // the rebuild records them.
@@ -112,8 +123,8 @@ impl ForceField {
         for i in 0..p.n() {
             for k in l.start[i] as usize..l.start[i + 1] as usize {
                 let j = l.partner[k] as usize;
-                let dsx = p.sx[j] - p.sx[i] + l.shift_x[k];
-                let dsy = p.sy[j] - p.sy[i] + l.shift_y[k];
+                let dsx = p.sx[j] - p.sx[i] + l.shift[k][0];
+                let dsy = p.sy[j] - p.sy[i] + l.shift[k][1];
                 let dx = dsx + g * dsy;
                 let r = (dx * dx + dsy * dsy).sqrt();
                 let sigma = p.radius[i] + p.radius[j];
@@ -133,9 +144,17 @@ impl ForceField {
     }
 }
 
-/// Phase 2 of the kernel: w = g(ε)/(σ r) and V(ε) for each pair, from r² and 1/σ.
+/// Phase 2 of the kernel: w = g(ε)/(σ r) and V(ε) for each pair, from r² and 1/σ; returns
+/// the number of contacts (V > 0) among them.
 #[inline(always)]
-fn pair_law_body<L: PairLaw>(law: L, r2: &[f64], isg: &[f64], w: &mut [f64], e: &mut [f64]) {
+fn pair_law_body<L: PairLaw>(
+    law: L,
+    r2: &[f64],
+    isg: &[f64],
+    w: &mut [f64],
+    e: &mut [f64],
+) -> usize {
+    let mut contacts = 0usize;
     for c in 0..r2.len() {
         let r = r2[c].sqrt();
         let e0 = 1.0 - r * isg[c];
@@ -145,7 +164,9 @@ fn pair_law_body<L: PairLaw>(law: L, r2: &[f64], isg: &[f64], w: &mut [f64], e: 
         let rr = if r > 1e-300 { r } else { 1e-300 };
         w[c] = gg * isg[c] / rr;
         e[c] = en;
+        contacts += (en > 0.0) as usize;
     }
+    contacts
 }
 
 /// Pairs per block of the force loop: the block's work arrays (5 × 8 B × 256 = 10 KiB) stay in
@@ -153,13 +174,20 @@ fn pair_law_body<L: PairLaw>(law: L, r2: &[f64], isg: &[f64], w: &mut [f64], e: 
 const BLOCK: usize = 256;
 
 /// The pair loop, monomorphized per law, in three phases per block of pairs:
+/// 0. positions copied into (x, y) pairs, so that a particle's two coordinates (and its two
+///    force components, and a pair's image shift) are one 16-byte load or store;
 /// 1. gather: separations d (Lees-Edwards image from the list) and r² of each listed pair;
 /// 2. pair law, element-wise and branch-free (ε clamped at 0, so listed non-contacts give exact
 ///    zeros): r = √r², ε, g = ε^(α−1), the weight w = g/(σ r) and the energy — a loop the compiler
 ///    vectorizes (square roots and divisions dominate the cost, and SIMD runs several at once;
 ///    every lane computes exactly what the scalar code would: no FMA, no reassociation);
-/// 3. scatter: forces, energy and virial sums in list order (fixed summation order).
+/// 3. scatter: forces, energy and virial sums in list order (fixed summation order), the
+///    forces accumulated in (x, y) pairs and copied out at the end.
 ///
+/// Every force component receives the same terms in the same order as a plain pair loop over
+/// the list (the x and y lanes of one pair operation are the two scalar operations), so the
+/// layout changes no bit (checked against the scalar reference `reference_kernel` in the unit
+/// tests).
 /// Where the CPU has AVX2 the whole loop runs as [`kernel_avx2`]: the pair law in 4 lanes and
 /// three-operand instructions everywhere, with the same IEEE operations in the same order per
 /// pair (square root, multiply, subtract and divide are correctly rounded; Rust never contracts
@@ -169,6 +197,7 @@ fn kernel<L: PairLaw>(
     law: L,
     p: &Packing,
     list: &NeighborList,
+    scratch: &mut Scratch,
     fx: &mut [f64],
     fy: &mut [f64],
 ) -> Evaluation {
@@ -176,53 +205,54 @@ fn kernel<L: PairLaw>(
     {
         if std::arch::is_x86_feature_detected!("avx2") {
             // SAFETY: the CPU supports AVX2 (checked at run time).
-            return unsafe { kernel_avx2(law, p, list, fx, fy) };
+            return unsafe { kernel_avx2(law, p, list, scratch, fx, fy) };
         }
     }
-    kernel_body(law, p, list, fx, fy)
+    kernel_body(law, p, list, scratch, fx, fy)
 }
 
-/// [`kernel_body`] compiled for AVX2 (see [`kernel`]).
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
 fn kernel_avx2<L: PairLaw>(
     law: L,
     p: &Packing,
     list: &NeighborList,
+    scratch: &mut Scratch,
     fx: &mut [f64],
     fy: &mut [f64],
 ) -> Evaluation {
-    kernel_body(law, p, list, fx, fy)
+    kernel_body(law, p, list, scratch, fx, fy)
 }
 
-/// The three-phase loop (see [`kernel`]).
 #[inline(always)]
 fn kernel_body<L: PairLaw>(
     law: L,
     p: &Packing,
     list: &NeighborList,
+    scratch: &mut Scratch,
     fx: &mut [f64],
     fy: &mut [f64],
 ) -> Evaluation {
     let n = p.n();
     let g = p.strain;
-    let (sx, sy) = (&p.sx[..n], &p.sy[..n]);
-    let fx = &mut fx[..n];
-    let fy = &mut fy[..n];
-    fx.fill(0.0);
-    fy.fill(0.0);
+    // Phase 0: (x, y) pairs.
+    let Scratch { pos, frc } = scratch;
+    pos.clear();
+    pos.extend(p.sx[..n].iter().zip(&p.sy[..n]).map(|(&x, &y)| [x, y]));
+    frc.clear();
+    frc.resize(n, [0.0; 2]);
+    let pos = &pos[..n];
+    let frc = &mut frc[..n];
     let m = list.partner.len();
     let partner = &list.partner[..m];
     let owner = &list.owner[..m];
-    let shx = &list.shift_x[..m];
-    let shy = &list.shift_y[..m];
+    let shift = &list.shift[..m];
     let inv_sigma = &list.inv_sigma[..m];
     // The unchecked indexing below relies on every listed index being < n.
     assert!(list.indices_below(n), "neighbor list built for another N");
     let (mut energy, mut vxx, mut vxy, mut vyy) = (0.0, 0.0, 0.0, 0.0);
     let mut contacts = 0usize;
-    let mut bdx = [0.0f64; BLOCK];
-    let mut bdy = [0.0f64; BLOCK];
+    let mut bd = [[0.0f64; 2]; BLOCK];
     let mut br2 = [0.0f64; BLOCK];
     let mut bw = [0.0f64; BLOCK];
     let mut be = [0.0f64; BLOCK];
@@ -234,22 +264,16 @@ fn kernel_body<L: PairLaw>(
             let k = a + c;
             let (i, j) = (owner[k] as usize, partner[k] as usize);
             // SAFETY: i, j < n (list invariant, checked above).
-            let (sxi, sxj, syi, syj) = unsafe {
-                (
-                    *sx.get_unchecked(i),
-                    *sx.get_unchecked(j),
-                    *sy.get_unchecked(i),
-                    *sy.get_unchecked(j),
-                )
-            };
-            let dsy = syj - syi + shy[k];
-            let dx = sxj - sxi + shx[k] + g * dsy;
-            bdx[c] = dx;
-            bdy[c] = dsy;
+            let (pi, pj) = unsafe { (*pos.get_unchecked(i), *pos.get_unchecked(j)) };
+            let sh = shift[k];
+            let dsx = pj[0] - pi[0] + sh[0];
+            let dsy = pj[1] - pi[1] + sh[1];
+            let dx = dsx + g * dsy;
+            bd[c] = [dx, dsy];
             br2[c] = dx * dx + dsy * dsy;
         }
         // Phase 2: the pair law, element-wise.
-        pair_law_body(
+        contacts += pair_law_body(
             law,
             &br2[..len],
             &inv_sigma[a..a + len],
@@ -260,22 +284,27 @@ fn kernel_body<L: PairLaw>(
         for c in 0..len {
             let k = a + c;
             let (i, j) = (owner[k] as usize, partner[k] as usize);
-            let (dx, dy, w) = (bdx[c], bdy[c], bw[c]);
-            let (ux, uy) = (w * dx, w * dy);
+            let (d, w) = (bd[c], bw[c]);
+            let u = [w * d[0], w * d[1]];
             // SAFETY: i, j < n (list invariant, checked above).
             unsafe {
-                *fx.get_unchecked_mut(i) -= ux;
-                *fy.get_unchecked_mut(i) -= uy;
-                *fx.get_unchecked_mut(j) += ux;
-                *fy.get_unchecked_mut(j) += uy;
+                let fi = frc.get_unchecked_mut(i);
+                fi[0] -= u[0];
+                fi[1] -= u[1];
+                let fj = frc.get_unchecked_mut(j);
+                fj[0] += u[0];
+                fj[1] += u[1];
             }
             energy += be[c];
-            contacts += (be[c] > 0.0) as usize;
-            vxx -= ux * dx;
-            vxy -= ux * dy;
-            vyy -= uy * dy;
+            vxx -= u[0] * d[0];
+            vxy -= u[0] * d[1];
+            vyy -= u[1] * d[1];
         }
         a += len;
+    }
+    for ((x, y), f) in fx[..n].iter_mut().zip(&mut fy[..n]).zip(frc.iter()) {
+        *x = f[0];
+        *y = f[1];
     }
     Evaluation {
         energy,
@@ -295,7 +324,13 @@ mod tests {
     /// The pair law compiled for AVX2, for the comparison below.
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2")]
-    fn pair_law_avx2<L: PairLaw>(law: L, r2: &[f64], isg: &[f64], w: &mut [f64], e: &mut [f64]) {
+    fn pair_law_avx2<L: PairLaw>(
+        law: L,
+        r2: &[f64],
+        isg: &[f64],
+        w: &mut [f64],
+        e: &mut [f64],
+    ) -> usize {
         pair_law_body(law, r2, isg, w, e)
     }
 
@@ -347,65 +382,116 @@ mod tests {
         }
     }
 
-    /// The whole force loop compiled for AVX2 gives the same bits (forces, energy, virial,
-    /// contacts) as the baseline build, on sheared random packings of several sizes (list
-    /// lengths across block boundaries and lane remainders) and all three pair laws.
+    /// The plain pair loop over the list, one pair at a time in list order, the formulas of the
+    /// module docs written out directly: the reference the blocked, interleaved kernel must
+    /// reproduce bit for bit.
+    fn reference_kernel(
+        law: Potential,
+        p: &Packing,
+        list: &NeighborList,
+    ) -> (Vec<f64>, Vec<f64>, Evaluation) {
+        let n = p.n();
+        let (mut fx, mut fy) = (vec![0.0; n], vec![0.0; n]);
+        let mut ev = Evaluation::default();
+        for k in 0..list.len() {
+            let (i, j) = (list.owner[k] as usize, list.partner[k] as usize);
+            let dsy = p.sy[j] - p.sy[i] + list.shift[k][1];
+            let dx = p.sx[j] - p.sx[i] + list.shift[k][0] + p.strain * dsy;
+            let r = (dx * dx + dsy * dsy).sqrt();
+            let e0 = 1.0 - r * list.inv_sigma[k];
+            let eps = if e0 > 0.0 { e0 } else { 0.0 };
+            let (en, gg) = match law {
+                Potential::Hertz => Hertz.energy_and_g(eps),
+                Potential::Harmonic => Harmonic.energy_and_g(eps),
+                Potential::Power(a) => Power(a).energy_and_g(eps),
+            };
+            let w = gg * list.inv_sigma[k] / if r > 1e-300 { r } else { 1e-300 };
+            let (ux, uy) = (w * dx, w * dsy);
+            fx[i] -= ux;
+            fy[i] -= uy;
+            fx[j] += ux;
+            fy[j] += uy;
+            ev.energy += en;
+            ev.contacts += (en > 0.0) as usize;
+            ev.virial_xx -= ux * dx;
+            ev.virial_xy -= ux * dsy;
+            ev.virial_yy -= uy * dsy;
+        }
+        (fx, fy, ev)
+    }
+
+    /// The kernel (baseline and, where the CPU has it, AVX2 build) gives the same bits —
+    /// forces, energy, virial, contacts — as the plain reference loop, on sheared random
+    /// packings of several sizes (lists across block boundaries and lane remainders), for all
+    /// three pair laws, and with the scratch arrays reused across sizes.
     #[test]
-    fn avx2_kernel_is_bit_identical_to_baseline() {
-        #[cfg(target_arch = "x86_64")]
-        {
-            if !std::arch::is_x86_feature_detected!("avx2") {
-                return;
-            }
-            let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
-            for n in [64usize, 100, 256, 600] {
-                let l = box_length(n, 0.9);
-                let p = Packing {
-                    box_l: l,
-                    strain: 0.37,
-                    sx: (0..n).map(|_| rng.random::<f64>() * l).collect(),
-                    sy: (0..n).map(|_| rng.random::<f64>() * l).collect(),
-                    radius: Packing::bidisperse_radii(n),
+    fn kernel_is_bit_identical_to_the_plain_pair_loop() {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
+        let mut scratch = Scratch::default();
+        for n in [600usize, 64, 100, 256] {
+            let l = box_length(n, 0.9);
+            let p = Packing {
+                box_l: l,
+                strain: 0.37,
+                sx: (0..n).map(|_| rng.random::<f64>() * l).collect(),
+                sy: (0..n).map(|_| rng.random::<f64>() * l).collect(),
+                radius: Packing::bidisperse_radii(n),
+            };
+            let mut list = NeighborList::new(0.25);
+            list.build(&p);
+            assert!(
+                list.len() > BLOCK || n < 256,
+                "n = {n}: {} pairs",
+                list.len()
+            );
+            for law in [Potential::Hertz, Potential::Harmonic, Potential::Power(2.2)] {
+                let (rx, ry, rev) = reference_kernel(law, &p, &list);
+                let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+                let sums = |e: Evaluation| {
+                    [e.energy, e.virial_xx, e.virial_xy, e.virial_yy].map(f64::to_bits)
                 };
-                let mut list = NeighborList::new(0.25);
-                list.build(&p);
                 assert!(
-                    list.len() > BLOCK || n < 256,
-                    "n = {n}: {} pairs",
-                    list.len()
+                    rev.contacts > n / 2 && rev.energy > 0.0,
+                    "{law:?} n {n}: {rev:?}"
                 );
-                for law in [Potential::Hertz, Potential::Harmonic, Potential::Power(2.2)] {
-                    let (mut f1x, mut f1y) = (vec![0.0; n], vec![0.0; n]);
-                    let (mut f2x, mut f2y) = (vec![0.0; n], vec![0.0; n]);
-                    let (e1, e2) = match law {
-                        Potential::Hertz => (
-                            kernel_body(Hertz, &p, &list, &mut f1x, &mut f1y),
-                            // SAFETY: AVX2 checked above.
-                            unsafe { kernel_avx2(Hertz, &p, &list, &mut f2x, &mut f2y) },
-                        ),
-                        Potential::Harmonic => (
-                            kernel_body(Harmonic, &p, &list, &mut f1x, &mut f1y),
-                            // SAFETY: AVX2 checked above.
-                            unsafe { kernel_avx2(Harmonic, &p, &list, &mut f2x, &mut f2y) },
-                        ),
-                        Potential::Power(a) => (
-                            kernel_body(Power(a), &p, &list, &mut f1x, &mut f1y),
-                            // SAFETY: AVX2 checked above.
-                            unsafe { kernel_avx2(Power(a), &p, &list, &mut f2x, &mut f2y) },
-                        ),
+                let mut builds: Vec<(&str, Evaluation, Vec<f64>, Vec<f64>)> = Vec::new();
+                let (mut fx, mut fy) = (vec![1.0; n], vec![1.0; n]);
+                let ev = match law {
+                    Potential::Hertz => {
+                        kernel_body(Hertz, &p, &list, &mut scratch, &mut fx, &mut fy)
+                    }
+                    Potential::Harmonic => {
+                        kernel_body(Harmonic, &p, &list, &mut scratch, &mut fx, &mut fy)
+                    }
+                    Potential::Power(a) => {
+                        kernel_body(Power(a), &p, &list, &mut scratch, &mut fx, &mut fy)
+                    }
+                };
+                builds.push(("baseline", ev, fx, fy));
+                #[cfg(target_arch = "x86_64")]
+                if std::arch::is_x86_feature_detected!("avx2") {
+                    let (mut fx, mut fy) = (vec![1.0; n], vec![1.0; n]);
+                    // SAFETY: AVX2 checked above.
+                    let ev = unsafe {
+                        match law {
+                            Potential::Hertz => {
+                                kernel_avx2(Hertz, &p, &list, &mut scratch, &mut fx, &mut fy)
+                            }
+                            Potential::Harmonic => {
+                                kernel_avx2(Harmonic, &p, &list, &mut scratch, &mut fx, &mut fy)
+                            }
+                            Potential::Power(a) => {
+                                kernel_avx2(Power(a), &p, &list, &mut scratch, &mut fx, &mut fy)
+                            }
+                        }
                     };
-                    let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
-                    assert_eq!(bits(&f1x), bits(&f2x), "{law:?} n {n}");
-                    assert_eq!(bits(&f1y), bits(&f2y), "{law:?} n {n}");
-                    let sums = |e: Evaluation| {
-                        [e.energy, e.virial_xx, e.virial_xy, e.virial_yy].map(f64::to_bits)
-                    };
-                    assert_eq!(sums(e1), sums(e2), "{law:?} n {n}");
-                    assert_eq!(e1.contacts, e2.contacts);
-                    assert!(
-                        e1.contacts > n / 2 && e1.energy > 0.0,
-                        "{law:?} n {n}: {e1:?}"
-                    );
+                    builds.push(("avx2", ev, fx, fy));
+                }
+                for (build, ev, fx, fy) in builds {
+                    assert_eq!(bits(&fx), bits(&rx), "{build} {law:?} n {n}: fx");
+                    assert_eq!(bits(&fy), bits(&ry), "{build} {law:?} n {n}: fy");
+                    assert_eq!(sums(ev), sums(rev), "{build} {law:?} n {n}: sums");
+                    assert_eq!(ev.contacts, rev.contacts, "{build} {law:?} n {n}");
                 }
             }
         }

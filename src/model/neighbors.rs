@@ -66,9 +66,8 @@ pub struct NeighborList {
     pub(crate) start: Vec<u32>,
     /// Partner index j of each pair.
     pub(crate) partner: Vec<u32>,
-    /// Reduced image shift of each pair (multiples of L).
-    pub(crate) shift_x: Vec<f64>,
-    pub(crate) shift_y: Vec<f64>,
+    /// Reduced image shift (x, y) of each pair (multiples of L).
+    pub(crate) shift: Vec<[f64; 2]>,
     /// 1/σᵢⱼ of each pair.
     pub(crate) inv_sigma: Vec<f64>,
     /// The i of each pair (the CSR row it belongs to), for the flat force loop.
@@ -99,8 +98,7 @@ impl NeighborList {
             skin,
             start: Vec::new(),
             partner: Vec::new(),
-            shift_x: Vec::new(),
-            shift_y: Vec::new(),
+            shift: Vec::new(),
             inv_sigma: Vec::new(),
             owner: Vec::new(),
             ref_sx: Vec::new(),
@@ -198,8 +196,7 @@ impl NeighborList {
 
         self.start.clear();
         self.partner.clear();
-        self.shift_x.clear();
-        self.shift_y.clear();
+        self.shift.clear();
         self.inv_sigma.clear();
         self.start.reserve(n + 1);
 
@@ -298,8 +295,7 @@ impl NeighborList {
                         let cut = sigma + skin;
                         if rx * rx + dsy * dsy < cut * cut {
                             self.partner.push(jj);
-                            self.shift_x.push(dsx - dsx0);
-                            self.shift_y.push(dsy - dsy0);
+                            self.shift.push([dsx - dsx0, dsy - dsy0]);
                             self.inv_sigma.push(1.0 / sigma);
                         }
                     }
@@ -335,8 +331,7 @@ impl NeighborList {
                         let rx = dsx + g * dsy;
                         if rx * rx + dsy * dsy < cut * cut {
                             self.partner.push(j as u32);
-                            self.shift_x.push(dsx - dsx0);
-                            self.shift_y.push(dsy - dsy0);
+                            self.shift.push([dsx - dsx0, dsy - dsy0]);
                             self.inv_sigma.push(1.0 / sigma);
                         }
                     }
