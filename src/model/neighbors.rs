@@ -205,7 +205,7 @@ impl NeighborList {
             // Nothing sensible to list; the force evaluation reports the non-finite state.
             self.start.resize(n + 1, 0);
         } else if mx >= 3 && my >= 3 {
-            self.build_cells(p, mx, my, k);
+            self.build_cells_dispatch(p, mx, my, k);
         } else {
             self.build_brute_force(p);
         }
@@ -232,6 +232,27 @@ impl NeighborList {
         self.valid = true;
     }
 
+    /// [`Self::build_cells`], compiled for AVX2 where the CPU has it: the minimum-image rounding
+    /// becomes an inline instruction instead of a libm call (rounding is exact, so the list is
+    /// the same either way).
+    fn build_cells_dispatch(&mut self, p: &Packing, mx: usize, my: usize, k: f64) {
+        #[cfg(target_arch = "x86_64")]
+        {
+            if std::arch::is_x86_feature_detected!("avx2") {
+                // SAFETY: the CPU supports AVX2 (checked at run time).
+                return unsafe { self.build_cells_avx2(p, mx, my, k) };
+            }
+        }
+        self.build_cells(p, mx, my, k)
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    fn build_cells_avx2(&mut self, p: &Packing, mx: usize, my: usize, k: f64) {
+        self.build_cells(p, mx, my, k)
+    }
+
+    #[inline(always)]
     fn build_cells(&mut self, p: &Packing, mx: usize, my: usize, k: f64) {
         let n = p.n();
         let l = p.box_l;
@@ -269,39 +290,74 @@ impl NeighborList {
             self.cell_members[fill[c] as usize] = i as u32;
             fill[c] += 1;
         }
-        self.start.push(0);
-        for i in 0..n {
-            let c = self.cell_of[i] as usize;
-            let (cx, cy) = (c % mx, c / mx);
-            let (xi, yi, ri) = (p.sx[i], p.sy[i], p.radius[i]);
-            for oy in [my - 1, 0, 1] {
-                let ny = (cy + oy) % my;
-                for ox in [mx - 1, 0, 1] {
-                    let nx = (cx + ox) % mx;
-                    let nc = ny * mx + nx;
-                    let (a, b) = (
-                        self.cell_start[nc] as usize,
-                        self.cell_start[nc + 1] as usize,
-                    );
-                    for &jj in &self.cell_members[a..b] {
-                        let j = jj as usize;
-                        if j <= i {
-                            continue;
-                        }
-                        let (dsx0, dsy0) = (p.sx[j] - xi, p.sy[j] - yi);
-                        let (dsx, dsy) = min_image(dsx0, dsy0, l, g);
-                        let rx = dsx + g * dsy;
-                        let sigma = ri + p.radius[j];
-                        let cut = sigma + skin;
-                        if rx * rx + dsy * dsy < cut * cut {
-                            self.partner.push(jj);
-                            self.shift.push([dsx - dsx0, dsy - dsy0]);
-                            self.inv_sigma.push(1.0 / sigma);
-                        }
-                    }
+        // Rows in the order of i; partners in stencil order, ascending within a cell (members
+        // were filled in index order, so j > i is a suffix of each cell). The distance test is
+        // branch-free: every candidate is written at the end of the list and kept by advancing
+        // the length (about half the candidates are kept, a branch would mispredict often), in
+        // buffers sized for every candidate up front.
+        // The 3 × 3 cells around cell c (periodic), in the order rows cy − 1, cy, cy + 1 and
+        // within a row columns cx − 1, cx, cx + 1; without integer division (mx, my ≥ 3).
+        let stencil = |c: usize| {
+            let (cy, cx) = (c / mx, c - (c / mx) * mx);
+            let prev = |v: usize, m: usize| if v == 0 { m - 1 } else { v - 1 };
+            let next = |v: usize, m: usize| if v + 1 == m { 0 } else { v + 1 };
+            let cols = [prev(cx, mx), cx, next(cx, mx)];
+            let rows = [prev(cy, my), cy, next(cy, my)];
+            let mut out = [0usize; 9];
+            for (r, &y) in rows.iter().enumerate() {
+                for (q, &x) in cols.iter().enumerate() {
+                    out[3 * r + q] = y * mx + x;
                 }
             }
-            self.start.push(self.partner.len() as u32);
+            out
+        };
+        let size = |c: usize| (self.cell_start[c + 1] - self.cell_start[c]) as usize;
+        let bound: usize = (0..ncell)
+            .map(|c| size(c) * stencil(c).into_iter().map(size).sum::<usize>())
+            .sum();
+        self.partner.resize(bound, 0);
+        self.shift.resize(bound, [0.0; 2]);
+        let (partner, shift) = (&mut self.partner[..], &mut self.shift[..]);
+        let (sx, sy, radius) = (&p.sx[..n], &p.sy[..n], &p.radius[..n]);
+        // Minimum image as in `min_image`, with 1/L multiplied instead of L divided: the two
+        // ratios differ by an ulp at most, which changes a rounding only within an ulp of a
+        // half-integer, i.e. for separations near L/2 > the cut-off: the listed pairs and their
+        // shifts are the same bits.
+        let inv_l = 1.0 / l;
+        self.start.push(0);
+        let mut len = 0usize;
+        for i in 0..n {
+            let (xi, yi, ri) = (sx[i], sy[i], radius[i]);
+            for nc in stencil(self.cell_of[i] as usize) {
+                let (a, b) = (
+                    self.cell_start[nc] as usize,
+                    self.cell_start[nc + 1] as usize,
+                );
+                let members = &self.cell_members[a..b];
+                let below = members.iter().filter(|&&m| m as usize <= i).count();
+                for &jj in &members[below..] {
+                    let j = jj as usize;
+                    let (dsx0, dsy0) = (sx[j] - xi, sy[j] - yi);
+                    let dsy = dsy0 - l * (dsy0 * inv_l).round();
+                    let rx0 = dsx0 + g * dsy;
+                    let dsx = dsx0 - l * (rx0 * inv_l).round();
+                    let rx = dsx + g * dsy;
+                    let cut = ri + radius[j] + skin;
+                    partner[len] = jj;
+                    shift[len] = [dsx - dsx0, dsy - dsy0];
+                    len += (rx * rx + dsy * dsy < cut * cut) as usize;
+                }
+            }
+            self.start.push(len as u32);
+        }
+        self.partner.truncate(len);
+        self.shift.truncate(len);
+        for i in 0..n {
+            let ri = p.radius[i];
+            for k in self.start[i] as usize..self.start[i + 1] as usize {
+                let sigma = ri + p.radius[self.partner[k] as usize];
+                self.inv_sigma.push(1.0 / sigma);
+            }
         }
     }
 
