@@ -16,14 +16,13 @@
 //! Fill-reducing order: geometric nested dissection of
 //! the contact graph (bisect at the median coordinate, alternating x and y; the separator is the
 //! smaller of the two sides' boundary sets, numbered after both halves), both dofs of a particle
-//! kept together. The matrix is assembled straight into CSC with `u32` indices; the numeric
-//! LDLᵀ is `sprs-ldl` (Tim Davis's LDL: scalar code, no pivoting, a fixed operation order, hence
-//! the same bits on every CPU); L is then kept in 2×2 blocks for the solves ([`HessianFactor`]).
+//! kept together. The factorization ([`block_ldl`]) is Tim Davis's up-looking LDL run on the
+//! particles' 2×2 blocks (no pivoting, a fixed operation order, no FMA, hence the same bits on
+//! every CPU; checked against `sprs-ldl`'s scalar LDL in the unit tests), and L is kept in 2×2
+//! blocks for the solves ([`HessianFactor`]).
 
 use super::hessian::Hessian;
 use super::Packing;
-use sprs::{PermOwnedI, SymmetryCheck};
-use sprs_ldl::LdlNumeric;
 
 /// Relative shift δ of the factored matrix (see the module doc).
 const SHIFT: f64 = 1e-8;
@@ -110,12 +109,9 @@ impl HessianFactor {
             blocks[i].push((j, block));
             blocks[j].push((i, block));
         }
-        let (mut indptr, mut indices, mut data) = (
-            Vec::with_capacity(2 * n + 1),
-            Vec::with_capacity(4 * n + 8 * np),
-            Vec::with_capacity(4 * n + 8 * np),
-        );
-        indptr.push(0u32);
+        // Each particle's blocks, sorted by neighbour, a neighbour touched through two images
+        // summed into one block; all blocks are symmetric, kept as [a, b, d] = [[a, b], [b, d]].
+        let mut merged_all: Vec<Vec<(usize, [f64; 3])>> = Vec::with_capacity(n);
         for (i, list) in blocks.iter_mut().enumerate() {
             let [a, b, d] = if active[i] {
                 diag[i]
@@ -135,16 +131,7 @@ impl HessianFactor {
                     _ => merged.push((j, k)),
                 }
             }
-            for col in 0..2 {
-                for &(j, [a, b, d]) in &merged {
-                    let (upper, lower) = if col == 0 { (a, b) } else { (b, d) };
-                    indices.push((2 * j) as u32);
-                    data.push(upper);
-                    indices.push((2 * j + 1) as u32);
-                    data.push(lower);
-                }
-                indptr.push(indices.len() as u32);
-            }
+            merged_all.push(merged);
         }
         if let Some(o) = order {
             let mut seen = vec![false; n];
@@ -156,71 +143,22 @@ impl HessianFactor {
                 return None;
             }
         }
-        let perm: Vec<usize> = match order {
-            Some(o) => o.iter().flat_map(|&i| [2 * i, 2 * i + 1]).collect(),
-            None => nested_dissection(&p.real_positions_wrapped(), &adjacency)
-                .iter()
-                .flat_map(|&i| [2 * i, 2 * i + 1])
-                .collect(),
+        let ord: Vec<usize> = match order {
+            Some(o) => o.to_vec(),
+            None => nested_dissection(&p.real_positions_wrapped(), &adjacency),
         };
-        let mat = sprs::CsMatI::<f64, u32>::new_csc((2 * n, 2 * n), indptr, indices, data);
-        let ldl = LdlNumeric::new_perm(
-            mat.view(),
-            PermOwnedI::new(perm.iter().map(|&k| k as u32).collect::<Vec<u32>>()),
-            SymmetryCheck::DontCheckSymmetry,
-        )
-        .ok()?;
-        if !ldl.d().iter().all(|&d| d > 0.0 && d.is_finite()) {
-            return None;
-        }
-        let l = ldl.l();
-        if !l.data().iter().all(|v| v.is_finite()) {
-            return None;
-        }
-        let m = perm.len();
-        let nb = m / 2;
-        let indptr = l.indptr();
-        let cp: Vec<usize> = indptr.raw_storage().iter().map(|&k| k as usize).collect();
-        let li: Vec<usize> = l.indices().iter().map(|&k| k as usize).collect();
-        let lv = l.data();
-        // Block columns: merge the sorted row lists of columns 2k and 2k + 1.
-        let mut ldiag = vec![0.0f64; nb];
-        let (mut colptr, mut rows, mut cvals) = (vec![0u32], Vec::new(), Vec::<[f32; 4]>::new());
-        for k in 0..nb {
-            let (mut p, pe) = (cp[2 * k], cp[2 * k + 1]);
-            let (mut q, qe) = (cp[2 * k + 1], cp[2 * k + 2]);
-            if p < pe && li[p] == 2 * k + 1 {
-                ldiag[k] = lv[p];
-                p += 1;
-            }
-            while p < pe || q < qe {
-                let bi = match (p < pe, q < qe) {
-                    (true, true) => (li[p] / 2).min(li[q] / 2),
-                    (true, false) => li[p] / 2,
-                    _ => li[q] / 2,
-                };
-                let mut blk = [0.0f32; 4];
-                while p < pe && li[p] / 2 == bi {
-                    blk[2 * (li[p] % 2)] = lv[p] as f32;
-                    p += 1;
-                }
-                while q < qe && li[q] / 2 == bi {
-                    blk[2 * (li[q] % 2) + 1] = lv[q] as f32;
-                    q += 1;
-                }
-                rows.push(bi as u32);
-                cvals.push(blk);
-            }
-            colptr.push(rows.len() as u32);
-        }
+        let (colptr, rows, cvals, ldiag, dinv) = block_ldl(&merged_all, &ord)?;
+        let nnz = 4 * rows.len() + n;
         Some(HessianFactor::from_block_columns(
-            perm.iter().map(|&k| k as u32).collect(),
+            ord.iter()
+                .flat_map(|&i| [2 * i as u32, 2 * i as u32 + 1])
+                .collect(),
             colptr,
             rows,
             cvals,
             ldiag,
-            ldl.d().iter().map(|&d| 1.0 / d).collect(),
-            li.len(),
+            dinv,
+            nnz,
         ))
     }
 
@@ -330,6 +268,188 @@ impl HessianFactor {
     }
 }
 
+/// A 2×2 block, row-major: [m₀₀, m₀₁, m₁₀, m₁₁].
+type B2 = [f64; 4];
+
+#[inline(always)]
+fn b2_mul(a: B2, b: B2) -> B2 {
+    [
+        a[0] * b[0] + a[1] * b[2],
+        a[0] * b[1] + a[1] * b[3],
+        a[2] * b[0] + a[3] * b[2],
+        a[2] * b[1] + a[3] * b[3],
+    ]
+}
+
+/// aᵀ b.
+#[inline(always)]
+fn b2_tmul(a: B2, b: B2) -> B2 {
+    [
+        a[0] * b[0] + a[2] * b[2],
+        a[0] * b[1] + a[2] * b[3],
+        a[1] * b[0] + a[3] * b[2],
+        a[1] * b[1] + a[3] * b[3],
+    ]
+}
+
+#[inline(always)]
+fn b2_sub(a: B2, b: B2) -> B2 {
+    [a[0] - b[0], a[1] - b[1], a[2] - b[2], a[3] - b[3]]
+}
+
+/// The factor's pieces in the form [`HessianFactor::from_block_columns`] takes.
+type BlockFactor = (Vec<u32>, Vec<u32>, Vec<[f32; 4]>, Vec<f64>, Vec<f64>);
+
+/// LDLᵀ of the symmetric block matrix whose particle q has the blocks `blocks[q]` (neighbour,
+/// [a, b, d]; its own diagonal block included), in the particle order `ord`: Tim Davis's
+/// up-looking LDL (elimination tree, then row k of L from a sparse triangular solve over the
+/// reach of row k's pattern) run on 2×2 blocks, A = L_B D_B L_Bᵀ with unit block-lower L_B and
+/// 2×2 diagonal blocks D_k; then each D_k = l_k d_k l_kᵀ (l_k unit lower, d_k diagonal) and
+/// L = L_B diag(l_k), the scalar LDLᵀ of the same order (unique for a positive definite matrix).
+/// A quarter of the index work of the scalar algorithm, in a fixed operation order. `None` if a
+/// pivot block is not positive definite or an entry is not finite.
+fn block_ldl(blocks: &[Vec<(usize, [f64; 3])>], ord: &[usize]) -> Option<BlockFactor> {
+    #[cfg(target_arch = "x86_64")]
+    {
+        if std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: the CPU supports AVX2 (checked at run time).
+            return unsafe { block_ldl_avx2(blocks, ord) };
+        }
+    }
+    block_ldl_body(blocks, ord)
+}
+
+/// [`block_ldl_body`] compiled for AVX2 (no FMA: the same bits as the baseline build).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn block_ldl_avx2(blocks: &[Vec<(usize, [f64; 3])>], ord: &[usize]) -> Option<BlockFactor> {
+    block_ldl_body(blocks, ord)
+}
+
+#[inline(always)]
+fn block_ldl_body(blocks: &[Vec<(usize, [f64; 3])>], ord: &[usize]) -> Option<BlockFactor> {
+    const NONE: usize = usize::MAX;
+    let nb = ord.len();
+    let mut inv = vec![0usize; nb];
+    for (k, &q) in ord.iter().enumerate() {
+        inv[q] = k;
+    }
+    // Upper block columns of the permuted matrix: (row i < k, block) and the diagonal block.
+    let mut ustart = Vec::with_capacity(nb + 1);
+    let mut upper: Vec<(usize, B2)> = Vec::new();
+    let mut diag = vec![[0.0f64; 4]; nb];
+    ustart.push(0);
+    for (k, &q) in ord.iter().enumerate() {
+        for &(j, [a, b, d]) in &blocks[q] {
+            let i = inv[j];
+            if i < k {
+                upper.push((i, [a, b, b, d]));
+            } else if i == k {
+                diag[k] = [a, b, b, d];
+            }
+        }
+        ustart.push(upper.len());
+    }
+    // Symbolic: elimination tree and the number of blocks in each block column of L.
+    let mut parent = vec![NONE; nb];
+    let mut flag = vec![NONE; nb];
+    let mut lnz = vec![0usize; nb];
+    for k in 0..nb {
+        flag[k] = k;
+        for &(i0, _) in &upper[ustart[k]..ustart[k + 1]] {
+            let mut i = i0;
+            while flag[i] != k {
+                if parent[i] == NONE {
+                    parent[i] = k;
+                }
+                lnz[i] += 1;
+                flag[i] = k;
+                i = parent[i];
+            }
+        }
+    }
+    let mut lp = vec![0usize; nb + 1];
+    for k in 0..nb {
+        lp[k + 1] = lp[k] + lnz[k];
+    }
+    // Numeric.
+    let total = lp[nb];
+    let mut li = vec![0u32; total];
+    let mut lx = vec![[0.0f64; 4]; total];
+    let mut y = vec![[0.0f64; 4]; nb];
+    let mut pattern = vec![0usize; nb];
+    let mut dinv_b = vec![[0.0f64; 4]; nb];
+    let mut dsc = vec![[0.0f64; 3]; nb];
+    flag.fill(NONE);
+    lnz.fill(0);
+    for k in 0..nb {
+        let mut top = nb;
+        flag[k] = k;
+        for &(i0, blk) in &upper[ustart[k]..ustart[k + 1]] {
+            y[i0] = blk;
+            let (mut len, mut i) = (0usize, i0);
+            while flag[i] != k {
+                pattern[len] = i;
+                len += 1;
+                flag[i] = k;
+                i = parent[i];
+            }
+            while len > 0 {
+                top -= 1;
+                len -= 1;
+                pattern[top] = pattern[len];
+            }
+        }
+        let mut dk = diag[k];
+        for &i in &pattern[top..nb] {
+            let yi = y[i];
+            y[i] = [0.0; 4];
+            let (p0, p1) = (lp[i], lp[i] + lnz[i]);
+            for p in p0..p1 {
+                let r = li[p] as usize;
+                y[r] = b2_sub(y[r], b2_mul(lx[p], yi));
+            }
+            // L_ki = y_iᵀ D_i⁻¹ (D_i symmetric), D_k −= L_ki y_i.
+            let lki = b2_tmul(yi, dinv_b[i]);
+            dk = b2_sub(dk, b2_mul(lki, yi));
+            li[p1] = k as u32;
+            lx[p1] = lki;
+            lnz[i] += 1;
+        }
+        // D_k = [[a, s], [s, d]] = l d lᵀ: ℓ = s/a, d₁ = d − ℓ s.
+        let (a, s, d) = (dk[0], 0.5 * (dk[1] + dk[2]), dk[3]);
+        let ell = s / a;
+        let d1 = d - ell * s;
+        if !(a > 0.0 && d1 > 0.0 && a.is_finite() && d1.is_finite()) {
+            return None;
+        }
+        let det = a * d1;
+        dinv_b[k] = [d / det, -s / det, -s / det, a / det];
+        dsc[k] = [a, ell, d1];
+    }
+    // Scalar form: block (r, i) of L = L_B[r, i] l_i.
+    let mut colptr = Vec::with_capacity(nb + 1);
+    let mut rows = Vec::with_capacity(total);
+    let mut cvals = Vec::with_capacity(total);
+    colptr.push(0u32);
+    for i in 0..nb {
+        let ell = dsc[i][1];
+        for p in lp[i]..lp[i] + lnz[i] {
+            let m = lx[p];
+            let blk = [m[0] + m[1] * ell, m[1], m[2] + m[3] * ell, m[3]];
+            if !blk.iter().all(|v| v.is_finite()) {
+                return None;
+            }
+            rows.push(li[p]);
+            cvals.push(blk.map(|v| v as f32));
+        }
+        colptr.push(rows.len() as u32);
+    }
+    let ldiag = dsc.iter().map(|d| d[1]).collect();
+    let dinv = dsc.iter().flat_map(|d| [1.0 / d[0], 1.0 / d[2]]).collect();
+    Some((colptr, rows, cvals, ldiag, dinv))
+}
+
 /// Σ_b B_b x[idx_b] over 2×2 blocks B = [b₀₀, b₀₁, b₁₀, b₁₁] and particle pairs
 /// x[idx] = (x[2 idx], x[2 idx + 1]), in lanes: block b adds (b₀₀u, b₀₁v, b₁₀u, b₁₁v) to the
 /// four lanes of accumulator b mod 4 (one 4-wide multiply and add per block under AVX2), and at
@@ -437,6 +557,110 @@ fn dissect(
 mod tests {
     use super::*;
     use rand::{RngExt, SeedableRng};
+
+    /// The block LDLᵀ against an independent implementation, `sprs-ldl`'s scalar LDL (Tim
+    /// Davis's algorithm on the 2N × 2N CSC matrix), in the same random particle order, on a
+    /// periodic triangular spring network with random stiffnesses (a Hessian-like positive
+    /// definite matrix, shifted as the factorization shifts it): L (stored in f32: ≤ 1e-6 of
+    /// max|L|, single-precision rounding 6e-8 with margin) and D (f64: 1e-9 relative, rounding
+    /// in a different operation order on a well-conditioned matrix).
+    #[test]
+    fn block_ldl_matches_scalar_sprs_ldl() {
+        use sprs::{PermOwnedI, SymmetryCheck};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
+        let side = 9usize;
+        let nb = side * side;
+        let mut blocks: Vec<Vec<(usize, [f64; 3])>> = vec![Vec::new(); nb];
+        let mut diag = vec![[0.0f64; 3]; nb];
+        for y in 0..side {
+            for x in 0..side {
+                let i = y * side + x;
+                for (dx, dy) in [(1usize, 0usize), (0, 1), (1, 1)] {
+                    let j = ((y + dy) % side) * side + (x + dx) % side;
+                    let th = rng.random::<f64>() * std::f64::consts::PI;
+                    let (c, s) = (th.cos(), th.sin());
+                    let (kn, kt) = (0.5 + rng.random::<f64>(), 0.1 * rng.random::<f64>());
+                    let k = [
+                        kn * c * c + kt * s * s,
+                        (kn - kt) * c * s,
+                        kn * s * s + kt * c * c,
+                    ];
+                    blocks[i].push((j, k.map(|v| -v)));
+                    blocks[j].push((i, k.map(|v| -v)));
+                    for t in 0..3 {
+                        diag[i][t] += k[t];
+                        diag[j][t] += k[t];
+                    }
+                }
+            }
+        }
+        for i in 0..nb {
+            let d = diag[i];
+            blocks[i].push((i, [d[0] + 1e-3, d[1], d[2] + 1e-3]));
+            blocks[i].sort_unstable_by_key(|e| e.0);
+        }
+        let mut ord: Vec<usize> = (0..nb).collect();
+        for k in (1..nb).rev() {
+            ord.swap(k, rng.random_range(0..=k));
+        }
+        let (colptr, rows, cvals, ldiag, dinv) = block_ldl(&blocks, &ord).expect("factor");
+        // The same matrix in scalar CSC, factored by sprs-ldl.
+        let (mut indptr, mut indices, mut data) = (vec![0usize], Vec::new(), Vec::new());
+        for list in &blocks {
+            for col in 0..2 {
+                for &(j, [a, b, d]) in list {
+                    let (u, l) = if col == 0 { (a, b) } else { (b, d) };
+                    indices.extend([2 * j, 2 * j + 1]);
+                    data.extend([u, l]);
+                }
+                indptr.push(indices.len());
+            }
+        }
+        let mat = sprs::CsMat::new_csc((2 * nb, 2 * nb), indptr, indices, data);
+        let perm: Vec<usize> = ord.iter().flat_map(|&i| [2 * i, 2 * i + 1]).collect();
+        let ldl = sprs_ldl::LdlNumeric::new_perm(
+            mat.view(),
+            PermOwnedI::new(perm),
+            SymmetryCheck::DontCheckSymmetry,
+        )
+        .expect("sprs-ldl");
+        let m = 2 * nb;
+        let mut dense_ref = vec![vec![0.0f64; m]; m];
+        for (v, (r, c)) in ldl.l().iter() {
+            dense_ref[r][c] = *v;
+        }
+        let mut dense = vec![vec![0.0f64; m]; m];
+        for k in 0..nb {
+            dense[2 * k + 1][2 * k] = ldiag[k];
+            for e in colptr[k] as usize..colptr[k + 1] as usize {
+                let r = rows[e] as usize;
+                let b = cvals[e];
+                dense[2 * r][2 * k] = f64::from(b[0]);
+                dense[2 * r][2 * k + 1] = f64::from(b[1]);
+                dense[2 * r + 1][2 * k] = f64::from(b[2]);
+                dense[2 * r + 1][2 * k + 1] = f64::from(b[3]);
+            }
+        }
+        let lmax = dense_ref
+            .iter()
+            .flatten()
+            .fold(0.0f64, |a, &v| a.max(v.abs()));
+        let mut worst = 0.0f64;
+        for r in 0..m {
+            for c in 0..r {
+                worst = worst.max((dense[r][c] - dense_ref[r][c]).abs());
+            }
+        }
+        assert!(
+            lmax > 0.1 && worst <= 1e-6 * lmax,
+            "max |ΔL| = {worst:e} (max|L| {lmax})"
+        );
+        for (k, (&di, &dr)) in dinv.iter().zip(ldl.d()).enumerate() {
+            assert!((di * dr - 1.0).abs() < 1e-9, "D[{k}]: 1/{di} vs {dr}");
+        }
+        // Fill: sprs-ldl's scalar pattern is the block pattern (every block of L is dense here).
+        assert_eq!(ldl.l().nnz(), 4 * rows.len() + nb);
+    }
 
     /// A factor with random block structure and entries (nb particles), its blocks as the
     /// factorization stores them, and the dense L (unit lower triangular, permuted order).
