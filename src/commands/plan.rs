@@ -10,9 +10,9 @@ use std::fmt::Write as _;
 /// machine (2-core Debian 12 VM; `configs/paper.toml`: N = 2048, φ = 0.95, ftol = 1e-12, warm
 /// start + Newton polish from 1e-5 with the lagged-factor CG). Source: the median of three
 /// `memsweep plan jobs/paper.toml --measure` (BENCHMARKS.md, "plan"). Used without `--measure`.
-pub const RECORDED_US_PER_PARTICLE_AQS_STEP: f64 = 3.35;
+pub const RECORDED_US_PER_PARTICLE_AQS_STEP: f64 = 2.97;
 /// The same for one AQRD step (ξ = 1, the job's first ξ; the same source).
-pub const RECORDED_US_PER_PARTICLE_AQRD_STEP: f64 = 2.45;
+pub const RECORDED_US_PER_PARTICLE_AQRD_STEP: f64 = 2.26;
 
 /// Cost of one quasistatic step at a job's N, per protocol, in milliseconds.
 #[derive(Debug, Clone, Copy, PartialEq)]
