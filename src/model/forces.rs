@@ -188,11 +188,12 @@ const BLOCK: usize = 256;
 /// the list (the x and y lanes of one pair operation are the two scalar operations), so the
 /// layout changes no bit (checked against the scalar reference `reference_kernel` in the unit
 /// tests).
+///
 /// Where the CPU has AVX2 the whole loop runs as [`kernel_avx2`]: the pair law in 4 lanes and
 /// three-operand instructions everywhere, with the same IEEE operations in the same order per
 /// pair (square root, multiply, subtract and divide are correctly rounded; Rust never contracts
 /// into FMA), so both builds give the same bits — a task's results do not depend on the CPU it
-/// lands on (unit test `avx2_kernel_is_bit_identical_to_baseline`).
+/// lands on (the same unit test runs both builds).
 fn kernel<L: PairLaw>(
     law: L,
     p: &Packing,
@@ -211,6 +212,7 @@ fn kernel<L: PairLaw>(
     kernel_body(law, p, list, scratch, fx, fy)
 }
 
+/// [`kernel_body`] compiled for AVX2 (see [`kernel`]).
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
 fn kernel_avx2<L: PairLaw>(
@@ -224,6 +226,7 @@ fn kernel_avx2<L: PairLaw>(
     kernel_body(law, p, list, scratch, fx, fy)
 }
 
+/// The phases of [`kernel`], for either build.
 #[inline(always)]
 fn kernel_body<L: PairLaw>(
     law: L,
@@ -420,6 +423,43 @@ mod tests {
         (fx, fy, ev)
     }
 
+    /// One evaluation by the baseline build or (`avx2`, only where the CPU has it) the AVX2
+    /// build of the kernel, into force arrays that start non-zero (the kernel must overwrite).
+    fn run_kernel(
+        law: Potential,
+        avx2: bool,
+        p: &Packing,
+        list: &NeighborList,
+        scratch: &mut Scratch,
+    ) -> (Vec<f64>, Vec<f64>, Evaluation) {
+        fn go<L: PairLaw>(
+            law: L,
+            avx2: bool,
+            p: &Packing,
+            list: &NeighborList,
+            s: &mut Scratch,
+            fx: &mut [f64],
+            fy: &mut [f64],
+        ) -> Evaluation {
+            #[cfg(target_arch = "x86_64")]
+            if avx2 {
+                assert!(std::arch::is_x86_feature_detected!("avx2"));
+                // SAFETY: AVX2 checked just above.
+                return unsafe { kernel_avx2(law, p, list, s, fx, fy) };
+            }
+            assert!(!avx2, "no AVX2 build on this architecture");
+            kernel_body(law, p, list, s, fx, fy)
+        }
+        let n = p.n();
+        let (mut fx, mut fy) = (vec![1.0; n], vec![1.0; n]);
+        let ev = match law {
+            Potential::Hertz => go(Hertz, avx2, p, list, scratch, &mut fx, &mut fy),
+            Potential::Harmonic => go(Harmonic, avx2, p, list, scratch, &mut fx, &mut fy),
+            Potential::Power(a) => go(Power(a), avx2, p, list, scratch, &mut fx, &mut fy),
+        };
+        (fx, fy, ev)
+    }
+
     /// The kernel (baseline and, where the CPU has it, AVX2 build) gives the same bits —
     /// forces, energy, virial, contacts — as the plain reference loop, on sheared random
     /// packings of several sizes (lists across block boundaries and lane remainders), for all
@@ -454,40 +494,13 @@ mod tests {
                     rev.contacts > n / 2 && rev.energy > 0.0,
                     "{law:?} n {n}: {rev:?}"
                 );
-                let mut builds: Vec<(&str, Evaluation, Vec<f64>, Vec<f64>)> = Vec::new();
-                let (mut fx, mut fy) = (vec![1.0; n], vec![1.0; n]);
-                let ev = match law {
-                    Potential::Hertz => {
-                        kernel_body(Hertz, &p, &list, &mut scratch, &mut fx, &mut fy)
-                    }
-                    Potential::Harmonic => {
-                        kernel_body(Harmonic, &p, &list, &mut scratch, &mut fx, &mut fy)
-                    }
-                    Potential::Power(a) => {
-                        kernel_body(Power(a), &p, &list, &mut scratch, &mut fx, &mut fy)
-                    }
-                };
-                builds.push(("baseline", ev, fx, fy));
+                let mut builds =
+                    vec![("baseline", run_kernel(law, false, &p, &list, &mut scratch))];
                 #[cfg(target_arch = "x86_64")]
                 if std::arch::is_x86_feature_detected!("avx2") {
-                    let (mut fx, mut fy) = (vec![1.0; n], vec![1.0; n]);
-                    // SAFETY: AVX2 checked above.
-                    let ev = unsafe {
-                        match law {
-                            Potential::Hertz => {
-                                kernel_avx2(Hertz, &p, &list, &mut scratch, &mut fx, &mut fy)
-                            }
-                            Potential::Harmonic => {
-                                kernel_avx2(Harmonic, &p, &list, &mut scratch, &mut fx, &mut fy)
-                            }
-                            Potential::Power(a) => {
-                                kernel_avx2(Power(a), &p, &list, &mut scratch, &mut fx, &mut fy)
-                            }
-                        }
-                    };
-                    builds.push(("avx2", ev, fx, fy));
+                    builds.push(("avx2", run_kernel(law, true, &p, &list, &mut scratch)));
                 }
-                for (build, ev, fx, fy) in builds {
+                for (build, (fx, fy, ev)) in builds {
                     assert_eq!(bits(&fx), bits(&rx), "{build} {law:?} n {n}: fx");
                     assert_eq!(bits(&fy), bits(&ry), "{build} {law:?} n {n}: fy");
                     assert_eq!(sums(ev), sums(rev), "{build} {law:?} n {n}: sums");
