@@ -16,7 +16,7 @@
 //! Fill-reducing order: geometric nested dissection of
 //! the contact graph (bisect at the median coordinate, alternating x and y; the separator is the
 //! smaller of the two sides' boundary sets, numbered after both halves), both dofs of a particle
-//! kept together. The factorization ([`block_ldl`]) is Tim Davis's up-looking LDL run on the
+//! kept together. The factorization (`block_ldl`) is Tim Davis's up-looking LDL run on the
 //! particles' 2×2 blocks (no pivoting, a fixed operation order, no FMA, hence the same bits on
 //! every CPU; checked against `sprs-ldl`'s scalar LDL in the unit tests), and L is kept in 2×2
 //! blocks for the solves ([`HessianFactor`]).
