@@ -100,39 +100,6 @@ impl HessianFactor {
         if !(mean > 0.0 && mean.is_finite()) {
             return None;
         }
-        // CSC of the 2N × 2N matrix, assembled per particle: its blocks sorted by neighbour, a
-        // neighbour touched through two images summed into one block.
-        let mut blocks: Vec<Vec<(usize, [f64; 3])>> = vec![Vec::new(); n];
-        for k in 0..np {
-            let (i, j) = (h.pi[k] as usize, h.pj[k] as usize);
-            let block = [-h.kxx[k], -h.kxy[k], -h.kyy[k]];
-            blocks[i].push((j, block));
-            blocks[j].push((i, block));
-        }
-        // Each particle's blocks, sorted by neighbour, a neighbour touched through two images
-        // summed into one block; all blocks are symmetric, kept as [a, b, d] = [[a, b], [b, d]].
-        let mut merged_all: Vec<Vec<(usize, [f64; 3])>> = Vec::with_capacity(n);
-        for (i, list) in blocks.iter_mut().enumerate() {
-            let [a, b, d] = if active[i] {
-                diag[i]
-            } else {
-                [mean, 0.0, mean]
-            };
-            list.push((i, [a + SHIFT * mean, b, d + SHIFT * mean]));
-            list.sort_unstable_by_key(|e| e.0);
-            let mut merged: Vec<(usize, [f64; 3])> = Vec::with_capacity(list.len());
-            for &(j, k) in list.iter() {
-                match merged.last_mut() {
-                    Some((lj, lk)) if *lj == j => {
-                        for t in 0..3 {
-                            lk[t] += k[t];
-                        }
-                    }
-                    _ => merged.push((j, k)),
-                }
-            }
-            merged_all.push(merged);
-        }
         if let Some(o) = order {
             let mut seen = vec![false; n];
             if o.len() != n
@@ -143,11 +110,40 @@ impl HessianFactor {
                 return None;
             }
         }
+        // Each particle's blocks (its own diagonal block included), sorted by neighbour, a
+        // neighbour touched through two images summed into one block; all blocks are
+        // symmetric, kept as [a, b, d] = [[a, b], [b, d]].
+        let mut blocks: Vec<Vec<(usize, [f64; 3])>> = vec![Vec::new(); n];
+        for k in 0..np {
+            let (i, j) = (h.pi[k] as usize, h.pj[k] as usize);
+            let block = [-h.kxx[k], -h.kxy[k], -h.kyy[k]];
+            blocks[i].push((j, block));
+            blocks[j].push((i, block));
+        }
+        for (i, list) in blocks.iter_mut().enumerate() {
+            let [a, b, d] = if active[i] {
+                diag[i]
+            } else {
+                [mean, 0.0, mean]
+            };
+            list.push((i, [a + SHIFT * mean, b, d + SHIFT * mean]));
+            list.sort_unstable_by_key(|e| e.0);
+            // `dedup_by` hands (later, kept earlier): sums run left to right.
+            list.dedup_by(|(j, k), (lj, lk)| {
+                if j != lj {
+                    return false;
+                }
+                for t in 0..3 {
+                    lk[t] += k[t];
+                }
+                true
+            });
+        }
         let ord: Vec<usize> = match order {
             Some(o) => o.to_vec(),
             None => nested_dissection(&p.real_positions_wrapped(), &adjacency),
         };
-        let (colptr, rows, cvals, ldiag, dinv) = block_ldl(&merged_all, &ord)?;
+        let (colptr, rows, cvals, ldiag, dinv) = block_ldl(&blocks, &ord)?;
         let nnz = 4 * rows.len() + n;
         Some(HessianFactor::from_block_columns(
             ord.iter()
@@ -281,15 +277,9 @@ fn b2_mul(a: B2, b: B2) -> B2 {
     ]
 }
 
-/// aᵀ b.
 #[inline(always)]
-fn b2_tmul(a: B2, b: B2) -> B2 {
-    [
-        a[0] * b[0] + a[2] * b[2],
-        a[0] * b[1] + a[2] * b[3],
-        a[1] * b[0] + a[3] * b[2],
-        a[1] * b[1] + a[3] * b[3],
-    ]
+fn b2_transpose(a: B2) -> B2 {
+    [a[0], a[2], a[1], a[3]]
 }
 
 #[inline(always)]
@@ -410,7 +400,7 @@ fn block_ldl_body(blocks: &[Vec<(usize, [f64; 3])>], ord: &[usize]) -> Option<Bl
                 y[r] = b2_sub(y[r], b2_mul(lx[p], yi));
             }
             // L_ki = y_iᵀ D_i⁻¹ (D_i symmetric), D_k −= L_ki y_i.
-            let lki = b2_tmul(yi, dinv_b[i]);
+            let lki = b2_mul(b2_transpose(yi), dinv_b[i]);
             dk = b2_sub(dk, b2_mul(lki, yi));
             li[p1] = k as u32;
             lx[p1] = lki;

@@ -290,11 +290,6 @@ impl NeighborList {
             self.cell_members[fill[c] as usize] = i as u32;
             fill[c] += 1;
         }
-        // Rows in the order of i; partners in stencil order, ascending within a cell (members
-        // were filled in index order, so j > i is a suffix of each cell). The distance test is
-        // branch-free: every candidate is written at the end of the list and kept by advancing
-        // the length (about half the candidates are kept, a branch would mispredict often), in
-        // buffers sized for every candidate up front.
         // The 3 × 3 cells around cell c (periodic), in the order rows cy − 1, cy, cy + 1 and
         // within a row columns cx − 1, cx, cx + 1; without integer division (mx, my ≥ 3).
         let stencil = |c: usize| {
@@ -324,6 +319,11 @@ impl NeighborList {
         // half-integer, i.e. for separations near L/2 > the cut-off: the listed pairs and their
         // shifts are the same bits.
         let inv_l = 1.0 / l;
+        // Rows in the order of i; partners in stencil order, ascending within a cell (members
+        // were filled in index order, so j > i is a suffix of each cell). The distance test is
+        // branch-free: every candidate is written at the end of the list and kept by advancing
+        // the length (about half the candidates are kept, a branch would mispredict often), in
+        // buffers sized for every candidate up front.
         self.start.push(0);
         let mut len = 0usize;
         for i in 0..n {
