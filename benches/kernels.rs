@@ -8,7 +8,6 @@ use memsweep::drive::step::Mode;
 use memsweep::drive::Driver;
 use memsweep::measure::moduli::Hessian;
 use memsweep::measure::structure::rattlers;
-use memsweep::minimize::{Fire, FireParams};
 use memsweep::model::{ForceField, Packing, Potential};
 use memsweep::simulate::{initial_state, task_pattern, Protocol, Task};
 use memsweep::Config;
@@ -47,17 +46,16 @@ fn kernels(cr: &mut Criterion) {
         g.bench_function(format!("aqs_step_ftol_{ftol:.0e}"), |b| {
             b.iter_batched(
                 || {
-                    let mut params = FireParams::from_config(&c.minimizer);
-                    params.ftol = ftol;
-                    Driver::new(
-                        p.clone(),
-                        ForceField::new(potential, c.neighbors.skin),
-                        Fire::new(params),
-                        Mode::Aqs {
-                            strain_step: 1e-4,
-                            strain_offset: 0.0,
-                        },
-                    )
+                    let mut cf = c.clone();
+                    cf.minimizer.ftol = ftol;
+                    let mode = Mode::Aqs {
+                        strain_step: 1e-4,
+                        strain_offset: 0.0,
+                    };
+                    // Relaxed (and its factor made) outside the timed part.
+                    let mut d = Driver::from_config(&cf, p.clone(), mode);
+                    d.relax(None).unwrap();
+                    d
                 },
                 |mut d| black_box(d.step_to(1, None).unwrap()),
                 criterion::BatchSize::LargeInput,
@@ -85,12 +83,9 @@ fn kernels(cr: &mut Criterion) {
                     pattern: pattern.clone(),
                     step: 1e-4 * p.box_l,
                 };
-                Driver::new(
-                    p.clone(),
-                    ForceField::new(potential, c.neighbors.skin),
-                    Fire::new(FireParams::from_config(&c.minimizer)),
-                    mode,
-                )
+                let mut d = Driver::from_config(&c, p.clone(), mode);
+                d.relax(None).unwrap();
+                d
             },
             |mut d| black_box(d.step_to(1, None).unwrap()),
             criterion::BatchSize::LargeInput,

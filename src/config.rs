@@ -110,9 +110,20 @@ pub struct Minimizer {
     pub alpha0: f64,
     /// Mixing decay factor f_α.
     pub f_alpha: f64,
-    /// Start each step from the previous step's non-affine relaxation, extrapolated (off by
-    /// default: it can change which minimum a step reaches; see BENCHMARKS.md).
-    pub warm_start: bool,
+    /// Removed (it reused the last step's whole relaxation, mirrored at a reversal, and could
+    /// undo a plastic event): kept only to give a clear error instead of "unknown key".
+    #[serde(skip_serializing)]
+    pub warm_start: Option<toml::Value>,
+    /// Branch continuation of elastic steps (`minimize::branch`): from the affinely driven
+    /// state, the chord iteration with the factor of the last verified minimum (the tangent
+    /// predictor, then corrections); a step where it does not contract is redone by FIRE (off
+    /// by default: plain FIRE).
+    pub continuation: bool,
+    /// The invariants of every step (PHYSICS.md §12): the energy gained is at most the work
+    /// done, and the accepted state is a minimum (Sylvester inertia of the Hessian's LDLᵀ
+    /// factor) — checked after every Newton polish and every refactorization; a violation is
+    /// redone with plain FIRE, and if that violates too the task fails. On by default.
+    pub check_invariants: bool,
     /// Newton–CG polish once max|F| falls below this value (0 = off, plain FIRE to ftol).
     /// The polish converges to the same minimum FIRE is heading for (it only starts inside the
     /// basin); see BENCHMARKS.md for the equivalence study.
@@ -138,7 +149,9 @@ impl Default for Minimizer {
             f_dec: 0.5,
             alpha0: 0.1,
             f_alpha: 0.99,
-            warm_start: false,
+            warm_start: None,
+            continuation: false,
+            check_invariants: true,
             polish_below: 0.0,
             polish_forcing: 0.0,
             polish_factor: false,
@@ -362,6 +375,16 @@ impl Config {
             true,
             false,
         )?;
+        if m.warm_start.is_some() {
+            return Err(err(
+                source,
+                "[minimizer] warm_start",
+                "was removed: it restarted each step from the last step's relaxation and, at a \
+                 reversal after a plastic event, undid the event; delete the key and use \
+                 `continuation = true` (branch continuation with per-step checks)"
+                    .into(),
+            ));
+        }
         check_range(
             source,
             "[minimizer] polish_below",

@@ -85,6 +85,14 @@ pub enum SimError {
         max_force: f64,
         ftol: f64,
     },
+    /// A step's result violates an invariant of PHYSICS.md §12 even after it was redone with
+    /// plain FIRE (energy gained beyond the work done, or a saddle accepted).
+    #[error("invariant violated during {stage} (step {step}): {what}")]
+    Invariant {
+        stage: String,
+        step: usize,
+        what: String,
+    },
     /// A linear-response solve did not reach its tolerance.
     #[error("linear response ({what}) did not converge: residual {residual:.3e} after {iterations} CG iterations")]
     LinearResponse {

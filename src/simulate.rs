@@ -4,14 +4,14 @@
 
 use crate::config::Config;
 use crate::drive::field::WhiteNoise;
-use crate::drive::step::{minimization_error, Mode};
+use crate::drive::step::{minimization_error, step_error, Mode};
 use crate::drive::{Driver, Pattern, Schedule, StepRecord};
 use crate::error::{SimError, Termination};
 use crate::measure::drops::{stress_drops, StressDrop};
 use crate::measure::loops::{measure_cycle, LoopMeasures};
 use crate::measure::memory::msd_per_cycle;
 use crate::measure::moduli::{linear_response, LinearResponse, SolveOptions};
-use crate::minimize::{Fire, FireParams};
+use crate::minimize::{BranchFactor, Fire, FireParams};
 use crate::model::structure::rattlers;
 use crate::model::{ForceField, Packing, Potential};
 use crate::rng::{stream, Stream};
@@ -87,14 +87,29 @@ pub struct Curve {
     /// σ (AQS) or σ̃ (AQRD).
     pub stress: Vec<f64>,
     pub energy: Vec<f64>,
+    /// Work done by the drive in each step, W = U(affine state) − U(previous step) (0 in row 0;
+    /// PHYSICS.md §12, `drive::step`).
+    pub work: Vec<f64>,
     pub iterations: Vec<u32>,
 }
 
 impl Curve {
+    /// The f64 column of a name in [`crate::store::schema::CURVE_F64`].
+    pub fn column(&self, name: &str) -> &[f64] {
+        match name {
+            "strain" => &self.strain,
+            "stress" => &self.stress,
+            "energy" => &self.energy,
+            "work" => &self.work,
+            _ => panic!("no curve column {name}"),
+        }
+    }
+
     fn push(&mut self, r: &StepRecord) {
         self.strain.push(r.strain);
         self.stress.push(r.stress);
         self.energy.push(r.energy);
+        self.work.push(r.work);
         self.iterations
             .push(r.iterations.min(u32::MAX as u64) as u32);
     }
@@ -130,6 +145,11 @@ pub struct TaskResult {
     pub fire_iterations: u64,
     /// Hessian-vector products of the Newton polish over all driving steps (0 without polish).
     pub hessian_products: u64,
+    /// Driving steps whose first result violated an invariant (§12) and were redone by plain
+    /// FIRE.
+    pub steps_redone: u64,
+    /// Driving steps accepted from the branch continuation (`[minimizer] continuation`).
+    pub steps_continued: u64,
     /// Largest residual max|F| over all steps (projected for AQRD).
     pub max_residual_force: f64,
     /// Per-step curve (empty if `[record] curve = false`).
@@ -210,21 +230,44 @@ pub fn initial_state(
     seed: u64,
     stop: Option<&AtomicBool>,
 ) -> Result<(Packing, u64), SimError> {
-    let mut rng = stream(job_seed, seed, Stream::Packing);
-    let mut p = Packing::random(config.system.n, config.system.phi, &mut rng);
+    let start = {
+        let mut rng = stream(job_seed, seed, Stream::Packing);
+        Packing::random(config.system.n, config.system.phi, &mut rng)
+    };
     let mut fire = fire_for(config);
     fire.params.max_iterations = config.quench.max_iterations;
     let mut ff = force_field(config);
+    let stage = "the quench to the initial state";
+    let mut p = start.clone();
     let stats = fire.minimize(&mut p, &mut ff, None, stop);
     if stats.termination != Termination::Converged {
-        return Err(minimization_error(
-            "the quench to the initial state",
-            0,
-            &stats,
-            config.minimizer.ftol,
-        ));
+        return Err(minimization_error(stage, 0, &stats, config.minimizer.ftol));
+    }
+    if !config.minimizer.check_invariants || is_minimum(&p, &mut ff) {
+        return Ok((p, stats.iterations));
+    }
+    // The polish converged to a saddle (§12): quench again with plain FIRE.
+    fire.params.polish_below = 0.0;
+    let mut p = start;
+    let stats = fire.minimize(&mut p, &mut ff, None, stop);
+    if stats.termination != Termination::Converged {
+        return Err(minimization_error(stage, 0, &stats, config.minimizer.ftol));
+    }
+    if !is_minimum(&p, &mut ff) {
+        return Err(SimError::Invariant {
+            stage: stage.into(),
+            step: 0,
+            what: "the quenched state is not a minimum (a saddle or a singular Hessian), also \
+                   with plain FIRE"
+                .into(),
+        });
     }
     Ok((p, stats.iterations))
+}
+
+/// Whether `p` is a local minimum (Sylvester inertia of its Hessian, `minimize::branch`).
+fn is_minimum(p: &Packing, ff: &mut ForceField) -> bool {
+    BranchFactor::at(p, ff, None).is_some_and(|f| f.is_minimum())
 }
 
 /// The pattern of an AQRD task on its initial state (§7).
@@ -254,12 +297,8 @@ fn summarize_state(p: &Packing, ff: &mut ForceField) -> StateSummary {
     let ev = ff.compute(p, &mut fx, &mut fy);
     let contacts = ff.contacts(p);
     let r = rattlers(p.n(), &contacts);
-    let max_force = fx
-        .iter()
-        .zip(&fy)
-        .map(|(a, b)| a * a + b * b)
-        .fold(0.0, f64::max)
-        .sqrt();
+    let max_force =
+        crate::model::sums::sticky_max(fx.iter().zip(&fy).map(|(a, b)| a * a + b * b)).sqrt();
     StateSummary {
         energy_per_particle: ev.energy / p.n() as f64,
         pressure: ev.pressure(p.box_l),
@@ -379,12 +418,11 @@ pub fn simulate_with(
     let response0 = response(config, &initial, &mut ff, pattern.as_ref());
 
     // §8: ramp and cycles.
-    let mut driver = Driver::new(initial.clone(), ff, fire_for(config), mode);
-    driver.warm_start = config.minimizer.warm_start;
+    let mut driver = Driver::from_config(config, initial.clone(), mode);
     let mut curve = Curve::default();
     let first = driver
         .relax(opts.stop)
-        .map_err(|s| minimization_error("the initial state", 0, &s, ftol))?;
+        .map_err(|s| step_error("the initial state", 0, &s, ftol))?;
     curve.push(&first);
     let mut snapshots: Vec<Packing> = Vec::with_capacity(schedule.cycles + 1);
     let mut fire_iterations = 0u64;
@@ -394,10 +432,10 @@ pub fn simulate_with(
     for s in 1..=total {
         let rec = driver
             .step_to(schedule.position(s), opts.stop)
-            .map_err(|st| minimization_error("a driving step", s, &st, ftol))?;
+            .map_err(|st| step_error("a driving step", s, &st, ftol))?;
         fire_iterations += rec.iterations;
         hessian_products += rec.hessian_products;
-        max_residual = max_residual.max(rec.max_force);
+        max_residual = crate::model::sums::max_sticky(max_residual, rec.max_force);
         curve.push(&rec);
         if schedule.snapshot_index(s).is_some() {
             snapshots.push(driver.packing.clone());
@@ -435,6 +473,8 @@ pub fn simulate_with(
         quench_iterations,
         fire_iterations,
         hessian_products,
+        steps_redone: driver.counts.redone,
+        steps_continued: driver.counts.continued,
         max_residual_force: max_residual,
         curve: if config.record.curve {
             curve

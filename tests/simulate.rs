@@ -342,25 +342,26 @@ fn run_rejects_bad_input_with_exit_code_2() {
     assert!(String::from_utf8_lossy(&o.stderr).contains("no/such.toml: no such file"));
 }
 
-/// Warm start and Newton polish change how a step is minimized, not the minimum of an elastic
-/// branch: at γmax = 0.001 (no plastic event, N = 256) the run with both options gives the same
-/// loop measures and snapshots as plain FIRE, within what the tolerance allows (positions to
-/// ftol/λ_min ≈ 1e-9; stresses, sums over ~N contact terms, to 1e-7 of σmax — seen 1e-9), with
-/// far fewer force evaluations.
+/// Branch continuation and Newton polish change how a step is minimized, not the minimum of an
+/// elastic branch: at γmax = 0.001 (no plastic event, N = 256) the run with both options gives
+/// the same loop measures and snapshots as plain FIRE, within what the tolerance allows
+/// (positions to ftol/λ_min ≈ 1e-9; stresses, sums over ~N contact terms, to 1e-7 of σmax —
+/// seen 1e-9), with far fewer force evaluations.
 #[test]
-fn warm_start_and_polish_keep_elastic_trajectories() {
+fn continuation_and_polish_keep_elastic_trajectories() {
     let mut c = config("configs/small.toml");
     c.minimizer.ftol = 1e-13;
     c.drive.cycles = 2;
     // The presets switch both options on; the reference is plain FIRE.
-    c.minimizer.warm_start = false;
+    c.minimizer.continuation = false;
     c.minimizer.polish_below = 0.0;
     let t = task(Protocol::Aqs, None, 0.001, 2);
     let plain = simulate(&c, &t).unwrap();
-    c.minimizer.warm_start = true;
+    c.minimizer.continuation = true;
     c.minimizer.polish_below = 1e-9;
     let fast = simulate(&c, &t).unwrap();
     assert!(plain.drops.is_empty() && fast.drops.is_empty(), "elastic");
+    assert!(fast.steps_continued > 0 && plain.steps_continued == 0);
     assert!(
         fast.fire_iterations < plain.fire_iterations / 2,
         "{} vs {}",

@@ -13,10 +13,9 @@
 
 use super::CommandError;
 use crate::config::Config;
-use crate::drive::step::{minimization_error, Mode};
+use crate::drive::step::{step_error, Mode};
 use crate::drive::Driver;
 use crate::measure::moduli::{linear_response, SolveOptions};
-use crate::minimize::{Fire, FireParams};
 use crate::model::{ForceField, Potential};
 use crate::simulate::{initial_state, task_pattern, Protocol, Task};
 use serde_json::json;
@@ -45,11 +44,17 @@ pub struct BenchReport {
     pub fire_iterations_per_aqs_step: f64,
     pub hessian_products_per_aqs_step: f64,
     pub hessian_products_per_aqrd_step: f64,
-    pub warm_start: bool,
+    pub continuation: bool,
+    pub check_invariants: bool,
+    /// Steps accepted by the branch continuation / redone after a violation, AQS and AQRD runs.
+    pub steps_continued_aqs: u64,
+    pub steps_redone_aqs: u64,
+    pub steps_continued_aqrd: u64,
+    pub steps_redone_aqrd: u64,
     pub polish_below: f64,
     pub polish_forcing: f64,
     pub polish_factor: bool,
-    /// Sparse factorizations of the polish (`polish_factor`) in the AQS / AQRD runs.
+    /// Sparse factorizations (polish, continuation and stability checks) in the AQS / AQRD runs.
     pub factorizations_aqs: u64,
     pub factorizations_aqrd: u64,
     pub ms_per_aqs_step: f64,
@@ -106,24 +111,23 @@ pub fn bench(args: &BenchArgs) -> Result<BenchReport, CommandError> {
 
     // AQS steps.
     say(&format!("{} AQS steps ...", args.steps));
-    let fire = Fire::new(FireParams::from_config(&c.minimizer));
-    let mut d = Driver::new(
+    let mut d = Driver::from_config(
+        &c,
         p0.clone(),
-        ForceField::new(potential, c.neighbors.skin),
-        fire.clone(),
         Mode::Aqs {
             strain_step: c.drive.strain_step,
             strain_offset: 0.0,
         },
     );
-    d.warm_start = c.minimizer.warm_start;
+    d.relax(None)
+        .map_err(|st| step_error("bench AQS", 0, &st, c.minimizer.ftol))?;
     let (mut iters, mut hp) = (0u64, 0u64);
     let evals_before = d.ff.evaluations();
     let t = Instant::now();
     for s in 1..=args.steps as i64 {
         let r = d
             .step_to(s, None)
-            .map_err(|st| minimization_error("bench AQS", s as usize, &st, c.minimizer.ftol))?;
+            .map_err(|st| step_error("bench AQS", s as usize, &st, c.minimizer.ftol))?;
         iters += r.iterations;
         hp += r.hessian_products;
     }
@@ -162,22 +166,22 @@ pub fn bench(args: &BenchArgs) -> Result<BenchReport, CommandError> {
     };
     let mut ff2 = ForceField::new(potential, c.neighbors.skin);
     let pattern = task_pattern(&c, &task, &p0, &mut ff2);
-    let mut d2 = Driver::new(
+    let mut d2 = Driver::from_config(
+        &c,
         p0.clone(),
-        ff2,
-        fire,
         Mode::Aqrd {
             pattern: pattern.clone(),
             step: c.drive.displacement_step * p0.box_l,
         },
     );
-    d2.warm_start = c.minimizer.warm_start;
+    d2.relax(None)
+        .map_err(|st| step_error("bench AQRD", 0, &st, c.minimizer.ftol))?;
     let (mut iters2, mut hp2) = (0u64, 0u64);
     let t = Instant::now();
     for s in 1..=args.steps as i64 {
         let r = d2
             .step_to(s, None)
-            .map_err(|st| minimization_error("bench AQRD", s as usize, &st, c.minimizer.ftol))?;
+            .map_err(|st| step_error("bench AQRD", s as usize, &st, c.minimizer.ftol))?;
         iters2 += r.iterations;
         hp2 += r.hessian_products;
     }
@@ -213,7 +217,12 @@ pub fn bench(args: &BenchArgs) -> Result<BenchReport, CommandError> {
         fire_iterations_per_aqs_step: iters as f64 / args.steps as f64,
         hessian_products_per_aqs_step: hp as f64 / args.steps as f64,
         hessian_products_per_aqrd_step: hp2 as f64 / args.steps as f64,
-        warm_start: c.minimizer.warm_start,
+        continuation: c.minimizer.continuation,
+        check_invariants: c.minimizer.check_invariants,
+        steps_continued_aqs: d.counts.continued,
+        steps_redone_aqs: d.counts.redone,
+        steps_continued_aqrd: d2.counts.continued,
+        steps_redone_aqrd: d2.counts.redone,
         polish_below: c.minimizer.polish_below,
         polish_forcing: c.minimizer.polish_forcing,
         polish_factor: c.minimizer.polish_factor,
@@ -278,8 +287,8 @@ pub fn print(r: &BenchReport, json_out: bool) {
         println!("{}", json!(r));
     } else {
         println!(
-            "memsweep bench @ {} (N = {}, ftol = {:.0e}, {} steps):\n  force + energy: {:.2} ns/particle (in the run, rebuilds amortized; static {:.2})\n  AQS step: {:.1} FIRE iterations (+{:.1} Hessian products), {:.2} ms\n  AQRD step: {:.1} FIRE iterations (+{:.1} Hessian products), {:.2} ms\n  exact moduli (μ_AQS, μ_AQRD): {:.3} s, {} CG iterations\n  scheduler: {:.0} tasks/s ({} ranks)",
-            r.commit, r.n, r.ftol, r.steps, r.ns_per_particle_force, r.ns_per_particle_force_static, r.fire_iterations_per_aqs_step, r.hessian_products_per_aqs_step, r.ms_per_aqs_step, r.fire_iterations_per_aqrd_step, r.hessian_products_per_aqrd_step, r.ms_per_aqrd_step, r.seconds_exact_moduli, r.cg_iterations_moduli, r.scheduler_tasks_per_second, r.scheduler_ranks
+            "memsweep bench @ {} (N = {}, ftol = {:.0e}, {} steps):\n  force + energy: {:.2} ns/particle (in the run, rebuilds amortized; static {:.2})\n  AQS step: {:.1} force evaluations (+{:.1} Hessian products), {:.2} ms; {} of {} steps by continuation, {} redone, {} factorizations\n  AQRD step: {:.1} force evaluations (+{:.1} Hessian products), {:.2} ms; {} of {} steps by continuation, {} redone, {} factorizations\n  exact moduli (μ_AQS, μ_AQRD): {:.3} s, {} CG iterations\n  scheduler: {:.0} tasks/s ({} ranks)",
+            r.commit, r.n, r.ftol, r.steps, r.ns_per_particle_force, r.ns_per_particle_force_static, r.fire_iterations_per_aqs_step, r.hessian_products_per_aqs_step, r.ms_per_aqs_step, r.steps_continued_aqs, r.steps, r.steps_redone_aqs, r.factorizations_aqs, r.fire_iterations_per_aqrd_step, r.hessian_products_per_aqrd_step, r.ms_per_aqrd_step, r.steps_continued_aqrd, r.steps, r.steps_redone_aqrd, r.factorizations_aqrd, r.seconds_exact_moduli, r.cg_iterations_moduli, r.scheduler_tasks_per_second, r.scheduler_ranks
         );
     }
 }

@@ -191,19 +191,10 @@ fn time_steps(
     p: &crate::model::Packing,
     mode: crate::drive::step::Mode,
 ) -> Result<(f64, f64), CommandError> {
-    use crate::drive::step::minimization_error;
+    use crate::drive::step::step_error;
     use crate::drive::Driver;
-    use crate::minimize::{Fire, FireParams};
-    use crate::model::{ForceField, Potential};
     let c = &job.config;
-    let ff = ForceField::new(Potential::from_alpha(c.system.alpha), c.neighbors.skin);
-    let mut d = Driver::new(
-        p.clone(),
-        ff,
-        Fire::new(FireParams::from_config(&c.minimizer)),
-        mode,
-    );
-    d.warm_start = c.minimizer.warm_start;
+    let mut d = Driver::from_config(c, p.clone(), mode);
     let mut t0 = std::time::Instant::now();
     let mut iters = 0u64;
     for s in 1..=60i64 {
@@ -211,9 +202,9 @@ fn time_steps(
             t0 = std::time::Instant::now();
             iters = 0;
         }
-        let r = d.step_to(s, None).map_err(|st| {
-            minimization_error("the measurement", s as usize, &st, c.minimizer.ftol)
-        })?;
+        let r = d
+            .step_to(s, None)
+            .map_err(|st| step_error("the measurement", s as usize, &st, c.minimizer.ftol))?;
         iters += r.iterations;
     }
     Ok((

@@ -1,15 +1,48 @@
-//! One quasistatic step of either protocol.
+//! One quasistatic step of either protocol, checked (PHYSICS.md §12).
 //!
 //! * AQS (§6): γ ← nΔγ at fixed reduced positions (the affine displacement x ← x + Δγ y), then
-//!   FIRE at fixed γ. Recorded: γ and σ = (1/L²) Σ V' d_x d_y / r.
-//! * AQRD (§7): ũ ← nΔũ, rᵢ ← rᵢ + (Δũ) cᵢ, then FIRE with forces and velocities projected ⊥ c.
+//!   relaxation at fixed γ. Recorded: γ and σ = (1/L²) Σ V' d_x d_y / r.
+//! * AQRD (§7): ũ ← nΔũ, rᵢ ← rᵢ + (Δũ) cᵢ, then relaxation with forces projected ⊥ c.
 //!   Recorded: γ̃ = ũ / (L √(N/3)) and σ̃ = −⟨F|c⟩ √(N/3) / L with F the full residual force.
+//!
+//! **How a step is relaxed.** From the affinely driven state x_a:
+//! 1. with `[minimizer] continuation`, the chord iteration of `minimize::branch` with the factor
+//!    of the last verified minimum: the tangent of the current branch, then corrections. It is
+//!    accepted only if it contracts at every iteration (an elastic step on the branch).
+//! 2. Otherwise (a plastic event, or continuation off) FIRE 2.0 from x_a, with the Newton
+//!    polish of `[minimizer] polish_below` inside the new basin.
+//!
+//! **What every accepted step satisfies** (`[minimizer] check_invariants`, on by default):
+//! * energy balance: U(k) − U(k−1) ≤ W(k) + τ. The drive moves the packing affinely at fixed
+//!   internal coordinates, so the work it does is exactly W(k) = U(x_a) − U(k−1) =
+//!   L² ∫ σ_a ds along the affine path (AQS: ∂U/∂γ = L²σ at fixed reduced positions; AQRD:
+//!   ∂U/∂ũ = −⟨F|c⟩ and σ̃ dγ̃ = −⟨F|c⟩ dũ / L², the same form); relaxation at fixed s(k) only
+//!   dissipates. Expanded in the recorded values, W = L²·½[σ(k−1) + σ(k)]Δs + ½L²[σ(k−1) −
+//!   σ(k)]Δs + ½U_ss Δs² + O(Δs³): the trapezoid, its error at a drop (positive when the stress
+//!   moves against the drive, bounded by ½L²|Δσ||Δs|) and the elastic curvature of the affine
+//!   path (U_ss = L²μ_Born for AQS). W is stored per step (`/curves/work`). τ = 1e-12 (|U(k)| +
+//!   |U(x_a)|) covers the rounding of the two energy sums; the energy a relaxation dissipates in
+//!   an elastic step, ½L²(μ_Born − μ)Δs² ≈ 5e-7 at N = 2048, is 10⁵ times larger, and a step
+//!   that climbs back over an avalanche gains ~1e-3 beyond W.
+//! * the state is a minimum (on the constraint surface for AQRD), by the inertia of the LDLᵀ
+//!   factor of its Hessian (`minimize::branch`), after every FIRE/Newton relaxation and
+//!   whenever the continuation's factor is renewed. A continuation step between two renewals
+//!   is a descent iteration with a positive definite preconditioner, for which a saddle is a
+//!   repelling fixed point (`minimize::branch`).
+//!
+//! A step that violates either is redone from x_a by plain FIRE (no polish, no continuation) and
+//! counted (`steps_redone`); if plain FIRE violates too, the task fails naming the step.
 
 use super::field::Pattern;
+use crate::config::Config;
 use crate::error::{SimError, Termination};
-use crate::minimize::{Fire, FireStats};
-use crate::model::{ForceField, Packing};
+use crate::minimize::branch::{chord, project_force, BranchFactor, CHORD_REFRESH_RATIO};
+use crate::minimize::{Fire, FireParams, FireStats};
+use crate::model::{ForceField, Packing, Potential};
 use std::sync::atomic::AtomicBool;
+
+/// Relative rounding allowance of the energy balance (module doc).
+pub const ENERGY_ROUNDING: f64 = 1e-12;
 
 /// What drives the packing.
 #[derive(Debug, Clone)]
@@ -24,6 +57,19 @@ pub enum Mode {
     Aqrd { pattern: Pattern, step: f64 },
 }
 
+/// How a step's accepted state was reached.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Method {
+    /// Already converged (no relaxation needed).
+    None,
+    /// Branch continuation (chord iteration with the factor of the last minimum).
+    Continuation,
+    /// FIRE 2.0, with the Newton polish where configured.
+    Fire,
+    /// Plain FIRE 2.0 after the first result violated an invariant.
+    Redone,
+}
+
 /// The record of one step (or of the initial state).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct StepRecord {
@@ -32,12 +78,52 @@ pub struct StepRecord {
     /// σ (AQS) or σ̃ (AQRD).
     pub stress: f64,
     pub energy: f64,
+    /// Work done by the drive in this step, W = U(affine state) − U(previous) (0 for the
+    /// initial state; module doc).
+    pub work: f64,
+    /// Force evaluations of the step (FIRE iterations, polish and chord evaluations).
     pub iterations: u64,
     /// Hessian-vector products of the Newton polish (0 without).
     pub hessian_products: u64,
     /// Residual max|F| (projected for AQRD).
     pub max_force: f64,
     pub contacts: usize,
+    pub method: Method,
+}
+
+/// Why a step (or the initial relaxation) produced no state.
+#[derive(Debug, Clone, PartialEq)]
+pub enum StepFailure {
+    /// A minimization did not converge.
+    Minimization(FireStats),
+    /// Plain FIRE's result violates an invariant too (the message says which).
+    Invariant(String),
+}
+
+/// The minimizer options of a driver (from `[minimizer]`).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct DriverOptions {
+    pub continuation: bool,
+    pub check_invariants: bool,
+}
+
+impl Default for DriverOptions {
+    /// Plain FIRE, checked.
+    fn default() -> Self {
+        DriverOptions {
+            continuation: false,
+            check_invariants: true,
+        }
+    }
+}
+
+/// Counts over the steps of a driver.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct StepCounts {
+    /// Steps whose first result violated an invariant and were redone by plain FIRE.
+    pub redone: u64,
+    /// Steps accepted from the branch continuation.
+    pub continued: u64,
 }
 
 /// A packing being driven.
@@ -47,31 +133,56 @@ pub struct Driver {
     pub ff: ForceField,
     pub fire: Fire,
     pub mode: Mode,
+    pub options: DriverOptions,
+    pub counts: StepCounts,
     position: i64,
-    /// Start each step from the previous step's non-affine relaxation, extrapolated
-    /// (`[minimizer] warm_start`; off by default, see BENCHMARKS.md).
-    pub warm_start: bool,
-    /// The non-affine change of the reduced positions in the last step, and that step's
-    /// position increment.
-    last_relaxation: Option<(Vec<f64>, Vec<f64>, i64)>,
-    before: (Vec<f64>, Vec<f64>),
-    scratch: (Vec<f64>, Vec<f64>),
+    /// Energy of the current accepted state (None before the first relaxation).
+    energy: Option<f64>,
+    affine: (Vec<f64>, Vec<f64>),
+}
+
+/// A candidate state of a step, before its checks.
+struct Candidate {
+    stats: FireStats,
+    method: Method,
+    /// Whether the factor cache holds a factor of this very state (renewed in the checks).
+    needs_factor: bool,
 }
 
 impl Driver {
-    /// `packing` must be at position 0 (γ = 0 for AQRD).
+    /// `packing` must be at position 0 (γ = 0 for AQRD). Plain FIRE, checked; see
+    /// [`Driver::from_config`] for the configured minimizer.
     pub fn new(packing: Packing, ff: ForceField, fire: Fire, mode: Mode) -> Driver {
         Driver {
             packing,
             ff,
             fire,
             mode,
+            options: DriverOptions::default(),
+            counts: StepCounts::default(),
             position: 0,
-            warm_start: false,
-            last_relaxation: None,
-            before: (Vec::new(), Vec::new()),
-            scratch: (Vec::new(), Vec::new()),
+            energy: None,
+            affine: (Vec::new(), Vec::new()),
         }
+    }
+
+    /// The driver a config describes: its potential, neighbor skin, minimizer and options.
+    pub fn from_config(config: &Config, packing: Packing, mode: Mode) -> Driver {
+        let ff = ForceField::new(
+            Potential::from_alpha(config.system.alpha),
+            config.neighbors.skin,
+        );
+        let mut d = Driver::new(
+            packing,
+            ff,
+            Fire::new(FireParams::from_config(&config.minimizer)),
+            mode,
+        );
+        d.options = DriverOptions {
+            continuation: config.minimizer.continuation,
+            check_invariants: config.minimizer.check_invariants,
+        };
+        d
     }
 
     /// √(N/3), the factor between ũ/L and γ̃.
@@ -92,7 +203,7 @@ impl Driver {
         }
     }
 
-    fn record(&self, stats: &FireStats) -> StepRecord {
+    fn record(&self, stats: &FireStats, work: f64, method: Method) -> StepRecord {
         let l = self.packing.box_l;
         let stress = match &self.mode {
             Mode::Aqs { .. } => stats.evaluation.shear_stress(l),
@@ -102,21 +213,38 @@ impl Driver {
             strain: self.strain_of(self.position),
             stress,
             energy: stats.evaluation.energy,
+            work,
             iterations: stats.iterations,
             hessian_products: stats.hessian_products,
             max_force: stats.max_force,
             contacts: stats.evaluation.contacts,
+            method,
         }
     }
 
-    /// Relaxes at the current position (a no-op beyond one evaluation if already converged)
-    /// and records it; used for the initial state.
-    pub fn relax(&mut self, stop: Option<&AtomicBool>) -> Result<StepRecord, FireStats> {
+    /// Relaxes at the current position (a no-op beyond one evaluation if already converged),
+    /// checks that the state is a minimum (if checks are on) and records it; used for the
+    /// initial state. A converged start that is not a minimum (a saddle: FIRE cannot leave a
+    /// zero-force point) is an invariant failure.
+    pub fn relax(&mut self, stop: Option<&AtomicBool>) -> Result<StepRecord, StepFailure> {
         let stats = self.minimize(stop);
         if stats.termination != Termination::Converged {
-            return Err(stats);
+            return Err(StepFailure::Minimization(stats));
         }
-        Ok(self.record(&stats))
+        let method = if stats.iterations == 0 {
+            Method::None
+        } else {
+            Method::Fire
+        };
+        if self.options.check_invariants || self.options.continuation {
+            if let Some(v) = self.renew_factor() {
+                if self.options.check_invariants {
+                    return Err(StepFailure::Invariant(format!("the initial state {v}")));
+                }
+            }
+        }
+        self.energy = Some(stats.evaluation.energy);
+        Ok(self.record(&stats, 0.0, method))
     }
 
     fn minimize(&mut self, stop: Option<&AtomicBool>) -> FireStats {
@@ -128,18 +256,43 @@ impl Driver {
             .minimize(&mut self.packing, &mut self.ff, constraint, stop)
     }
 
-    /// Moves to `position` (one step from the current one, or any jump) and relaxes.
+    /// Factors the Hessian of the current state and keeps the factor if the state is a minimum;
+    /// returns a description of the violation otherwise.
+    fn renew_factor(&mut self) -> Option<String> {
+        let constraint = match &self.mode {
+            Mode::Aqs { .. } => None,
+            Mode::Aqrd { pattern, .. } => Some((&pattern.cx[..], &pattern.cy[..])),
+        };
+        let cache = &mut self.fire.factor_cache;
+        cache.factorizations += 1;
+        match BranchFactor::at(&self.packing, &mut self.ff, constraint) {
+            None => Some("has a numerically singular Hessian (stability undetermined)".into()),
+            Some(f) => {
+                let neg = f.negative_modes();
+                if cache.offer(f) {
+                    None
+                } else {
+                    Some(format!(
+                        "is a saddle, not a minimum: {neg} negative Hessian mode(s) on the \
+                         relaxation space"
+                    ))
+                }
+            }
+        }
+    }
+
+    /// Moves to `position` (one step from the current one, or any jump) and relaxes, checked.
     pub fn step_to(
         &mut self,
         position: i64,
         stop: Option<&AtomicBool>,
-    ) -> Result<StepRecord, FireStats> {
+    ) -> Result<StepRecord, StepFailure> {
+        let previous_energy = match self.energy {
+            Some(u) => u,
+            None => self.relax(stop)?.energy,
+        };
         let delta = position - self.position;
         let n = self.packing.n();
-        if self.warm_start {
-            self.before.0.clone_from(&self.packing.sx);
-            self.before.1.clone_from(&self.packing.sy);
-        }
         match &self.mode {
             Mode::Aqs { .. } => {
                 self.packing.strain = self.strain_of(position);
@@ -153,92 +306,184 @@ impl Driver {
             }
         }
         self.position = position;
-        if self.warm_start {
-            self.predict(delta);
+        self.affine.0.clone_from(&self.packing.sx);
+        self.affine.1.clone_from(&self.packing.sy);
+        let mut candidate = None;
+        let mut affine_energy = f64::NAN;
+        if self.options.continuation {
+            let c = self.continue_branch();
+            affine_energy = c.1;
+            candidate = c.0;
         }
-        let stats = self.minimize(stop);
-        if stats.termination != Termination::Converged {
-            return Err(stats);
-        }
-        if self.warm_start {
-            // The non-affine part of this step's change (AQRD: minus the imposed Δũ c).
-            let (mut dx, mut dy) = self
-                .last_relaxation
-                .take()
-                .map(|(x, y, _)| (x, y))
-                .unwrap_or_default();
-            dx.resize(n, 0.0);
-            dy.resize(n, 0.0);
-            let d = match &self.mode {
-                Mode::Aqs { .. } => 0.0,
-                Mode::Aqrd { step, .. } => delta as f64 * step,
-            };
-            for i in 0..n {
-                let (cx, cy) = match &self.mode {
-                    Mode::Aqrd { pattern, .. } => (pattern.cx[i], pattern.cy[i]),
-                    Mode::Aqs { .. } => (0.0, 0.0),
-                };
-                dx[i] = self.packing.sx[i] - self.before.0[i] - d * cx;
-                dy[i] = self.packing.sy[i] - self.before.1[i] - d * cy;
-            }
-            self.last_relaxation = Some((dx, dy, delta));
-        }
-        Ok(self.record(&stats))
-    }
-
-    /// Warm start: add the last step's non-affine relaxation, scaled by the ratio of the
-    /// increments (linear response: the non-affine displacement is ∝ the drive), if that lowers
-    /// the max force of the starting point; otherwise start from the affinely driven point.
-    fn predict(&mut self, delta: i64) {
-        let Some((dx, dy, last)) = &self.last_relaxation else {
-            return;
-        };
-        if *last == 0 || delta == 0 {
-            return;
-        }
-        let ratio = delta as f64 / *last as f64;
-        let n = self.packing.n();
-        self.scratch.0.resize(n, 0.0);
-        self.scratch.1.resize(n, 0.0);
-        let fmax = |ff: &mut ForceField,
-                    p: &Packing,
-                    s: &mut (Vec<f64>, Vec<f64>),
-                    c: Option<(&[f64], &[f64])>|
-         -> f64 {
-            ff.compute(p, &mut s.0, &mut s.1);
-            if let Some((cx, cy)) = c {
-                let fc: f64 = (0..p.n()).map(|i| s.0[i] * cx[i] + s.1[i] * cy[i]).sum();
-                for i in 0..p.n() {
-                    s.0[i] -= fc * cx[i];
-                    s.1[i] -= fc * cy[i];
+        let candidate = match candidate {
+            Some(c) => c,
+            None => {
+                self.restore_affine();
+                if affine_energy.is_nan() {
+                    affine_energy = self.ff.evaluate(&self.packing).energy;
+                }
+                let stats = self.minimize(stop);
+                if stats.termination != Termination::Converged {
+                    return Err(StepFailure::Minimization(stats));
+                }
+                Candidate {
+                    stats,
+                    method: if stats.iterations == 0 {
+                        Method::None
+                    } else {
+                        Method::Fire
+                    },
+                    needs_factor: true,
                 }
             }
-            s.0.iter()
-                .zip(&s.1)
-                .map(|(a, b)| a * a + b * b)
-                .fold(0.0, f64::max)
         };
+        let work = affine_energy - previous_energy;
+        let accepted = if self.options.check_invariants {
+            match self.violation(&candidate, affine_energy) {
+                None => candidate,
+                Some(first) => self.redo(stop, affine_energy, &first)?,
+            }
+        } else {
+            if self.options.continuation && candidate.needs_factor {
+                self.renew_factor();
+            }
+            candidate
+        };
+        if accepted.method == Method::Continuation {
+            self.counts.continued += 1;
+        }
+        self.energy = Some(accepted.stats.evaluation.energy);
+        Ok(self.record(&accepted.stats, work, accepted.method))
+    }
+
+    fn restore_affine(&mut self) {
+        self.packing.sx.copy_from_slice(&self.affine.0);
+        self.packing.sy.copy_from_slice(&self.affine.1);
+    }
+
+    /// The branch continuation from the affine state: (the candidate, if the chord converged;
+    /// U at the affine state). On failure the packing is left for the caller to restore.
+    fn continue_branch(&mut self) -> (Option<Candidate>, f64) {
+        let n = self.packing.n();
+        let (mut fx, mut fy) = (
+            std::mem::take(&mut self.fire.fx),
+            std::mem::take(&mut self.fire.fy),
+        );
+        fx.resize(n, 0.0);
+        fy.resize(n, 0.0);
+        let ev = self.ff.compute(&self.packing, &mut fx, &mut fy);
+        let affine_energy = ev.energy;
         let constraint = match &self.mode {
             Mode::Aqs { .. } => None,
             Mode::Aqrd { pattern, .. } => Some((&pattern.cx[..], &pattern.cy[..])),
         };
-        let plain = fmax(&mut self.ff, &self.packing, &mut self.scratch, constraint);
-        for i in 0..n {
-            self.packing.sx[i] += ratio * dx[i];
-            self.packing.sy[i] += ratio * dy[i];
-        }
-        let predicted = fmax(&mut self.ff, &self.packing, &mut self.scratch, constraint);
-        if predicted.is_nan() || predicted >= plain {
-            for i in 0..n {
-                self.packing.sx[i] -= ratio * dx[i];
-                self.packing.sy[i] -= ratio * dy[i];
+        let (fmax2, fc) = project_force(&mut fx, &mut fy, constraint);
+        let ftol = self.fire.params.ftol;
+        let mut out = None;
+        if let Some(bf) = self.fire.factor_cache.factor() {
+            let ch = chord(
+                &mut self.packing,
+                &mut self.ff,
+                constraint,
+                bf,
+                &mut fx,
+                &mut fy,
+                (fmax2, ev, fc),
+                ftol,
+            );
+            if ch.converged {
+                let stale = ch.worst_ratio > CHORD_REFRESH_RATIO;
+                if stale {
+                    self.fire.factor_cache.mark_stale();
+                }
+                out = Some(Candidate {
+                    stats: FireStats {
+                        termination: Termination::Converged,
+                        iterations: ch.evaluations,
+                        max_force: ch.fmax2.sqrt(),
+                        evaluation: ch.evaluation,
+                        force_along_pattern: ch.force_along_pattern,
+                        hessian_products: 0,
+                    },
+                    method: if ch.evaluations == 0 {
+                        Method::None
+                    } else {
+                        Method::Continuation
+                    },
+                    needs_factor: stale,
+                });
             }
+        }
+        self.fire.fx = fx;
+        self.fire.fy = fy;
+        (out, affine_energy)
+    }
+
+    /// The invariant a candidate violates, if any (module doc); renews the factor (the
+    /// stability check) where the candidate needs one.
+    fn violation(&mut self, c: &Candidate, affine_energy: f64) -> Option<String> {
+        let u = c.stats.evaluation.energy;
+        let tau = ENERGY_ROUNDING * (u.abs() + affine_energy.abs());
+        if !(u <= affine_energy + tau) {
+            return Some(format!(
+                "gained energy beyond the work done: U = {u:.12e} after relaxation, {:.3e} above \
+                 the affinely driven state's {affine_energy:.12e}",
+                u - affine_energy
+            ));
+        }
+        if c.needs_factor || self.fire.factor_cache.is_stale() {
+            return self
+                .renew_factor()
+                .map(|v| format!("the relaxed state {v}"));
+        }
+        None
+    }
+
+    /// Redoes the current step from the affine state with plain FIRE, after `first` (the
+    /// violation of the first result).
+    fn redo(
+        &mut self,
+        stop: Option<&AtomicBool>,
+        affine_energy: f64,
+        first: &str,
+    ) -> Result<Candidate, StepFailure> {
+        self.counts.redone += 1;
+        self.restore_affine();
+        let saved = self.fire.params;
+        self.fire.params.polish_below = 0.0;
+        let stats = self.minimize(stop);
+        self.fire.params = saved;
+        if stats.termination != Termination::Converged {
+            return Err(StepFailure::Minimization(stats));
+        }
+        let c = Candidate {
+            stats,
+            method: Method::Redone,
+            needs_factor: true,
+        };
+        match self.violation(&c, affine_energy) {
+            None => Ok(c),
+            Some(second) => Err(StepFailure::Invariant(format!(
+                "{first}; redone with plain FIRE, which {second}"
+            ))),
         }
     }
 
     /// Current position in units of the step.
     pub fn position(&self) -> i64 {
         self.position
+    }
+}
+
+/// Turns a failed step into the task's error.
+pub fn step_error(stage: &str, step: usize, failure: &StepFailure, ftol: f64) -> SimError {
+    match failure {
+        StepFailure::Minimization(stats) => minimization_error(stage, step, stats, ftol),
+        StepFailure::Invariant(what) => SimError::Invariant {
+            stage: stage.to_string(),
+            step,
+            what: what.clone(),
+        },
     }
 }
 

@@ -24,7 +24,7 @@
 //!   current Hessian has no factor (not positive definite: near an instability) the lagged one
 //!   stays in use.
 
-use crate::model::factor::HessianFactor;
+use super::branch::{project_force as project, BranchFactor};
 use crate::model::hessian::Hessian;
 use crate::model::structure::rattlers;
 use crate::model::{Evaluation, ForceField, Packing};
@@ -40,13 +40,44 @@ const MAX_HALVINGS: usize = 4;
 /// preconditioned iterations at N = 2048 (BENCHMARKS.md).
 pub const REFACTOR_ABOVE: usize = 10;
 
-/// The factor of `polish_factor`, carried from one minimization to the next.
+/// The factor of `polish_factor` and of the branch continuation, carried from one minimization
+/// to the next. Only factors of minima are kept ([`BranchFactor::is_minimum`]): their
+/// constrained inverse is positive definite, as a CG preconditioner and a descent corrector
+/// need.
 #[derive(Debug, Clone, Default)]
 pub struct FactorCache {
-    factor: Option<HessianFactor>,
-    stale: bool,
+    pub(crate) factor: Option<BranchFactor>,
+    /// The factor has become a poor approximation: refactor at the next chance.
+    pub(crate) stale: bool,
     /// Factorizations made.
     pub factorizations: u64,
+}
+
+impl FactorCache {
+    /// The kept factor (of a verified minimum), if any.
+    pub fn factor(&self) -> Option<&BranchFactor> {
+        self.factor.as_ref()
+    }
+
+    /// Keeps `f` if it is a factor of a minimum (else leaves the cache as it was); returns
+    /// whether it was kept.
+    pub fn offer(&mut self, f: BranchFactor) -> bool {
+        if f.is_minimum() {
+            self.factor = Some(f);
+            self.stale = false;
+            true
+        } else {
+            false
+        }
+    }
+
+    pub fn is_stale(&self) -> bool {
+        self.stale
+    }
+
+    pub fn mark_stale(&mut self) {
+        self.stale = true;
+    }
 }
 
 /// The result of a polish attempt.
@@ -63,23 +94,6 @@ pub struct Polish {
     pub evaluation: Evaluation,
     /// ⟨F|c⟩ at the final positions.
     pub force_along_pattern: f64,
-}
-
-/// Projected max force² and ⟨F|c⟩ of the forces in (fx, fy) (projected in place).
-fn project(fx: &mut [f64], fy: &mut [f64], c: Option<(&[f64], &[f64])>) -> (f64, f64) {
-    let n = fx.len();
-    let mut fc = 0.0;
-    if let Some((cx, cy)) = c {
-        fc = (0..n).map(|i| fx[i] * cx[i] + fy[i] * cy[i]).sum();
-        for i in 0..n {
-            fx[i] -= fc * cx[i];
-            fy[i] -= fc * cy[i];
-        }
-    }
-    let m = (0..n)
-        .map(|i| fx[i] * fx[i] + fy[i] * fy[i])
-        .fold(0.0f64, |a, b| if b > a || b.is_nan() { b } else { a });
-    (m, fc)
 }
 
 /// Newton steps of the rattlers, which the Hessian leaves out (their forces would otherwise stop
@@ -133,6 +147,42 @@ fn rattler_steps(
     }
 }
 
+/// Completes a step `delta` of the non-rattlers (interleaved, rattler components zero) with the
+/// rattlers' own Newton steps ([`rattler_steps`]), then keeps the centre of mass where it is,
+/// as under FIRE (Σ F = 0: without this the rattlers' steps would translate the packing a
+/// little every step, seen as a spurious MSD between cycles), and, with a constraint, the step
+/// in its hyperplane (c may be non-zero on a particle that has become a rattler since the
+/// pattern was made).
+pub(crate) fn complete_step(
+    potential: crate::model::Potential,
+    contacts: &[crate::model::Contact],
+    rattler: &[bool],
+    fx: &[f64],
+    fy: &[f64],
+    constraint: Option<(&[f64], &[f64])>,
+    delta: &mut [f64],
+) {
+    let n = rattler.len();
+    rattler_steps(potential, contacts, rattler, fx, fy, delta);
+    let (mx, my) = (0..n).fold((0.0, 0.0), |(a, b), i| {
+        (a + delta[2 * i], b + delta[2 * i + 1])
+    });
+    let (mx, my) = (mx / n as f64, my / n as f64);
+    for i in 0..n {
+        delta[2 * i] -= mx;
+        delta[2 * i + 1] -= my;
+    }
+    if let Some((cx, cy)) = constraint {
+        let dc: f64 = (0..n)
+            .map(|i| delta[2 * i] * cx[i] + delta[2 * i + 1] * cy[i])
+            .sum();
+        for i in 0..n {
+            delta[2 * i] -= dc * cx[i];
+            delta[2 * i + 1] -= dc * cy[i];
+        }
+    }
+}
+
 /// Polishes `p` (forces at p in fx, fy, projected; their max² is `fmax2`) towards ftol.
 #[allow(clippy::too_many_arguments)]
 pub fn polish(
@@ -180,14 +230,14 @@ pub fn polish(
                 if cache.factor.is_none() || cache.stale {
                     cache.factorizations += 1;
                     cache.stale = false;
-                    // No factor where H is not positive definite (close to an instability):
-                    // the lagged one, which is, goes on serving.
-                    if let Some(f) = HessianFactor::new(&h, p) {
-                        cache.factor = Some(f);
-                        fresh = true;
+                    // No usable factor where H is not positive definite on the relaxation
+                    // space (close to an instability): the lagged one, which is, goes on
+                    // serving.
+                    if let Some(f) = BranchFactor::new(h.clone(), p) {
+                        fresh = cache.offer(f);
                     }
                 }
-                let solve = |f: &Option<HessianFactor>| match f {
+                let solve = |f: &Option<BranchFactor>| match f {
                     Some(f) => h.solve_with(&b, rtol, cg_max_iterations, &|r, z| f.apply(r, z)),
                     None => h.solve(&b, rtol, cg_max_iterations),
                 };
@@ -196,10 +246,11 @@ pub fn polish(
                     // A lagged factor may be too far off (contacts changed): once more with a
                     // factor of this state, if it has one.
                     cache.factorizations += 1;
-                    if let Some(f) = HessianFactor::new(&h, p) {
-                        out.hessian_products += its as u64;
-                        cache.factor = Some(f);
-                        (delta, its, res) = solve(&cache.factor);
+                    if let Some(f) = BranchFactor::new(h.clone(), p) {
+                        if cache.offer(f) {
+                            out.hessian_products += its as u64;
+                            (delta, its, res) = solve(&cache.factor);
+                        }
                     }
                 }
                 if its > REFACTOR_ABOVE {
@@ -213,29 +264,15 @@ pub fn polish(
             return out; // not positive definite here, or no convergence: leave it to FIRE
         }
         if rattler.iter().any(|&r| r) {
-            rattler_steps(ff.potential, &contacts, &rattler, fx, fy, &mut delta);
-            // The centre of mass stays where it is, as under FIRE (Σ F = 0): without this the
-            // rattlers' steps would translate the packing a little every step, and the warm
-            // start would carry the drift on (seen as a spurious MSD between cycles).
-            let (mx, my) = (0..n).fold((0.0, 0.0), |(a, b), i| {
-                (a + delta[2 * i], b + delta[2 * i + 1])
-            });
-            let (mx, my) = (mx / n as f64, my / n as f64);
-            for i in 0..n {
-                delta[2 * i] -= mx;
-                delta[2 * i + 1] -= my;
-            }
-            if let Some((cx, cy)) = constraint {
-                // Keep the step in the constraint's hyperplane (c may be non-zero on a particle
-                // that has become a rattler since the pattern was made).
-                let dc: f64 = (0..n)
-                    .map(|i| delta[2 * i] * cx[i] + delta[2 * i + 1] * cy[i])
-                    .sum();
-                for i in 0..n {
-                    delta[2 * i] -= dc * cx[i];
-                    delta[2 * i + 1] -= dc * cy[i];
-                }
-            }
+            complete_step(
+                ff.potential,
+                &contacts,
+                &rattler,
+                fx,
+                fy,
+                constraint,
+                &mut delta,
+            );
         }
         x0.copy_from_slice(&p.sx);
         y0.copy_from_slice(&p.sy);

@@ -26,6 +26,9 @@ use super::Packing;
 
 /// Relative shift δ of the factored matrix (see the module doc).
 const SHIFT: f64 = 1e-8;
+/// Pivots of magnitude ≤ this × the mean diagonal entry make the matrix numerically singular
+/// (no inertia can be read off, and the solves would amplify rounding by more than 1e13).
+const PIVOT_FLOOR: f64 = 1e-13;
 /// Nested dissection stops at parts of this many particles.
 const LEAF: usize = 8;
 
@@ -52,15 +55,18 @@ pub struct HessianFactor {
     /// 1/D.
     dinv: Vec<f64>,
     nnz: usize,
+    /// Negative entries of D (the inertia of the factored matrix).
+    negative: usize,
 }
 
 impl std::fmt::Debug for HessianFactor {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         write!(
             f,
-            "HessianFactor {{ nnz(L): {}, blocks: {} }}",
+            "HessianFactor {{ nnz(L): {}, blocks: {}, negative pivots: {} }}",
             self.nnz,
-            self.rows.len()
+            self.rows.len(),
+            self.negative
         )
     }
 }
@@ -143,33 +149,29 @@ impl HessianFactor {
             Some(o) => o.to_vec(),
             None => nested_dissection(&p.real_positions_wrapped(), &adjacency),
         };
-        let (colptr, rows, cvals, ldiag, dinv) = block_ldl(&blocks, &ord)?;
-        let nnz = 4 * rows.len() + n;
-        Some(HessianFactor::from_block_columns(
-            ord.iter()
-                .flat_map(|&i| [2 * i as u32, 2 * i as u32 + 1])
-                .collect(),
-            colptr,
-            rows,
-            cvals,
-            ldiag,
-            dinv,
-            nnz,
-        ))
+        // A pivot this small relative to the mean diagonal is numerical zero: every pivot of a
+        // positive definite M is ≥ its lowest eigenvalue ≥ the shift, 1e5 times larger.
+        let f = block_ldl(&blocks, &ord, PIVOT_FLOOR * mean)?;
+        let perm = ord
+            .iter()
+            .flat_map(|&i| [2 * i as u32, 2 * i as u32 + 1])
+            .collect();
+        Some(HessianFactor::from_block_columns(perm, f, n))
     }
 
     /// Completes the factor from its strictly lower blocks by block columns
     /// ([L₀₀, L₀₁, L₁₀, L₁₁] each, rows increasing): adds the copy by block rows for L y = x and
     /// transposes the column copy's blocks for Lᵀ v = w, so that one kernel does both solves.
-    fn from_block_columns(
-        perm: Vec<u32>,
-        colptr: Vec<u32>,
-        rows: Vec<u32>,
-        mut cvals: Vec<[f32; 4]>,
-        ldiag: Vec<f64>,
-        dinv: Vec<f64>,
-        nnz: usize,
-    ) -> HessianFactor {
+    fn from_block_columns(perm: Vec<u32>, f: BlockFactor, n: usize) -> HessianFactor {
+        let BlockFactor {
+            colptr,
+            rows,
+            mut cvals,
+            ldiag,
+            dinv,
+            negative,
+        } = f;
+        let nnz = 4 * rows.len() + n;
         let nb = ldiag.len();
         let mut rowptr = vec![0u32; nb + 1];
         for &i in &rows {
@@ -203,12 +205,26 @@ impl HessianFactor {
             ldiag,
             dinv,
             nnz,
+            negative,
         }
     }
 
     /// Entries of L below the diagonal.
     pub fn nnz(&self) -> usize {
         self.nnz
+    }
+
+    /// Negative pivots of D: by Sylvester's law of inertia the number of eigenvalues of the
+    /// factored matrix M below zero, i.e. of the Hessian below −δ d̄ (the shift; see the module
+    /// doc), on the non-rattler, translation-free space.
+    pub fn negative_pivots(&self) -> usize {
+        self.negative
+    }
+
+    /// M is positive definite: the Hessian it was built from has no eigenvalue below −δ d̄
+    /// (a local minimum, zero modes aside).
+    pub fn is_positive_definite(&self) -> bool {
+        self.negative == 0
     }
 
     /// z = M⁻¹ r (interleaved 2N vectors): x = Pr, L y = x, D w = y, Lᵀ v = w, z = Pᵀ v. Every
@@ -287,8 +303,21 @@ fn b2_sub(a: B2, b: B2) -> B2 {
     [a[0] - b[0], a[1] - b[1], a[2] - b[2], a[3] - b[3]]
 }
 
-/// The factor's pieces in the form [`HessianFactor::from_block_columns`] takes.
-type BlockFactor = (Vec<u32>, Vec<u32>, Vec<[f32; 4]>, Vec<f64>, Vec<f64>);
+/// The factor's pieces in the form [`HessianFactor::from_block_columns`] takes, with the
+/// inertia of D.
+struct BlockFactor {
+    /// Strictly lower blocks of L by block columns ([L₀₀, L₀₁, L₁₀, L₁₁], rows increasing).
+    colptr: Vec<u32>,
+    rows: Vec<u32>,
+    cvals: Vec<[f32; 4]>,
+    /// L₁₀ of each diagonal block.
+    ldiag: Vec<f64>,
+    /// 1/D.
+    dinv: Vec<f64>,
+    /// Negative entries of D: by Sylvester's law of inertia, the number of negative
+    /// eigenvalues of the factored matrix.
+    negative: usize,
+}
 
 /// LDLᵀ of the symmetric block matrix whose particle q has the blocks `blocks[q]` (neighbour,
 /// [a, b, d]; its own diagonal block included), in the particle order `ord`: Tim Davis's
@@ -296,28 +325,38 @@ type BlockFactor = (Vec<u32>, Vec<u32>, Vec<[f32; 4]>, Vec<f64>, Vec<f64>);
 /// reach of row k's pattern) run on 2×2 blocks, A = L_B D_B L_Bᵀ with unit block-lower L_B and
 /// 2×2 diagonal blocks D_k; then each D_k = l_k d_k l_kᵀ (l_k unit lower, d_k diagonal) and
 /// L = L_B diag(l_k), the scalar LDLᵀ of the same order (unique for a positive definite matrix).
-/// A quarter of the index work of the scalar algorithm, in a fixed operation order. `None` if a
-/// pivot block is not positive definite or an entry is not finite.
-fn block_ldl(blocks: &[Vec<(usize, [f64; 3])>], ord: &[usize]) -> Option<BlockFactor> {
+/// A quarter of the index work of the scalar algorithm, in a fixed operation order. Pivots may
+/// be negative (an indefinite matrix: the count is the factor's inertia, see [`BlockFactor`]);
+/// `None` if a pivot's magnitude is at most `floor` (numerically singular: no inertia can be
+/// read off) or an entry is not finite.
+fn block_ldl(blocks: &[Vec<(usize, [f64; 3])>], ord: &[usize], floor: f64) -> Option<BlockFactor> {
     #[cfg(target_arch = "x86_64")]
     {
         if std::arch::is_x86_feature_detected!("avx2") {
             // SAFETY: the CPU supports AVX2 (checked at run time).
-            return unsafe { block_ldl_avx2(blocks, ord) };
+            return unsafe { block_ldl_avx2(blocks, ord, floor) };
         }
     }
-    block_ldl_body(blocks, ord)
+    block_ldl_body(blocks, ord, floor)
 }
 
 /// [`block_ldl_body`] compiled for AVX2 (no FMA: the same bits as the baseline build).
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
-fn block_ldl_avx2(blocks: &[Vec<(usize, [f64; 3])>], ord: &[usize]) -> Option<BlockFactor> {
-    block_ldl_body(blocks, ord)
+fn block_ldl_avx2(
+    blocks: &[Vec<(usize, [f64; 3])>],
+    ord: &[usize],
+    floor: f64,
+) -> Option<BlockFactor> {
+    block_ldl_body(blocks, ord, floor)
 }
 
 #[inline(always)]
-fn block_ldl_body(blocks: &[Vec<(usize, [f64; 3])>], ord: &[usize]) -> Option<BlockFactor> {
+fn block_ldl_body(
+    blocks: &[Vec<(usize, [f64; 3])>],
+    ord: &[usize],
+    floor: f64,
+) -> Option<BlockFactor> {
     const NONE: usize = usize::MAX;
     let nb = ord.len();
     let mut inv = vec![0usize; nb];
@@ -372,6 +411,7 @@ fn block_ldl_body(blocks: &[Vec<(usize, [f64; 3])>], ord: &[usize]) -> Option<Bl
     let mut dsc = vec![[0.0f64; 3]; nb];
     flag.fill(NONE);
     lnz.fill(0);
+    let mut negative = 0usize;
     for k in 0..nb {
         let mut top = nb;
         flag[k] = k;
@@ -408,11 +448,15 @@ fn block_ldl_body(blocks: &[Vec<(usize, [f64; 3])>], ord: &[usize]) -> Option<Bl
         }
         // D_k = [[a, s], [s, d]] = l d lᵀ: ℓ = s/a, d₁ = d − ℓ s.
         let (a, s, d) = (dk[0], 0.5 * (dk[1] + dk[2]), dk[3]);
-        let ell = s / a;
-        let d1 = d - ell * s;
-        if !(a > 0.0 && d1 > 0.0 && a.is_finite() && d1.is_finite()) {
+        if !(a.abs() > floor && a.is_finite()) {
             return None;
         }
+        let ell = s / a;
+        let d1 = d - ell * s;
+        if !(d1.abs() > floor && d1.is_finite()) {
+            return None;
+        }
+        negative += usize::from(a < 0.0) + usize::from(d1 < 0.0);
         let det = a * d1;
         dinv_b[k] = [d / det, -s / det, -s / det, a / det];
         dsc[k] = [a, ell, d1];
@@ -435,9 +479,14 @@ fn block_ldl_body(blocks: &[Vec<(usize, [f64; 3])>], ord: &[usize]) -> Option<Bl
         }
         colptr.push(rows.len() as u32);
     }
-    let ldiag = dsc.iter().map(|d| d[1]).collect();
-    let dinv = dsc.iter().flat_map(|d| [1.0 / d[0], 1.0 / d[2]]).collect();
-    Some((colptr, rows, cvals, ldiag, dinv))
+    Some(BlockFactor {
+        colptr,
+        rows,
+        cvals,
+        ldiag: dsc.iter().map(|d| d[1]).collect(),
+        dinv: dsc.iter().flat_map(|d| [1.0 / d[0], 1.0 / d[2]]).collect(),
+        negative,
+    })
 }
 
 /// Σ_b B_b x[idx_b] over 2×2 blocks B = [b₀₀, b₀₁, b₁₀, b₁₁] and particle pairs
@@ -593,7 +642,18 @@ mod tests {
         for k in (1..nb).rev() {
             ord.swap(k, rng.random_range(0..=k));
         }
-        let (colptr, rows, cvals, ldiag, dinv) = block_ldl(&blocks, &ord).expect("factor");
+        let BlockFactor {
+            colptr,
+            rows,
+            cvals,
+            ldiag,
+            dinv,
+            negative,
+        } = block_ldl(&blocks, &ord, 1e-12).expect("factor");
+        assert_eq!(
+            negative, 0,
+            "a positive definite matrix has no negative pivot"
+        );
         // The same matrix in scalar CSC, factored by sprs-ldl.
         let (mut indptr, mut indices, mut data) = (vec![0usize], Vec::new(), Vec::new());
         for list in &blocks {
@@ -680,9 +740,19 @@ mod tests {
         for i in (1..m).rev() {
             perm.swap(i, rng.random_range(0..=i));
         }
-        let nnz = rows.len() * 4 + nb;
         let dinv = (0..m).map(|_| 0.5 + rng.random::<f64>()).collect();
-        let f = HessianFactor::from_block_columns(perm, colptr, rows, cvals, ldiag, dinv, nnz);
+        let f = HessianFactor::from_block_columns(
+            perm,
+            BlockFactor {
+                colptr,
+                rows,
+                cvals,
+                ldiag,
+                dinv,
+                negative: 0,
+            },
+            nb,
+        );
         (f, dense)
     }
 
@@ -745,6 +815,102 @@ mod tests {
             for k in 0..2 * nb {
                 assert_eq!(z1[k].to_bits(), z2[k].to_bits(), "nb {nb}, dof {k}");
             }
+        }
+    }
+
+    /// Sylvester's law of inertia: the negative pivots of the block LDLᵀ equal the number of
+    /// negative eigenvalues of the matrix, computed independently by a dense symmetric
+    /// eigen-decomposition (nalgebra), for spring networks whose diagonal is shifted down so
+    /// that 0, 1, 2, … eigenvalues become negative (the shift is placed midway between two
+    /// eigenvalues, so the count is unambiguous by a wide margin against rounding).
+    #[test]
+    fn negative_pivots_count_negative_eigenvalues() {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(21);
+        let side = 6usize;
+        let nb = side * side;
+        let mut blocks: Vec<Vec<(usize, [f64; 3])>> = vec![Vec::new(); nb];
+        let mut diag = vec![[0.0f64; 3]; nb];
+        for y in 0..side {
+            for x in 0..side {
+                let i = y * side + x;
+                for (dx, dy) in [(1usize, 0usize), (0, 1), (1, 1)] {
+                    let j = ((y + dy) % side) * side + (x + dx) % side;
+                    let th = rng.random::<f64>() * std::f64::consts::PI;
+                    let (c, s) = (th.cos(), th.sin());
+                    let kn = 0.5 + rng.random::<f64>();
+                    let k = [kn * c * c, kn * c * s, kn * s * s];
+                    blocks[i].push((j, k.map(|v| -v)));
+                    blocks[j].push((i, k.map(|v| -v)));
+                    for t in 0..3 {
+                        diag[i][t] += k[t];
+                        diag[j][t] += k[t];
+                    }
+                }
+            }
+        }
+        let m = 2 * nb;
+        let dense_of = |shift: f64| {
+            let mut a = nalgebra::DMatrix::<f64>::zeros(m, m);
+            for (i, list) in blocks.iter().enumerate() {
+                for &(j, [p, q, r]) in list {
+                    a[(2 * i, 2 * j)] += p;
+                    a[(2 * i, 2 * j + 1)] += q;
+                    a[(2 * i + 1, 2 * j)] += q;
+                    a[(2 * i + 1, 2 * j + 1)] += r;
+                }
+                let [p, q, r] = diag[i];
+                a[(2 * i, 2 * i)] += p - shift;
+                a[(2 * i, 2 * i + 1)] += q;
+                a[(2 * i + 1, 2 * i)] += q;
+                a[(2 * i + 1, 2 * i + 1)] += r - shift;
+            }
+            a
+        };
+        let mut eig: Vec<f64> = dense_of(0.0)
+            .symmetric_eigenvalues()
+            .iter()
+            .copied()
+            .collect();
+        eig.sort_by(f64::total_cmp);
+        let mut ord: Vec<usize> = (0..nb).collect();
+        for k in (1..nb).rev() {
+            ord.swap(k, rng.random_range(0..=k));
+        }
+        // The network's own zero modes (translations) sit at eig[0], eig[1] ≈ 0: a shift between
+        // those two would be decided by rounding, so counts with a gap below 1e-6 are skipped.
+        let counts: Vec<usize> = [0usize, 1, 2, 3, 5, 8, 13]
+            .into_iter()
+            .filter(|&w| w == 0 || eig[w] - eig[w - 1] > 1e-6)
+            .collect();
+        assert!(counts.len() >= 5, "{counts:?}");
+        for want in counts {
+            // Shift so that exactly `want` eigenvalues are negative: midway between
+            // eig[want − 1] and eig[want] (below eig[0] for want = 0).
+            let shift = if want == 0 {
+                eig[0] - 1e-2
+            } else {
+                0.5 * (eig[want - 1] + eig[want])
+            };
+            let a = dense_of(shift);
+            let mut ev: Vec<f64> = a.symmetric_eigenvalues().iter().copied().collect();
+            ev.sort_by(f64::total_cmp);
+            assert_eq!(ev.iter().filter(|&&v| v < 0.0).count(), want);
+            let shifted: Vec<Vec<(usize, [f64; 3])>> = (0..nb)
+                .map(|i| {
+                    let mut list = blocks[i].clone();
+                    let [p, q, r] = diag[i];
+                    list.push((i, [p - shift, q, r - shift]));
+                    list.sort_unstable_by_key(|e| e.0);
+                    list
+                })
+                .collect();
+            let f = block_ldl(&shifted, &ord, 1e-12).expect("nonsingular");
+            assert_eq!(
+                f.negative,
+                want,
+                "shift {shift}: eigenvalues {:?}",
+                &ev[..10]
+            );
         }
     }
 }

@@ -161,7 +161,7 @@ impl Hessian {
     /// space of an AQRD constraint.
     pub fn with_direction(mut self, cx: &[f64], cy: &[f64]) -> Hessian {
         let mut c: Vec<f64> = (0..self.n).flat_map(|i| [cx[i], cy[i]]).collect();
-        self.project(&mut c);
+        self.project_base(&mut c);
         let norm = dot(&c, &c).sqrt();
         if norm > 0.0 {
             c.iter_mut().for_each(|v| *v /= norm);
@@ -204,6 +204,31 @@ impl Hessian {
     /// P: zero the rattler components and subtract the non-rattler mean of each component
     /// (and the extra direction, if any).
     pub fn project(&self, v: &mut [f64]) {
+        self.project_base(v);
+        if let Some(c) = &self.extra {
+            // c lies in the range of the projection above, so this keeps P an orthogonal
+            // projector.
+            let a = dot(c, v);
+            for (x, &ck) in v.iter_mut().zip(c) {
+                *x -= a * ck;
+            }
+        }
+    }
+
+    /// The extra direction removed by [`Hessian::project`] (an AQRD constraint, projected onto
+    /// the non-rattler, translation-free space and normalized), interleaved.
+    pub fn direction(&self) -> Option<&[f64]> {
+        self.extra.as_deref()
+    }
+
+    /// Whether particle i is a non-rattler (its dofs are in H).
+    pub fn is_active(&self, i: usize) -> bool {
+        self.active[i]
+    }
+
+    /// P₀: zero the rattler components and subtract the non-rattler mean of each component —
+    /// [`Hessian::project`] without the extra direction.
+    pub fn project_base(&self, v: &mut [f64]) {
         let n = self.n;
         let v = &mut v[..2 * n];
         let all_active = self.n_active == n;
@@ -235,14 +260,6 @@ impl Hessian {
                 let a = if self.active[i] { 1.0 } else { 0.0 };
                 v[2 * i] -= a * mx;
                 v[2 * i + 1] -= a * my;
-            }
-        }
-        if let Some(c) = &self.extra {
-            // c lies in the range of the projection above, so this keeps P an orthogonal
-            // projector.
-            let a = dot(c, v);
-            for (x, &ck) in v.iter_mut().zip(c) {
-                *x -= a * ck;
             }
         }
     }

@@ -16,17 +16,8 @@
 //!   soon as that bound reaches the skin.
 
 use super::packing::{min_image, Packing};
-
-/// NaN-sticky maximum: once `m` is NaN it stays NaN, and a NaN `d2` makes it NaN (`f64::max`
-/// would drop the NaN and hide a diverged coordinate from the rebuild rule).
-#[inline(always)]
-fn sticky_max(m: f64, d2: f64) -> f64 {
-    if d2 > m || d2.is_nan() {
-        d2
-    } else {
-        m
-    }
-}
+// NaN-sticky: `f64::max` would drop a NaN and hide a diverged coordinate from the rebuild rule.
+use super::sums::max_sticky as sticky_max;
 
 /// max_i |r_i − r_i(build)|² in the real frame at the current strain (NaN if any coordinate is
 /// NaN). Four independent lanes so the loop vectorizes (it runs before every force evaluation);
@@ -185,7 +176,7 @@ impl NeighborList {
     pub fn build(&mut self, p: &Packing) {
         let n = p.n();
         let l = p.box_l;
-        let rmax = p.radius.iter().cloned().fold(0.0, f64::max);
+        let rmax = super::sums::sticky_max(p.radius.iter().copied());
         self.sigma_max = 2.0 * rmax;
         let reach = self.sigma_max + self.skin;
         let g = p.strain;

@@ -63,3 +63,45 @@ mod tests {
         assert_eq!(dot(&[2.0], &[3.5]), 7.0);
     }
 }
+
+/// NaN-sticky maximum of two values: a NaN in either gives NaN. `f64::max` returns the other
+/// operand when one is NaN, so `fold(0.0, f64::max)` silently drops a diverged value — a
+/// maximum force or displacement must show it instead.
+#[inline(always)]
+pub fn max_sticky(m: f64, x: f64) -> f64 {
+    // A NaN `m` stays: `x > NaN` is false.
+    if x > m || x.is_nan() {
+        x
+    } else {
+        m
+    }
+}
+
+/// The NaN-sticky maximum of a sequence, starting from 0 (for non-negative quantities: squared
+/// forces, displacements, radii): NaN if any element is NaN.
+pub fn sticky_max(values: impl IntoIterator<Item = f64>) -> f64 {
+    values.into_iter().fold(0.0, max_sticky)
+}
+
+#[cfg(test)]
+mod sticky_tests {
+    use super::*;
+
+    /// The sticky maximum keeps a NaN wherever it appears (first, middle, last), where
+    /// `fold(0.0, f64::max)` drops it; without NaN it is the ordinary maximum.
+    #[test]
+    fn sticky_max_keeps_nan_where_f64_max_drops_it() {
+        for seq in [
+            vec![f64::NAN, 1.0, 2.0],
+            vec![1.0, f64::NAN, 2.0],
+            vec![1.0, 2.0, f64::NAN],
+        ] {
+            assert!(seq.iter().copied().fold(0.0, f64::max) == 2.0);
+            assert!(sticky_max(seq.iter().copied()).is_nan(), "{seq:?}");
+        }
+        assert_eq!(sticky_max([3.0, 1.0, 7.5, 2.0]), 7.5);
+        assert_eq!(sticky_max(std::iter::empty()), 0.0);
+        assert!(max_sticky(f64::NAN, 1.0).is_nan() && max_sticky(1.0, f64::NAN).is_nan());
+        assert_eq!(max_sticky(f64::INFINITY, 1.0), f64::INFINITY);
+    }
+}

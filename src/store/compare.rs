@@ -16,11 +16,11 @@ fn datasets() -> Vec<(String, &'static str)> {
     for f in INT_FIELDS {
         v.push((format!("summary/{}", f.name), "u64"));
     }
+    for c in super::schema::CURVE_F64 {
+        v.push((format!("curves/{c}"), "f64"));
+    }
     for (n, t) in [
         ("msd", "f64"),
-        ("curves/strain", "f64"),
-        ("curves/stress", "f64"),
-        ("curves/energy", "f64"),
         ("curves/iterations", "u32"),
         ("drops/step", "u32"),
         ("drops/strain", "f64"),

@@ -194,7 +194,7 @@ impl SweepFile {
         }
         mk_f64("msd", vec![rows, t], Some(f64::NAN)).map_err(&e)?;
         let ct = layout.curve_total() as usize;
-        for name in ["strain", "stress", "energy"] {
+        for name in CURVE_F64 {
             mk_f64(&format!("curves/{name}"), vec![ct], None).map_err(&e)?;
         }
         mk::<u32>(&file, "curves/iterations", vec![ct], true).map_err(&e)?;
@@ -477,6 +477,7 @@ impl SweepFile {
             strain: rd("strain")?,
             stress: rd("stress")?,
             energy: rd("energy")?,
+            work: rd("work")?,
             iterations: self
                 .ds("curves/iterations")?
                 .read_slice_1d::<u32, _>(o..o + l)
@@ -593,15 +594,11 @@ impl SweepFile {
                     ),
                 });
             }
-            self.ds("curves/strain")?
-                .write_slice(&c.strain[..], o..o + len)
-                .map_err(&e)?;
-            self.ds("curves/stress")?
-                .write_slice(&c.stress[..], o..o + len)
-                .map_err(&e)?;
-            self.ds("curves/energy")?
-                .write_slice(&c.energy[..], o..o + len)
-                .map_err(&e)?;
+            for name in CURVE_F64 {
+                self.ds(&format!("curves/{name}"))?
+                    .write_slice(c.column(name), o..o + len)
+                    .map_err(&e)?;
+            }
             self.ds("curves/iterations")?
                 .write_slice(&c.iterations[..], o..o + len)
                 .map_err(&e)?;

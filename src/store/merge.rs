@@ -195,7 +195,11 @@ fn copy_row(src: &SweepFile, sr: usize, dst: &SweepFile, dr: usize) -> Result<()
         sl.curve_length[sr] as usize,
         dl.curve_offset[dr] as usize,
     );
-    for name in ["curves/strain", "curves/stress", "curves/energy"] {
+    for name in super::schema::CURVE_F64
+        .iter()
+        .map(|c| format!("curves/{c}"))
+    {
+        let name = name.as_str();
         let v = a
             .dataset(name)
             .and_then(|d| d.read_slice_1d::<f64, _>(so..so + len))

@@ -1,4 +1,5 @@
-//! The file layout (format "memsweep-sweep", version 1).
+//! The file layout (format "memsweep-sweep", version 2: version 1 had no `/curves/work`,
+//! `summary/steps_redone` and `summary/steps_continued`).
 //!
 //! ```text
 //! /                      attributes: format, format_version, kind (run|sweep|shard|merged),
@@ -8,7 +9,7 @@
 //! /tasks/<field>         one row per task of this file (see TASK_FIELDS)
 //! /summary/<field>       one row per task: FLOAT_FIELDS (f64), INT_FIELDS (u64)
 //! /msd                   [rows, T]     MSD(t, t−1), t = 1..T (§9)
-//! /curves/{strain,stress,energy,iterations}
+//! /curves/{strain,stress,energy,work,iterations}
 //!                        flat; task r owns [curve_offset[r], curve_offset[r] + curve_length[r])
 //!                        = 1 + K + 4KT points (row 0 is the initial state)
 //! /drops/{step,strain,size}
@@ -25,7 +26,9 @@ use crate::simulate::{Protocol, Task, TaskResult};
 use sha2::{Digest, Sha256};
 
 pub const FORMAT: &str = "memsweep-sweep";
-pub const FORMAT_VERSION: u32 = 1;
+pub const FORMAT_VERSION: u32 = 2;
+/// The f64 per-step curves (`/curves/<name>`, [`crate::simulate::Curve`]); `iterations` is u32.
+pub const CURVE_F64: &[&str] = &["strain", "stress", "energy", "work"];
 /// Bytes of the fixed-length UTF-8 error message per task (longer messages are truncated).
 pub const ERROR_BYTES: usize = 400;
 
@@ -236,6 +239,16 @@ pub const INT_FIELDS: &[IntField] = &[
         name: "hessian_products",
         doc: "Hessian-vector products of the Newton polish over all driving steps (0 without `polish_below`) (§5)",
         get: |r| r.hessian_products,
+    },
+    IntField {
+        name: "steps_redone",
+        doc: "driving steps whose first result violated an invariant (energy gained beyond the work done, or a saddle) and were redone by plain FIRE (§12)",
+        get: |r| r.steps_redone,
+    },
+    IntField {
+        name: "steps_continued",
+        doc: "driving steps solved by branch continuation (`[minimizer] continuation`; the others by FIRE) (§12)",
+        get: |r| r.steps_continued,
     },
     IntField {
         name: "quench_iterations",
