@@ -273,7 +273,9 @@ pub fn summary_text(r: &TaskResult, wall_seconds: f64, output: &Path) -> String 
     );
     let steps = r.steps_per_amplitude * (1 + 4 * r.cycles);
     s += &format!(
-        "done: {steps} steps, {} FIRE iterations ({:.0}/step), max residual |F| = {:.1e}, {:.1} s → {}",
+        "done: {steps} steps ({} by continuation, {} redone after an invariant violation), {} force evaluations ({:.0}/step), max residual |F| = {:.1e}, {:.1} s → {}",
+        r.steps_continued,
+        r.steps_redone,
         r.fire_iterations,
         r.fire_iterations as f64 / steps as f64,
         r.max_residual_force,

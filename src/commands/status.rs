@@ -15,6 +15,8 @@ pub struct Counts {
     pub running: usize,
     pub done: usize,
     pub failed: usize,
+    /// Σ `summary/steps_redone` over the done tasks.
+    pub steps_redone: u64,
 }
 
 impl Counts {
@@ -47,13 +49,19 @@ pub fn status(path: &Path) -> Result<StatusReport, CommandError> {
     let attempts = f.attempts()?;
     let errors = f.errors()?;
     let wall = f.wall_seconds()?;
+    let redone = f.int_column("steps_redone")?;
     let mut total = Counts::default();
     let mut groups: BTreeMap<(Protocol, String), Counts> = BTreeMap::new();
     let mut failures = Vec::new();
     for (r, t) in f.layout.tasks.iter().enumerate() {
         total.add(st[r]);
         let xi = t.xi.map_or("-".to_string(), |x| x.to_string());
-        groups.entry((t.protocol, xi)).or_default().add(st[r]);
+        let g = groups.entry((t.protocol, xi)).or_default();
+        g.add(st[r]);
+        if st[r] == Status::Done {
+            g.steps_redone += redone[r];
+            total.steps_redone += redone[r];
+        }
         if st[r] == Status::Failed {
             failures.push((super::sweep::task_label(t), attempts[r], errors[r].clone()));
         }
@@ -94,21 +102,28 @@ pub fn status(path: &Path) -> Result<StatusReport, CommandError> {
     );
     let _ = writeln!(
         s,
-        "{:<9}{:>8}{:>8}{:>8}{:>9}{:>9}",
-        "protocol", "xi", "done", "failed", "running", "pending"
+        "{:<9}{:>8}{:>8}{:>8}{:>9}{:>9}{:>9}",
+        "protocol", "xi", "done", "failed", "running", "pending", "redone"
     );
     for ((proto, xi), c) in &groups {
         let _ = writeln!(
             s,
-            "{:<9}{:>8}{:>8}{:>8}{:>9}{:>9}",
+            "{:<9}{:>8}{:>8}{:>8}{:>9}{:>9}{:>9}",
             proto.name(),
             xi,
             c.done,
             c.failed,
             c.running,
-            c.pending
+            c.pending,
+            c.steps_redone
         );
     }
+    let _ = writeln!(
+        s,
+        "('redone': steps of finished tasks whose first result broke an invariant (§12) and \
+         were redone by plain FIRE; {} in all)",
+        total.steps_redone
+    );
     if total.running > 0 {
         let _ = writeln!(s, "('running' tasks are unfinished: if no sweep is writing this file now, they run again on resume)");
     }

@@ -422,14 +422,8 @@ impl Driver {
     /// The invariant a candidate violates, if any (module doc); renews the factor (the
     /// stability check) where the candidate needs one.
     fn violation(&mut self, c: &Candidate, affine_energy: f64) -> Option<String> {
-        let u = c.stats.evaluation.energy;
-        let tau = ENERGY_ROUNDING * (u.abs() + affine_energy.abs());
-        if !(u <= affine_energy + tau) {
-            return Some(format!(
-                "gained energy beyond the work done: U = {u:.12e} after relaxation, {:.3e} above \
-                 the affinely driven state's {affine_energy:.12e}",
-                u - affine_energy
-            ));
+        if let Some(v) = energy_violation(affine_energy, c.stats.evaluation.energy) {
+            return Some(v);
         }
         if c.needs_factor || self.fire.factor_cache.is_stale() {
             return self
@@ -473,6 +467,22 @@ impl Driver {
     pub fn position(&self) -> i64 {
         self.position
     }
+}
+
+/// The energy balance of a step (module doc): with W = U(x_a) − U(k−1), U(k) − U(k−1) ≤ W + τ
+/// is U(k) ≤ U(x_a) + τ, τ = [`ENERGY_ROUNDING`] (|U(k)| + |U(x_a)|). Returns the violation, if
+/// any (NaN energies violate).
+pub fn energy_violation(affine_energy: f64, relaxed_energy: f64) -> Option<String> {
+    let (ua, u) = (affine_energy, relaxed_energy);
+    let tau = ENERGY_ROUNDING * (u.abs() + ua.abs());
+    if u <= ua + tau {
+        return None;
+    }
+    Some(format!(
+        "gained energy beyond the work done: U = {u:.12e} after relaxation, {:.3e} above the \
+         affinely driven state's {ua:.12e}",
+        u - ua
+    ))
 }
 
 /// Turns a failed step into the task's error.

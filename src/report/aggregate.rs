@@ -334,6 +334,9 @@ pub struct Group {
     pub failed: usize,
     pub running: usize,
     pub pending: usize,
+    /// Σ `summary/steps_redone` over the done rows: steps whose first result broke an
+    /// invariant (§12) and were redone by plain FIRE.
+    pub steps_redone: u64,
     /// Steps per amplitude K.
     pub k: usize,
     /// Box side L (mean over done rows; the file's L where none is done).
@@ -677,6 +680,7 @@ fn power_law(pairs: &PairsByXi, table: BootstrapTable) -> Option<PowerLaw> {
 struct Columns {
     cols: BTreeMap<&'static str, Vec<f64>>,
     drops: Vec<u64>,
+    redone: Vec<u64>,
 }
 
 const COLUMNS: &[&str] = &[
@@ -704,6 +708,7 @@ impl Columns {
         Ok(Columns {
             cols,
             drops: file.int_column("stress_drops_last_cycle")?,
+            redone: file.int_column("steps_redone")?,
         })
     }
 
@@ -852,6 +857,7 @@ pub fn build(file: &SweepFile) -> Result<Report, ReportError> {
                 key.label()
             ));
         }
+        let steps_redone = rows.iter().map(|&r| cols.redone[r]).sum();
         groups.push(Group {
             key,
             seeds: rows.iter().map(|&r| layout.tasks[r].seed).collect(),
@@ -861,6 +867,7 @@ pub fn build(file: &SweepFile) -> Result<Report, ReportError> {
             failed: st(Status::Failed),
             running: st(Status::Running),
             pending: st(Status::Pending),
+            steps_redone,
             k: layout.k[all[0]],
             box_l,
             strain_amplitude,

@@ -87,6 +87,7 @@ pub fn groups_csv(r: &Report) -> String {
         "failed",
         "running",
         "pending",
+        "steps_redone",
         "flag",
     ]
     .into_iter()
@@ -120,6 +121,7 @@ pub fn groups_csv(r: &Report) -> String {
             g.failed.to_string(),
             g.running.to_string(),
             g.pending.to_string(),
+            g.steps_redone.to_string(),
             g.flag().to_string(),
         ];
         for e in &g.values {
@@ -348,17 +350,18 @@ pub fn summary_md(r: &Report, figures: &Figures) -> String {
         s += "\n";
     }
 
-    s += "## Rows used per group\n\n| protocol | ξ | amplitude | done / rows | failed | running | pending | flag |\n|---|---|---|---|---|---|---|---|\n";
+    s += "## Rows used per group\n\n`redone`: steps of the done rows whose first result broke an invariant of §12 (energy gained beyond the work done, or a saddle) and were redone by plain FIRE.\n\n| protocol | ξ | amplitude | done / rows | failed | running | pending | redone | flag |\n|---|---|---|---|---|---|---|---|---|\n";
     for g in &r.groups {
         let _ = writeln!(
             s,
-            "| {} | {} / {} | {} | {} | {} | {} |",
+            "| {} | {} / {} | {} | {} | {} | {} | {} |",
             group_name(g),
             g.done,
             g.total,
             g.failed,
             g.running,
             g.pending,
+            g.steps_redone,
             g.flag()
         );
     }

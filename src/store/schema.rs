@@ -232,7 +232,7 @@ pub const INT_FIELDS: &[IntField] = &[
     },
     IntField {
         name: "fire_iterations",
-        doc: "FIRE iterations of all driving steps (§5)",
+        doc: "force evaluations of all driving steps: FIRE iterations, Newton polish and branch continuation (§5, §12)",
         get: |r| r.fire_iterations,
     },
     IntField {

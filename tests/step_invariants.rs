@@ -1,0 +1,504 @@
+//! The invariants of every quasistatic step (PHYSICS.md §12), checked independently of the code
+//! that enforces them:
+//! * the presets reproduce an independent code's AQS trajectory (LAMMPS, tests/data/
+//!   aqs_reversal_N256.json: a plastic event at the first reversal, then an elastic limit
+//!   cycle) at every step;
+//! * over AQS and AQRD tasks below and above yielding, every step gains at most the work done
+//!   and every accepted state is a minimum — by a dense eigen-decomposition of its Hessian
+//!   (nalgebra), not by the LDLᵀ inertia the driver uses;
+//! * the reversal case: the pre-avalanche state, still a local minimum at the reversed strain,
+//!   is rejected by the energy balance although the minimum check alone would accept it;
+//! * the inertia of `BranchFactor` (Sylvester, with Haynsworth's correction for the AQRD
+//!   constraint) equals the dense count of negative modes on indefinite Hessians.
+
+mod common;
+use common::*;
+use memsweep::drive::step::{energy_violation, Method, Mode, ENERGY_ROUNDING};
+use memsweep::drive::{Driver, Schedule};
+use memsweep::minimize::BranchFactor;
+use memsweep::model::hessian::pair_block;
+use memsweep::model::structure::rattlers;
+use memsweep::model::{ForceField, Packing, Potential};
+use memsweep::simulate::{initial_state, simulate_with, task_pattern, Protocol, RunOptions, Task};
+use memsweep::Config;
+
+fn config(path: &str) -> Config {
+    let text = std::fs::read_to_string(std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join(path))
+        .unwrap();
+    Config::from_toml_str(&text, path).unwrap()
+}
+
+fn task(protocol: Protocol, xi: Option<f64>, amplitude: f64, seed: u64) -> Task {
+    Task {
+        id: 0,
+        protocol,
+        xi,
+        amplitude,
+        seed,
+        job_seed: 0,
+    }
+}
+
+/// The fixture's inherent state (real coordinates at γ = 0 are the reduced ones) and its curve.
+fn reversal_fixture() -> (Packing, serde_json::Value) {
+    let fix = load("aqs_reversal_N256.json");
+    let p = Packing {
+        box_l: f(&fix["box_l"]),
+        strain: 0.0,
+        sx: vec1(&fix["x"]),
+        sy: vec1(&fix["y"]),
+        radius: vec1(&fix["radius"]),
+    };
+    (p, fix)
+}
+
+/// Every step's energy balance, from the stored curve: U(k) − U(k−1) ≤ W(k) + τ (the runtime
+/// invariant, recomputed), and W(k) consistent with the recorded stress, |W − L²σ(k−1)Δs| ≤
+/// U_ss Δs² with U_ss = L² μ_B (the affine work is L²∫σ ds from σ(k−1), whose curvature term is
+/// ½U_ssΔs²; a factor 2 of margin for the Born modulus's variation along the run). The second
+/// check ties the recorded σ to the recorded energies (σ = L⁻²∂U/∂s), so neither can be wrong
+/// alone.
+#[track_caller]
+fn assert_energy_balance(curve: &memsweep::simulate::Curve, l: f64, mu_born: f64, what: &str) {
+    for k in 1..curve.energy.len() {
+        let (u0, u1, w) = (curve.energy[k - 1], curve.energy[k], curve.work[k]);
+        let tau = ENERGY_ROUNDING * (u1.abs() + (u0 + w).abs());
+        assert!(
+            u1 - u0 <= w + tau,
+            "{what}, step {k}: ΔU = {:e} exceeds the work {w:e} by {:e}",
+            u1 - u0,
+            u1 - u0 - w
+        );
+        let ds = curve.strain[k] - curve.strain[k - 1];
+        let linear = l * l * curve.stress[k - 1] * ds;
+        assert!(
+            (w - linear).abs() <= l * l * mu_born * ds * ds + 1e-13,
+            "{what}, step {k}: work {w:e} vs L²σΔs {linear:e}"
+        );
+    }
+}
+
+/// The presets (`configs/small.toml`: continuation, Newton polish, checks) on the independent
+/// code's trajectory: σ at every one of the 341 points within 1e-9 of LAMMPS's (which is exact
+/// to ≈ 1e-10: its Hertz force comes from a spline table; plain FIRE 2.0 agrees to 3e-11), the
+/// energy balance at every step, the plastic event at the first reversal reached once and the
+/// loop elastic afterwards. The old warm start undid and redid that avalanche at every reversal
+/// (2e-5 off in σ from step 61 on).
+#[test]
+fn presets_reproduce_the_independent_reversal_trajectory() {
+    let (p, fix) = reversal_fixture();
+    let mut c = config("configs/small.toml");
+    c.drive.cycles = fix["cycles"].as_u64().unwrap() as usize;
+    let t = task(Protocol::Aqs, None, f(&fix["amplitude"]), 1);
+    let opts = RunOptions {
+        initial: Some(p),
+        ..Default::default()
+    };
+    let r = simulate_with(&c, &t, opts).unwrap();
+    let want = vec1(&fix["curve"]["stress"]);
+    assert_eq!(r.curve.stress.len(), want.len());
+    let worst = r
+        .curve
+        .stress
+        .iter()
+        .zip(&want)
+        .map(|(a, b)| (a - b).abs())
+        .fold(0.0, f64::max);
+    assert!(worst <= 1e-9, "max |Δσ| = {worst:e}");
+    assert_energy_balance(&r.curve, r.box_l, r.response0.mu_born, "reversal fixture");
+    assert_eq!(r.steps_redone, 0);
+    assert!(
+        r.steps_continued > 300,
+        "{} of 340 steps by continuation",
+        r.steps_continued
+    );
+    // One avalanche (U/N 5.4467e-4 → 5.2078e-4 at the step to −A), then an elastic loop: the
+    // last cycle has no stress drop and the energy at the end is the post-event one.
+    assert!(r.drops.is_empty(), "{:?}", r.drops);
+    let e = &fix["curve"]["energy_per_particle"];
+    let u_end = f(&e[want.len() - 1]);
+    assert!((r.end.energy_per_particle - u_end).abs() < 1e-12);
+}
+
+/// The reversal case in isolation: after the avalanche at step 60 (γ = −A), the pre-event
+/// state x₅₉ is still a local minimum at the reversed strain γ₆₁ = γ₅₉ (its Hessian is
+/// positive definite), but it lies above the affinely driven post-event state: taking it would
+/// climb back over the avalanche with no work done. The energy balance rejects it and accepts
+/// the true step-61 state.
+#[test]
+fn a_state_that_jumps_back_over_a_drop_is_rejected() {
+    let (p, fix) = reversal_fixture();
+    let c = config("configs/small.toml");
+    let k = 20i64; // A / Δγ
+    let mut d = Driver::from_config(
+        &c,
+        p,
+        Mode::Aqs {
+            strain_step: f(&fix["strain_step"]),
+            strain_offset: 0.0,
+        },
+    );
+    d.relax(None).unwrap();
+    let schedule = Schedule::new(k as usize, 1);
+    let mut states = Vec::new();
+    for s in 1..=61 {
+        let rec = d.step_to(schedule.position(s), None).unwrap();
+        states.push((d.packing.clone(), rec));
+    }
+    let (x59, r59) = &states[58];
+    let (x60, r60) = &states[59];
+    let (_, r61) = &states[60];
+    assert_eq!(r60.strain, -0.002);
+    assert_eq!(r61.strain, r59.strain);
+    assert!(
+        r59.energy - r60.energy > 1e-3,
+        "the avalanche of step 60: {:e}",
+        r59.energy - r60.energy
+    );
+    // x₅₉ is a minimum at γ₆₁ = γ₅₉: the inertia check alone cannot reject it.
+    let mut ff = ForceField::new(Potential::Hertz, c.neighbors.skin);
+    assert!(BranchFactor::at(x59, &mut ff, None).unwrap().is_minimum());
+    // The affine state of step 61: x₆₀'s reduced positions at γ₆₁.
+    let mut affine = x60.clone();
+    affine.strain = r61.strain;
+    let u_affine = ff.evaluate(&affine).energy;
+    let u59 = ff.evaluate(x59).energy;
+    assert!(
+        energy_violation(u_affine, u59).is_some(),
+        "x₅₉ must be rejected"
+    );
+    assert!(energy_violation(u_affine, r61.energy).is_none());
+    assert!(r61.energy < u_affine && r61.method != Method::Redone);
+    // Plain checks of the check: NaN violates; equality within rounding does not.
+    assert!(energy_violation(u_affine, f64::NAN).is_some());
+    assert!(energy_violation(u_affine, u_affine * (1.0 + 1e-14)).is_none());
+}
+
+/// The Hessian of `p` as a dense 2N × 2N matrix with the rattlers' rows and columns zero (a
+/// contact with a rattler leaves the non-rattler's own block: the rattler is held fixed, as
+/// `Hessian::new` does), and the rattler flags.
+fn dense_hessian(p: &Packing) -> (nalgebra::DMatrix<f64>, Vec<bool>) {
+    let n = p.n();
+    let mut ff = ForceField::new(Potential::Hertz, 0.25);
+    let contacts = ff.contacts(p);
+    let rattler = rattlers(n, &contacts);
+    let m = 2 * n;
+    let mut h = nalgebra::DMatrix::<f64>::zeros(m, m);
+    for c in &contacts {
+        if c.i == c.j || (rattler[c.i] && rattler[c.j]) {
+            continue;
+        }
+        let (a, b, dd) = pair_block(Potential::Hertz, c);
+        let blk = [[a, b], [b, dd]];
+        let mut add = |u: usize, v: usize, sign: f64| {
+            for r in 0..2 {
+                for s in 0..2 {
+                    h[(2 * u + r, 2 * v + s)] += sign * blk[r][s];
+                }
+            }
+        };
+        if rattler[c.i] || rattler[c.j] {
+            add(
+                if rattler[c.i] { c.j } else { c.i },
+                if rattler[c.i] { c.j } else { c.i },
+                1.0,
+            );
+            continue;
+        }
+        add(c.i, c.i, 1.0);
+        add(c.j, c.j, 1.0);
+        add(c.i, c.j, -1.0);
+        add(c.j, c.i, -1.0);
+    }
+    (h, rattler)
+}
+
+/// The Hessian of `p` restricted to its non-rattlers, dense, with an orthonormal basis of the
+/// directions the relaxation cannot move along removed (the two translations where they are
+/// zero modes, and the AQRD constraint direction u = the pattern projected onto the rest,
+/// normalized): P H P. Returns
+/// its eigenvalues with the removed directions' zeros dropped (the smallest |λ| ones, as many as
+/// directions were removed), and the mean diagonal entry (the stiffness scale).
+fn dense_relaxation_spectrum(p: &Packing, pattern: Option<(&[f64], &[f64])>) -> (Vec<f64>, f64) {
+    let n = p.n();
+    let m = 2 * n;
+    let (h, rattler) = dense_hessian(p);
+    let active: Vec<usize> = (0..n).filter(|&i| !rattler[i]).collect();
+    let na = active.len() as f64;
+    // Removed directions, orthonormalized (Gram–Schmidt).
+    let mut removed: Vec<nalgebra::DVector<f64>> = Vec::new();
+    // The translations are zero modes only without rattlers: a contact with a (fixed) rattler
+    // resists them. The LDLᵀ factor works on the same space (its shift lifts exact zero modes).
+    let translations = if active.len() == n { 0..2 } else { 0..0 };
+    for axis in translations {
+        let mut t = nalgebra::DVector::<f64>::zeros(m);
+        for &i in &active {
+            t[2 * i + axis] = 1.0 / na.sqrt();
+        }
+        removed.push(t);
+    }
+    if let Some((cx, cy)) = pattern {
+        let mut u = nalgebra::DVector::<f64>::zeros(m);
+        for &i in &active {
+            u[2 * i] = cx[i];
+            u[2 * i + 1] = cy[i];
+        }
+        for t in &removed {
+            let a = t.dot(&u);
+            u -= t * a;
+        }
+        let norm = u.norm();
+        removed.push(u / norm);
+    }
+    let mut proj = nalgebra::DMatrix::<f64>::identity(m, m);
+    for i in 0..n {
+        if rattler[i] {
+            proj[(2 * i, 2 * i)] = 0.0;
+            proj[(2 * i + 1, 2 * i + 1)] = 0.0;
+        }
+    }
+    for v in &removed {
+        proj -= v * v.transpose();
+    }
+    let php = &proj * &h * &proj;
+    let mut ev: Vec<f64> = php.symmetric_eigenvalues().iter().copied().collect();
+    // Drop the zeros of the removed directions and of the deleted rattler dofs.
+    let zeros = removed.len() + 2 * (n - active.len());
+    ev.sort_by(|a, b| a.abs().total_cmp(&b.abs()));
+    ev.drain(..zeros);
+    ev.sort_by(f64::total_cmp);
+    let mean_diag = active
+        .iter()
+        .map(|&i| h[(2 * i, 2 * i)] + h[(2 * i + 1, 2 * i + 1)])
+        .sum::<f64>()
+        / (2.0 * na);
+    (ev, mean_diag)
+}
+
+/// Drives one task step by step with the presets' minimizer options and checks every step: the
+/// energy balance and that the accepted state is a minimum on its relaxation space, by the
+/// dense spectrum (no eigenvalue below −1e-8 of the mean stiffness: the resolution the LDLᵀ
+/// check documents; real minima of these packings have λ_min ≳ 1e-4 of it). Returns the
+/// methods used and the number of steps whose stress moved against the drive.
+fn drive_and_check(c: &Config, t: &Task) -> (Vec<Method>, usize) {
+    let (p0, _) = initial_state(c, t.job_seed, t.seed, None).unwrap();
+    let step = match t.protocol {
+        Protocol::Aqs => c.drive.strain_step,
+        Protocol::Aqrd => c.drive.displacement_step,
+    };
+    let k = Schedule::steps_per_amplitude(t.amplitude, step).unwrap();
+    let schedule = Schedule::new(k, c.drive.cycles);
+    let pattern = (t.protocol == Protocol::Aqrd).then(|| {
+        let mut ff = ForceField::new(Potential::Hertz, c.neighbors.skin);
+        task_pattern(c, t, &p0, &mut ff)
+    });
+    let mode = match &pattern {
+        None => Mode::Aqs {
+            strain_step: step,
+            strain_offset: 0.0,
+        },
+        Some(pat) => Mode::Aqrd {
+            pattern: pat.clone(),
+            step: step * p0.box_l,
+        },
+    };
+    let mut d = Driver::from_config(c, p0, mode);
+    let first = d.relax(None).unwrap();
+    let mut curve = memsweep::simulate::Curve::default();
+    let push = |cv: &mut memsweep::simulate::Curve, r: &memsweep::drive::StepRecord| {
+        cv.strain.push(r.strain);
+        cv.stress.push(r.stress);
+        cv.energy.push(r.energy);
+        cv.work.push(r.work);
+    };
+    push(&mut curve, &first);
+    let mut methods = Vec::new();
+    let mut against = 0;
+    for s in 1..=schedule.total_steps() {
+        let r = d.step_to(schedule.position(s), None).unwrap();
+        let ds = r.strain - curve.strain.last().unwrap();
+        if (r.stress - curve.stress.last().unwrap()) * ds < 0.0 {
+            against += 1;
+        }
+        push(&mut curve, &r);
+        methods.push(r.method);
+        let constraint = pattern.as_ref().map(|p| (&p.cx[..], &p.cy[..]));
+        let (ev, scale) = dense_relaxation_spectrum(&d.packing, constraint);
+        assert!(
+            ev[0] > -1e-8 * scale,
+            "{:?} {}: step {s} ({:?}) accepted a saddle: λ_min = {:e} (scale {scale:e})",
+            t.protocol,
+            t.amplitude,
+            r.method,
+            ev[0]
+        );
+    }
+    // μ_B for the work check: the affine curvature along the drive. AQS: U_γγ/L²; AQRD: the
+    // same for the pattern, (N/3)·cᵀHc with the full Hessian (rattlers included: the affine
+    // displacement moves them too), computed here from the contacts at the start.
+    let l = d.packing.box_l;
+    let mu_b = {
+        let (p0, _) = initial_state(c, t.job_seed, t.seed, None).unwrap();
+        let mut ff = ForceField::new(Potential::Hertz, c.neighbors.skin);
+        let contacts = ff.contacts(&p0);
+        match &pattern {
+            None => {
+                memsweep::measure::moduli::affine_terms(Potential::Hertz, p0.n(), &contacts).0
+                    / (l * l)
+            }
+            Some(pat) => {
+                let mut chc = 0.0;
+                for ct in &contacts {
+                    let (a, b, dd) = pair_block(Potential::Hertz, ct);
+                    let (x, y) = (pat.cx[ct.i] - pat.cx[ct.j], pat.cy[ct.i] - pat.cy[ct.j]);
+                    chc += a * x * x + 2.0 * b * x * y + dd * y * y;
+                }
+                // dU/dγ̃ = L√(N/3) dU/dũ: U_γ̃γ̃ = L²(N/3) cᵀHc, per L².
+                chc * p0.n() as f64 / 3.0
+            }
+        }
+    };
+    assert_energy_balance(
+        &curve,
+        l,
+        2.0 * mu_b,
+        &format!("{:?} {}", t.protocol, t.amplitude),
+    );
+    (methods, against)
+}
+
+/// AQS and AQRD tasks at N = 64 (tests/configs/tiny.toml, 2 cycles) with the presets' minimizer
+/// options, below and above yielding: every step passes the independent checks above; the
+/// large amplitudes have plastic events (stress moving against the drive), so both the
+/// continuation and the FIRE fallback are exercised.
+#[test]
+fn every_step_of_aqs_and_aqrd_tasks_is_sound() {
+    let mut c = config("tests/configs/tiny.toml");
+    let presets = config("configs/small.toml").minimizer;
+    c.minimizer.continuation = presets.continuation;
+    c.minimizer.polish_below = presets.polish_below;
+    c.minimizer.polish_forcing = presets.polish_forcing;
+    c.minimizer.polish_factor = presets.polish_factor;
+    assert!(c.minimizer.continuation && c.minimizer.check_invariants);
+    let mut continued = 0;
+    let mut fire = 0;
+    let mut plastic_tasks = 0;
+    for (protocol, xi, amplitude, seed) in [
+        (Protocol::Aqs, None, 0.005, 1),
+        (Protocol::Aqs, None, 0.1, 2),
+        (Protocol::Aqrd, Some(1.0), 0.01, 1),
+        (Protocol::Aqrd, Some(1.0), 0.1, 3),
+        (Protocol::Aqrd, Some(3.5), 0.15, 2),
+    ] {
+        let t = task(protocol, xi, amplitude, seed);
+        let (methods, against) = drive_and_check(&c, &t);
+        continued += methods
+            .iter()
+            .filter(|&&m| m == Method::Continuation)
+            .count();
+        fire += methods.iter().filter(|&&m| m == Method::Fire).count();
+        if amplitude >= 0.1 {
+            plastic_tasks += usize::from(against > 0);
+        }
+    }
+    assert!(
+        continued > 0 && fire > 0,
+        "{continued} continued, {fire} FIRE"
+    );
+    assert!(plastic_tasks >= 2, "the large amplitudes yield");
+}
+
+/// `BranchFactor`'s inertia against the dense spectrum on indefinite Hessians: states of a
+/// quench stopped early (max|F| ≈ 1e-2: several negative modes) and the same states with an
+/// AQRD direction (Haynsworth's correction), and a minimum with the direction of a soft mode.
+/// The counts are compared where no dense eigenvalue lies within 1e-6 of the mean stiffness of
+/// zero (where the shifted factor and the dense count could legitimately differ).
+#[test]
+fn branch_factor_inertia_matches_the_dense_spectrum() {
+    let c = config("tests/configs/tiny.toml");
+    let n = c.system.n;
+    let mut compared = 0;
+    let mut indefinite = 0;
+    for seed in 0..6u64 {
+        let mut rng = memsweep::rng::stream(0, seed, memsweep::rng::Stream::Packing);
+        let mut p = Packing::random(n, c.system.phi, &mut rng);
+        let mut fire = memsweep::minimize::Fire::new(plain_fire_params(1e-2));
+        let mut ff = ForceField::new(Potential::Hertz, c.neighbors.skin);
+        fire.minimize(&mut p, &mut ff, None, None);
+        let cx: Vec<f64> = (0..n).map(|i| ((i * 7) % 5) as f64 - 2.0).collect();
+        let cy: Vec<f64> = (0..n).map(|i| ((i * 3) % 7) as f64 - 3.0).collect();
+        let norm = (cx.iter().chain(&cy).map(|v| v * v).sum::<f64>()).sqrt();
+        let (cx, cy): (Vec<f64>, Vec<f64>) = (
+            cx.iter().map(|v| v / norm).collect(),
+            cy.iter().map(|v| v / norm).collect(),
+        );
+        for constraint in [None, Some((&cx[..], &cy[..]))] {
+            let (ev, scale) = dense_relaxation_spectrum(&p, constraint);
+            if ev.iter().any(|&l| l.abs() < 1e-6 * scale) {
+                continue;
+            }
+            let want = ev.iter().filter(|&&l| l < 0.0).count();
+            let bf = BranchFactor::at(&p, &mut ff, constraint).expect("nonsingular");
+            assert_eq!(
+                bf.negative_modes(),
+                want,
+                "seed {seed}, constrained {}",
+                constraint.is_some()
+            );
+            assert_eq!(bf.is_minimum(), want == 0);
+            compared += 1;
+            indefinite += usize::from(want > 0);
+        }
+    }
+    assert!(
+        compared >= 8 && indefinite >= 4,
+        "{compared} compared, {indefinite} indefinite"
+    );
+
+    // A constrained minimum that is a saddle of U: an early-stopped state (no rattlers) with exactly one
+    // negative mode, constrained along that mode, has a positive definite constrained Hessian
+    // (n₋(M) = 1 and s < 0 in Haynsworth's rule).
+    for seed in 0..200u64 {
+        let mut rng = memsweep::rng::stream(0, seed, memsweep::rng::Stream::Packing);
+        let mut p = Packing::random(n, c.system.phi, &mut rng);
+        let mut fire = memsweep::minimize::Fire::new(plain_fire_params(3e-4));
+        let mut ff = ForceField::new(Potential::Hertz, c.neighbors.skin);
+        fire.minimize(&mut p, &mut ff, None, None);
+        let (ev, scale) = dense_relaxation_spectrum(&p, None);
+        let neg = ev.iter().filter(|&&l| l < 0.0).count();
+        // Without rattlers the mode is translation-free, as the factor's projection makes u.
+        let contacts = ff.contacts(&p);
+        let no_rattlers = !rattlers(n, &contacts).iter().any(|&r| r);
+        if neg != 1 || !no_rattlers || ev.iter().any(|&l| l.abs() < 1e-6 * scale) {
+            continue;
+        }
+        // The negative mode: the dense eigenvector.
+        let mode = lowest_mode(&p);
+        let (mx, my): (Vec<f64>, Vec<f64>) = (
+            (0..n).map(|i| mode[2 * i]).collect(),
+            (0..n).map(|i| mode[2 * i + 1]).collect(),
+        );
+        let (evc, _) = dense_relaxation_spectrum(&p, Some((&mx, &my)));
+        assert!(
+            evc[0] > 0.0,
+            "constraining the negative mode leaves {evc:?}"
+        );
+        let bf = BranchFactor::at(&p, &mut ff, Some((&mx, &my))).unwrap();
+        assert!(bf.is_minimum() && bf.negative_modes() == 0);
+        let bf0 = BranchFactor::at(&p, &mut ff, None).unwrap();
+        assert_eq!(bf0.negative_modes(), 1);
+        return;
+    }
+    panic!("no early-stopped state without rattlers with exactly one negative mode in 200 seeds");
+}
+
+/// The eigenvector of the lowest eigenvalue of the non-rattler Hessian (dense).
+fn lowest_mode(p: &Packing) -> Vec<f64> {
+    let (h, _) = dense_hessian(p);
+    let m = h.nrows();
+    let eig = nalgebra::SymmetricEigen::new(h);
+    let k = (0..m)
+        .min_by(|&a, &b| eig.eigenvalues[a].total_cmp(&eig.eigenvalues[b]))
+        .unwrap();
+    eig.eigenvectors.column(k).iter().copied().collect()
+}
