@@ -36,7 +36,11 @@
 use super::field::Pattern;
 use crate::config::Config;
 use crate::error::{SimError, Termination};
-use crate::minimize::branch::{chord, project_force, BranchFactor, CHORD_REFRESH_RATIO};
+use crate::minimize::branch::{
+    chord, project_force, BranchFactor, ChordStop, Reach, CHORD_REFRESH_ITERATIONS,
+    DISPLACEMENT_FACTOR,
+};
+use crate::minimize::newton::FactorCache;
 use crate::minimize::{Fire, FireParams, FireStats};
 use crate::model::{ForceField, Packing, Potential};
 use std::sync::atomic::AtomicBool;
@@ -139,6 +143,9 @@ pub struct Driver {
     /// Energy of the current accepted state (None before the first relaxation).
     energy: Option<f64>,
     affine: (Vec<f64>, Vec<f64>),
+    /// The non-affine change of the reduced positions in the last step and its increment, kept
+    /// only when that step was accepted by continuation (elastic: the secant predictor).
+    last_elastic: Option<(Vec<f64>, Vec<f64>, i64)>,
 }
 
 /// A candidate state of a step, before its checks.
@@ -163,6 +170,7 @@ impl Driver {
             position: 0,
             energy: None,
             affine: (Vec::new(), Vec::new()),
+            last_elastic: None,
         }
     }
 
@@ -263,22 +271,12 @@ impl Driver {
             Mode::Aqs { .. } => None,
             Mode::Aqrd { pattern, .. } => Some((&pattern.cx[..], &pattern.cy[..])),
         };
-        let cache = &mut self.fire.factor_cache;
-        cache.factorizations += 1;
-        match BranchFactor::at(&self.packing, &mut self.ff, constraint) {
-            None => Some("has a numerically singular Hessian (stability undetermined)".into()),
-            Some(f) => {
-                let neg = f.negative_modes();
-                if cache.offer(f) {
-                    None
-                } else {
-                    Some(format!(
-                        "is a saddle, not a minimum: {neg} negative Hessian mode(s) on the \
-                         relaxation space"
-                    ))
-                }
-            }
-        }
+        renew(
+            &self.packing,
+            &mut self.ff,
+            &mut self.fire.factor_cache,
+            constraint,
+        )
     }
 
     /// Moves to `position` (one step from the current one, or any jump) and relaxes, checked.
@@ -311,7 +309,7 @@ impl Driver {
         let mut candidate = None;
         let mut affine_energy = f64::NAN;
         if self.options.continuation {
-            let c = self.continue_branch();
+            let c = self.continue_branch(delta);
             affine_energy = c.1;
             candidate = c.0;
         }
@@ -351,6 +349,20 @@ impl Driver {
         };
         if accepted.method == Method::Continuation {
             self.counts.continued += 1;
+            let (mut dx, mut dy) = self
+                .last_elastic
+                .take()
+                .map(|(x, y, _)| (x, y))
+                .unwrap_or_default();
+            dx.resize(n, 0.0);
+            dy.resize(n, 0.0);
+            for i in 0..n {
+                dx[i] = self.packing.sx[i] - self.affine.0[i];
+                dy[i] = self.packing.sy[i] - self.affine.1[i];
+            }
+            self.last_elastic = Some((dx, dy, delta));
+        } else {
+            self.last_elastic = None;
         }
         self.energy = Some(accepted.stats.evaluation.energy);
         Ok(self.record(&accepted.stats, work, accepted.method))
@@ -361,9 +373,13 @@ impl Driver {
         self.packing.sy.copy_from_slice(&self.affine.1);
     }
 
-    /// The branch continuation from the affine state: (the candidate, if the chord converged;
-    /// U at the affine state). On failure the packing is left for the caller to restore.
-    fn continue_branch(&mut self) -> (Option<Candidate>, f64) {
+    /// The branch continuation from the affine state x_a: the secant predictor (the last step's
+    /// non-affine change, if that step was accepted by continuation and drove the same way), then
+    /// the corrector of `minimize::branch` with the kept factor; a corrector that only ran out
+    /// of iterations (slow, not an event) is finished with a factor of the state it reached.
+    /// Returns the candidate, if the corrector converged, and U(x_a). On failure the packing is
+    /// left for the caller to restore.
+    fn continue_branch(&mut self, delta: i64) -> (Option<Candidate>, f64) {
         let n = self.packing.n();
         let (mut fx, mut fy) = (
             std::mem::take(&mut self.fire.fx),
@@ -371,16 +387,50 @@ impl Driver {
         );
         fx.resize(n, 0.0);
         fy.resize(n, 0.0);
-        let ev = self.ff.compute(&self.packing, &mut fx, &mut fy);
-        let affine_energy = ev.energy;
         let constraint = match &self.mode {
             Mode::Aqs { .. } => None,
             Mode::Aqrd { pattern, .. } => Some((&pattern.cx[..], &pattern.cy[..])),
         };
-        let (fmax2, fc) = project_force(&mut fx, &mut fy, constraint);
+        let mut ev = self.ff.compute(&self.packing, &mut fx, &mut fy);
+        let affine_energy = ev.energy;
+        let (mut fmax2, mut fc) = project_force(&mut fx, &mut fy, constraint);
+        let mut evaluations = 1u64;
+        let mut reach = Reach {
+            origin: self.affine.clone(),
+            allowed: None,
+        };
+        if let Some((dx, dy, last)) = &self.last_elastic {
+            if *last == delta {
+                for i in 0..n {
+                    self.packing.sx[i] += dx[i];
+                    self.packing.sy[i] += dy[i];
+                }
+                let (mut gx, mut gy) = (vec![0.0; n], vec![0.0; n]);
+                let e = self.ff.compute(&self.packing, &mut gx, &mut gy);
+                evaluations += 1;
+                let (m2, c) = project_force(&mut gx, &mut gy, constraint);
+                if m2 < fmax2 && e.energy.is_finite() {
+                    (ev, fmax2, fc) = (e, m2, c);
+                    (fx, gx) = (gx, fx);
+                    (fy, gy) = (gy, fy);
+                    // The predictor is the last step's linear response: the reach is set by it.
+                    let g = self.packing.strain;
+                    let pred = crate::model::sums::sticky_max((0..n).map(|i| {
+                        let (ddx, ddy) = (dx[i] + g * dy[i], dy[i]);
+                        ddx * ddx + ddy * ddy
+                    }));
+                    reach.allowed = Some(DISPLACEMENT_FACTOR * pred.sqrt());
+                } else {
+                    self.packing.sx.copy_from_slice(&self.affine.0);
+                    self.packing.sy.copy_from_slice(&self.affine.1);
+                }
+                drop((gx, gy));
+            }
+        }
         let ftol = self.fire.params.ftol;
         let mut out = None;
-        if let Some(bf) = self.fire.factor_cache.factor() {
+        let mut refreshed = false;
+        while let Some(bf) = self.fire.factor_cache.factor() {
             let ch = chord(
                 &mut self.packing,
                 &mut self.ff,
@@ -390,29 +440,51 @@ impl Driver {
                 &mut fy,
                 (fmax2, ev, fc),
                 ftol,
+                &mut reach,
             );
+            evaluations += ch.evaluations;
             if ch.converged {
-                let stale = ch.worst_ratio > CHORD_REFRESH_RATIO;
+                let stale = !refreshed && ch.iterations > CHORD_REFRESH_ITERATIONS;
                 if stale {
                     self.fire.factor_cache.mark_stale();
                 }
                 out = Some(Candidate {
                     stats: FireStats {
                         termination: Termination::Converged,
-                        iterations: ch.evaluations,
+                        iterations: evaluations - 1,
                         max_force: ch.fmax2.sqrt(),
                         evaluation: ch.evaluation,
                         force_along_pattern: ch.force_along_pattern,
                         hessian_products: 0,
                     },
-                    method: if ch.evaluations == 0 {
+                    method: if evaluations == 1 {
                         Method::None
                     } else {
                         Method::Continuation
                     },
                     needs_factor: stale,
                 });
+                break;
             }
+            if ch.stop != ChordStop::Budget || refreshed {
+                break;
+            }
+            // Slow, not an event: a factor of the state reached (kept only if it is a
+            // minimum's, i.e. positive definite on the relaxation space), and once more.
+            refreshed = true;
+            if renew(
+                &self.packing,
+                &mut self.ff,
+                &mut self.fire.factor_cache,
+                constraint,
+            )
+            .is_some()
+            {
+                break;
+            }
+            ev = self.ff.compute(&self.packing, &mut fx, &mut fy);
+            evaluations += 1;
+            (fmax2, fc) = project_force(&mut fx, &mut fy, constraint);
         }
         self.fire.fx = fx;
         self.fire.fy = fy;
@@ -466,6 +538,31 @@ impl Driver {
     /// Current position in units of the step.
     pub fn position(&self) -> i64 {
         self.position
+    }
+}
+
+/// Factors the Hessian of `p` into `cache` if `p` is a minimum (counted); returns a description
+/// of the violation otherwise.
+fn renew(
+    p: &Packing,
+    ff: &mut ForceField,
+    cache: &mut FactorCache,
+    constraint: Option<(&[f64], &[f64])>,
+) -> Option<String> {
+    cache.factorizations += 1;
+    match BranchFactor::at(p, ff, constraint) {
+        None => Some("has a numerically singular Hessian (stability undetermined)".into()),
+        Some(f) => {
+            let neg = f.negative_modes();
+            if cache.offer(f) {
+                None
+            } else {
+                Some(format!(
+                    "is a saddle, not a minimum: {neg} negative Hessian mode(s) on the relaxation \
+                     space"
+                ))
+            }
+        }
     }
 }
 

@@ -30,22 +30,25 @@
 //! minimum as the branch of the previous step. Otherwise (the branch ended: a plastic event,
 //! or the factor is too old) the driver redoes the step with FIRE from the affine state.
 
-use super::newton::complete_step;
+use super::newton::{complete_step, rattler_blocks};
 use crate::model::factor::HessianFactor;
 use crate::model::hessian::Hessian;
 use crate::model::structure::rattlers;
 use crate::model::sums::dot;
 use crate::model::{Evaluation, ForceField, Packing};
 
-/// A chord iteration that cuts max|F| by less than this (ratio of successive max|F|) has left
-/// the linear regime of the branch: the step is not elastic, or the factor is too far off.
-pub const CHORD_FAIL_RATIO: f64 = 0.5;
-/// Chord iterations per step (at the slowest accepted contraction, 0.5, this is three decades;
-/// a fresh factor gains two to four decades per iteration).
+/// An iteration that multiplies max|F| by more than this diverges: not the branch's basin.
+pub const CHORD_FAIL_RATIO: f64 = 2.0;
+/// The corrector's displacement from the affine state may exceed its first (linear-response)
+/// step by at most this factor (max over particles): an elastic step moves the packing by its
+/// linear response plus a correction of second order in Δs; an avalanche moves it by orders
+/// of magnitude more.
+pub const DISPLACEMENT_FACTOR: f64 = 2.0;
+/// Corrector iterations per step (search directions; about one decade of max|F| each).
 pub const CHORD_MAX_ITERATIONS: usize = 24;
-/// A chord slower than this (worst ratio of successive max|F|) marks the factor stale: the
-/// next accepted state is factored anew (which also checks it rigorously).
-pub const CHORD_REFRESH_RATIO: f64 = 0.05;
+/// A corrector that needed more iterations than this marks the factor stale: the accepted
+/// state is factored anew (which also checks it rigorously).
+pub const CHORD_REFRESH_ITERATIONS: usize = 16;
 
 /// The factor of the Hessian of one state, with what the constrained solves need.
 #[derive(Debug, Clone)]
@@ -55,12 +58,21 @@ pub struct BranchFactor {
     factor: HessianFactor,
     /// AQRD: w = P₀ M⁻¹ u and s = uᵀ w, u = `h.direction()`.
     constraint: Option<(Vec<f64>, f64)>,
+    /// The rattlers' Newton blocks at this state (`newton::rattler_blocks`).
+    rattler_pinv: Vec<(u32, [f64; 3])>,
+    has_rattlers: bool,
 }
 
 impl BranchFactor {
-    /// Factors `h` (built at `p`, with its constraint direction if any). None if the factor is
-    /// numerically singular (a pivot below 1e-13 of the mean diagonal entry).
-    pub fn new(h: Hessian, p: &Packing) -> Option<BranchFactor> {
+    /// Factors `h` (built at `p` from `contacts` with the rattlers `rattler`, with its
+    /// constraint direction if any). None if the factor is numerically singular (a pivot below
+    /// 1e-13 of the mean diagonal entry).
+    pub fn new(
+        h: Hessian,
+        p: &Packing,
+        contacts: &[crate::model::Contact],
+        rattler: &[bool],
+    ) -> Option<BranchFactor> {
         let factor = HessianFactor::new(&h, p)?;
         let constraint = h.direction().map(|u| {
             let mut w = vec![0.0; u.len()];
@@ -70,6 +82,8 @@ impl BranchFactor {
             (w, s)
         });
         Some(BranchFactor {
+            rattler_pinv: rattler_blocks(h.potential(), contacts, rattler),
+            has_rattlers: rattler.iter().any(|&r| r),
             h,
             factor,
             constraint,
@@ -88,7 +102,7 @@ impl BranchFactor {
         if let Some((cx, cy)) = constraint {
             h = h.with_direction(cx, cy);
         }
-        BranchFactor::new(h, p)
+        BranchFactor::new(h, p, &contacts, &rattler)
     }
 
     /// Eigenvalues of the Hessian below −δ d̄ on the relaxation space (non-rattlers,
@@ -136,14 +150,32 @@ impl BranchFactor {
     }
 }
 
+/// Why the corrector stopped.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ChordStop {
+    /// max|F| < ftol.
+    Converged,
+    /// The iteration budget ran out.
+    Budget,
+    /// A direction with non-positive curvature, or not a descent direction.
+    Curvature,
+    /// max|F| grew by more than [`CHORD_FAIL_RATIO`] in an iteration, or a value is not finite.
+    Divergence,
+    /// The displacement exceeded [`DISPLACEMENT_FACTOR`] × the first step.
+    Displacement,
+}
+
 /// How a chord attempt ended.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Chord {
     pub converged: bool,
+    pub stop: ChordStop,
     /// Force evaluations made.
     pub evaluations: u64,
     /// The worst ratio of successive max|F| (0 if no iteration was needed).
     pub worst_ratio: f64,
+    /// Iterations (search directions) made.
+    pub iterations: usize,
     /// Max |F_i|² (projected) at the final positions, with their evaluation and ⟨F|c⟩.
     pub fmax2: f64,
     pub evaluation: Evaluation,
@@ -151,7 +183,7 @@ pub struct Chord {
 }
 
 /// Projects F ⊥ c in place (if constrained); returns (max_i |F_i|², ⟨F|c⟩ of the full force).
-pub(crate) fn project_force(
+pub fn project_force(
     fx: &mut [f64],
     fy: &mut [f64],
     constraint: Option<(&[f64], &[f64])>,
@@ -169,10 +201,30 @@ pub(crate) fn project_force(
     (m, fc)
 }
 
-/// The chord iteration x ← x + P C P F (module doc) from `p`, whose (projected) forces are in
-/// (fx, fy) with max² `fmax2`. Stops converged at max|F| < ftol, or not converged as soon as an
-/// iteration cuts max|F| by less than [`CHORD_FAIL_RATIO`], a value is not finite, or the
-/// budget is spent; `p` is then left where the iteration stopped (the caller restores it).
+/// Interleaved ⟨F, d⟩ of the force columns and a 2N step.
+fn force_dot(fx: &[f64], fy: &[f64], d: &[f64]) -> f64 {
+    (0..fx.len())
+        .map(|i| fx[i] * d[2 * i] + fy[i] * d[2 * i + 1])
+        .sum()
+}
+
+/// Where the corrector's displacement is measured from and how far it may go.
+#[derive(Debug, Clone)]
+pub struct Reach {
+    /// Reduced positions of the affine state.
+    pub origin: (Vec<f64>, Vec<f64>),
+    /// Largest allowed max_i |Δrᵢ| from the origin (real coordinates); `None`: set from the
+    /// first step, [`DISPLACEMENT_FACTOR`] × its length.
+    pub allowed: Option<f64>,
+}
+
+/// The corrector (module doc) from `p`, whose (projected) forces are in (fx, fy) with max²
+/// `fmax2`: preconditioned nonlinear conjugate gradients with C, Polak–Ribière⁺ directions and
+/// a secant line search on the directional force. Stops converged at max|F| < ftol, or not
+/// converged (with the reason) as soon as a direction has non-positive curvature, max|F| grows
+/// by more than [`CHORD_FAIL_RATIO`], a value is not finite, the displacement from the origin
+/// exceeds the allowed reach, or the budget is spent; `p` is then left where the iteration
+/// stopped (the caller restores it). `reach.allowed` is set on return.
 #[allow(clippy::too_many_arguments)]
 pub fn chord(
     p: &mut Packing,
@@ -183,62 +235,135 @@ pub fn chord(
     fy: &mut [f64],
     start: (f64, Evaluation, f64),
     ftol: f64,
+    reach: &mut Reach,
 ) -> Chord {
     let n = p.n();
     let (mut fmax2, mut evaluation, mut fc) = start;
     let mut out = Chord {
         converged: false,
+        stop: ChordStop::Budget,
         evaluations: 0,
         worst_ratio: 0.0,
+        iterations: 0,
         fmax2,
         evaluation,
         force_along_pattern: fc,
     };
-    let has_rattlers = (0..n).any(|i| !bf.h.is_active(i));
     let mut b = vec![0.0; 2 * n];
-    let mut delta = vec![0.0; 2 * n];
-    for _ in 0..CHORD_MAX_ITERATIONS {
-        if fmax2 < ftol * ftol {
-            out.converged = true;
-            break;
-        }
+    // z = C F (the preconditioned force) with the rattlers' own Newton steps.
+    let mut precondition = |fx: &[f64], fy: &[f64], z: &mut [f64]| {
         for i in 0..n {
             b[2 * i] = fx[i];
             b[2 * i + 1] = fy[i];
         }
-        bf.apply(&b, &mut delta);
-        if has_rattlers {
-            let contacts = ff.contacts(p);
-            let rattler: Vec<bool> = (0..n).map(|i| !bf.h.is_active(i)).collect();
-            complete_step(
-                ff.potential,
-                &contacts,
-                &rattler,
-                fx,
-                fy,
-                constraint,
-                &mut delta,
-            );
+        bf.apply(&b, z);
+        if bf.has_rattlers {
+            complete_step(&bf.rattler_pinv, fx, fy, constraint, z);
         }
+    };
+    let move_by = |p: &mut Packing, t: f64, d: &[f64]| {
         let g = p.strain;
         for i in 0..n {
-            let (dx, dy) = (delta[2 * i], delta[2 * i + 1]);
+            let (dx, dy) = (t * d[2 * i], t * d[2 * i + 1]);
             p.sx[i] += dx - g * dy;
             p.sy[i] += dy;
         }
-        evaluation = ff.compute(p, fx, fy);
+    };
+    let (start_x, start_y) = (&reach.origin.0, &reach.origin.1);
+    let mut z = vec![0.0; 2 * n];
+    let mut d = vec![0.0; 2 * n];
+    // ⟨z, F⟩ of the last direction's start and the force there (for Polak–Ribière).
+    let mut zf_old = 0.0;
+    let (mut fx_old, mut fy_old) = (vec![0.0; n], vec![0.0; n]);
+    for it in 0..CHORD_MAX_ITERATIONS {
+        if fmax2 < ftol * ftol {
+            break;
+        }
+        precondition(fx, fy, &mut z);
+        let zf = force_dot(fx, fy, &z);
+        if it == 0 {
+            d.copy_from_slice(&z);
+        } else {
+            // β = max(0, ⟨z, F − F_old⟩ / ⟨z_old, F_old⟩).
+            let zdf: f64 = (0..n)
+                .map(|i| z[2 * i] * (fx[i] - fx_old[i]) + z[2 * i + 1] * (fy[i] - fy_old[i]))
+                .sum();
+            let beta = (zdf / zf_old).max(0.0);
+            for k in 0..2 * n {
+                d[k] = z[k] + beta * d[k];
+            }
+            let g = force_dot(fx, fy, &d);
+            if g.is_nan() || g <= 0.0 {
+                d.copy_from_slice(&z); // not a descent direction: restart
+            }
+        }
+        let g0 = force_dot(fx, fy, &d);
+        if !(g0 > 0.0 && zf > 0.0) {
+            out.stop = ChordStop::Curvature;
+            return out;
+        }
+        zf_old = zf;
+        fx_old.copy_from_slice(fx);
+        fy_old.copy_from_slice(fy);
+        // Trial unit step, then the secant minimizer of the energy along d:
+        // U(x + t d) ≈ U − t g₀ + ½ t² (g₀ − g₁), g = ⟨F, d⟩.
+        let (sx0, sy0) = (p.sx.clone(), p.sy.clone());
+        move_by(p, 1.0, &d);
+        let ev1 = ff.compute(p, fx, fy);
         out.evaluations += 1;
-        let (m2, c) = project_force(fx, fy, constraint);
+        let (m1, c1) = project_force(fx, fy, constraint);
+        let g1 = force_dot(fx, fy, &d);
+        let curvature = g0 - g1;
+        if !(curvature > 0.0 && ev1.energy.is_finite() && m1.is_finite()) {
+            // Not positive curvature along a descent direction: not an elastic branch.
+            out.stop = ChordStop::Curvature;
+            return out;
+        }
+        let t = g0 / curvature;
+        if reach.allowed.is_none() {
+            // The first step is the linear response.
+            let first = crate::model::sums::sticky_max(
+                (0..n).map(|i| t * t * (d[2 * i] * d[2 * i] + d[2 * i + 1] * d[2 * i + 1])),
+            );
+            reach.allowed = Some(DISPLACEMENT_FACTOR * first.sqrt());
+        }
+        let (m2, ev2, c2) = if (t - 1.0).abs() <= 1e-3 {
+            (m1, ev1, c1)
+        } else {
+            p.sx.copy_from_slice(&sx0);
+            p.sy.copy_from_slice(&sy0);
+            move_by(p, t, &d);
+            let ev = ff.compute(p, fx, fy);
+            out.evaluations += 1;
+            let (m, c) = project_force(fx, fy, constraint);
+            (m, ev, c)
+        };
         let ratio = (m2 / fmax2).sqrt();
-        if !(evaluation.energy.is_finite() && ratio.is_finite()) || ratio > CHORD_FAIL_RATIO {
+        if !(ev2.energy.is_finite() && ratio.is_finite()) || ratio > CHORD_FAIL_RATIO {
             out.worst_ratio = if ratio.is_nan() { f64::INFINITY } else { ratio };
+            out.stop = ChordStop::Divergence;
+            return out;
+        }
+        // Displacement from the start in real coordinates: Δy = Δs_y, Δx = Δs_x + γΔs_y.
+        let g = p.strain;
+        let moved = crate::model::sums::sticky_max((0..n).map(|i| {
+            let dy = p.sy[i] - start_y[i];
+            let dx = p.sx[i] - start_x[i] + g * dy;
+            dx * dx + dy * dy
+        }));
+        let allowed = reach.allowed.unwrap_or(f64::INFINITY);
+        if moved.is_nan() || moved.sqrt() > allowed {
+            out.stop = ChordStop::Displacement; // beyond linear response: a plastic event
             return out;
         }
         out.worst_ratio = out.worst_ratio.max(ratio);
-        fmax2 = m2;
-        fc = c;
+        out.iterations = it + 1;
+        (fmax2, evaluation, fc) = (m2, ev2, c2);
     }
     out.converged = fmax2 < ftol * ftol;
+    if out.converged {
+        out.stop = ChordStop::Converged;
+    }
     out.fmax2 = fmax2;
     out.evaluation = evaluation;
     out.force_along_pattern = fc;

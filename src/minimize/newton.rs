@@ -96,20 +96,18 @@ pub struct Polish {
     pub force_along_pattern: f64,
 }
 
-/// Newton steps of the rattlers, which the Hessian leaves out (their forces would otherwise stop
-/// the polish at max|F| of a rattler): each rattler i moves by δᵢ = Kᵢ⁺ Fᵢ with the normal
-/// stiffness of its contacts, Kᵢ = Σ V'' n̂n̂ᵀ — positive semidefinite, and Fᵢ lies in the span
-/// of the n̂ (the tangential term V'/r (I − n̂n̂ᵀ) is negative for a compressed contact, which
-/// is what makes a rattler a rattler). Kᵢ⁺ is the inverse when Kᵢ has full rank, else
-/// Kᵢ/tr(Kᵢ)² (exact for rank one: a single contact, or parallel ones).
-fn rattler_steps(
+/// The blocks Kᵢ⁺ of the rattlers' Newton steps, which the Hessian leaves out (their forces
+/// would otherwise stop the polish at max|F| of a rattler): each rattler i moves by δᵢ = Kᵢ⁺ Fᵢ
+/// with the normal stiffness of its contacts, Kᵢ = Σ V'' n̂n̂ᵀ — positive semidefinite, and Fᵢ
+/// lies in the span of the n̂ (the tangential term V'/r (I − n̂n̂ᵀ) is negative for a compressed
+/// contact, which is what makes a rattler a rattler). Kᵢ⁺ is the inverse when Kᵢ has full rank,
+/// else Kᵢ/tr(Kᵢ)² (exact for rank one: a single contact, or parallel ones); a rattler without
+/// contacts has no block (it carries no force). (rattler, [K⁺ₓₓ, K⁺ₓᵧ, K⁺ᵧᵧ]).
+pub(crate) fn rattler_blocks(
     potential: crate::model::Potential,
     contacts: &[crate::model::Contact],
     rattler: &[bool],
-    fx: &[f64],
-    fy: &[f64],
-    delta: &mut [f64],
-) {
+) -> Vec<(u32, [f64; 3])> {
     let n = rattler.len();
     let mut k = vec![[0.0f64; 3]; n];
     for c in contacts {
@@ -126,6 +124,7 @@ fn rattler_steps(
             }
         }
     }
+    let mut out = Vec::new();
     for i in 0..n {
         if !rattler[i] {
             continue;
@@ -136,34 +135,43 @@ fn rattler_steps(
             continue;
         }
         let det = a * d - b * b;
+        out.push((
+            i as u32,
+            if det > 1e-8 * tr * tr {
+                [d / det, -b / det, a / det]
+            } else {
+                [a / (tr * tr), b / (tr * tr), d / (tr * tr)]
+            },
+        ));
+    }
+    out
+}
+
+/// δᵢ = Kᵢ⁺ Fᵢ for the rattlers' blocks of [`rattler_blocks`].
+fn rattler_steps(blocks: &[(u32, [f64; 3])], fx: &[f64], fy: &[f64], delta: &mut [f64]) {
+    for &(i, [a, b, d]) in blocks {
+        let i = i as usize;
         let (f1, f2) = (fx[i], fy[i]);
-        let (dx, dy) = if det > 1e-8 * tr * tr {
-            ((d * f1 - b * f2) / det, (a * f2 - b * f1) / det)
-        } else {
-            ((a * f1 + b * f2) / (tr * tr), (b * f1 + d * f2) / (tr * tr))
-        };
-        delta[2 * i] = dx;
-        delta[2 * i + 1] = dy;
+        delta[2 * i] = a * f1 + b * f2;
+        delta[2 * i + 1] = b * f1 + d * f2;
     }
 }
 
 /// Completes a step `delta` of the non-rattlers (interleaved, rattler components zero) with the
-/// rattlers' own Newton steps ([`rattler_steps`]), then keeps the centre of mass where it is,
+/// rattlers' own Newton steps (blocks of [`rattler_blocks`]), then keeps the centre of mass where it is,
 /// as under FIRE (Σ F = 0: without this the rattlers' steps would translate the packing a
 /// little every step, seen as a spurious MSD between cycles), and, with a constraint, the step
 /// in its hyperplane (c may be non-zero on a particle that has become a rattler since the
 /// pattern was made).
 pub(crate) fn complete_step(
-    potential: crate::model::Potential,
-    contacts: &[crate::model::Contact],
-    rattler: &[bool],
+    rattler_pinv: &[(u32, [f64; 3])],
     fx: &[f64],
     fy: &[f64],
     constraint: Option<(&[f64], &[f64])>,
     delta: &mut [f64],
 ) {
-    let n = rattler.len();
-    rattler_steps(potential, contacts, rattler, fx, fy, delta);
+    let n = fx.len();
+    rattler_steps(rattler_pinv, fx, fy, delta);
     let (mx, my) = (0..n).fold((0.0, 0.0), |(a, b), i| {
         (a + delta[2 * i], b + delta[2 * i + 1])
     });
@@ -233,7 +241,7 @@ pub fn polish(
                     // No usable factor where H is not positive definite on the relaxation
                     // space (close to an instability): the lagged one, which is, goes on
                     // serving.
-                    if let Some(f) = BranchFactor::new(h.clone(), p) {
+                    if let Some(f) = BranchFactor::new(h.clone(), p, &contacts, &rattler) {
                         fresh = cache.offer(f);
                     }
                 }
@@ -246,7 +254,7 @@ pub fn polish(
                     // A lagged factor may be too far off (contacts changed): once more with a
                     // factor of this state, if it has one.
                     cache.factorizations += 1;
-                    if let Some(f) = BranchFactor::new(h.clone(), p) {
+                    if let Some(f) = BranchFactor::new(h.clone(), p, &contacts, &rattler) {
                         if cache.offer(f) {
                             out.hessian_products += its as u64;
                             (delta, its, res) = solve(&cache.factor);
@@ -264,15 +272,8 @@ pub fn polish(
             return out; // not positive definite here, or no convergence: leave it to FIRE
         }
         if rattler.iter().any(|&r| r) {
-            complete_step(
-                ff.potential,
-                &contacts,
-                &rattler,
-                fx,
-                fy,
-                constraint,
-                &mut delta,
-            );
+            let blocks = rattler_blocks(ff.potential, &contacts, &rattler);
+            complete_step(&blocks, fx, fy, constraint, &mut delta);
         }
         x0.copy_from_slice(&p.sx);
         y0.copy_from_slice(&p.sy);

@@ -13,6 +13,7 @@ use crate::error::SimError;
 /// The Hessian of a configuration restricted to its non-rattlers.
 #[derive(Debug, Clone)]
 pub struct Hessian {
+    potential: Potential,
     pub(super) n: usize,
     /// Contacts between two distinct non-rattlers, with their pair blocks.
     pub(super) pi: Vec<u32>,
@@ -104,6 +105,7 @@ impl Hessian {
     pub fn new(potential: Potential, n: usize, contacts: &[Contact], rattler: &[bool]) -> Hessian {
         let active: Vec<bool> = rattler.iter().map(|&r| !r).collect();
         let mut h = Hessian {
+            potential,
             n,
             pi: Vec::with_capacity(contacts.len()),
             pj: Vec::with_capacity(contacts.len()),
@@ -168,6 +170,11 @@ impl Hessian {
             self.extra = Some(c);
         }
         self
+    }
+
+    /// The pair potential it was built with.
+    pub fn potential(&self) -> Potential {
+        self.potential
     }
 
     /// Number of non-rattlers.
