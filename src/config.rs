@@ -229,8 +229,13 @@ pub struct Record {
     /// Store positions at +A after the ramp and after each cycle (needed for MSD anyway; this
     /// only decides whether they are kept in the output).
     pub snapshots: bool,
-    /// Store the per-step curve (strain, stress, energy, FIRE iterations).
+    /// Store the per-step curve (strain, stress, energy, work, force evaluations).
     pub curve: bool,
+    /// A step counts as a stress drop only if the stress moves against the drive by more than
+    /// this (stress units). Omitted: [`crate::measure::drops::DEFAULT_RESOLUTIONS`] × the stress
+    /// resolution of a state converged to ftol, ftol·√(N/3)/L (`measure::drops`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub drop_threshold: Option<f64>,
 }
 
 impl Default for Record {
@@ -238,6 +243,7 @@ impl Default for Record {
         Record {
             snapshots: true,
             curve: true,
+            drop_threshold: None,
         }
     }
 }
@@ -462,6 +468,9 @@ impl Config {
                 "[moduli] cg_max_iterations",
                 "must be ≥ 1 (got 0)".into(),
             ));
+        }
+        if let Some(t) = self.record.drop_threshold {
+            check_range(source, "[record] drop_threshold", t, 0.0, 1.0, false, false)?;
         }
         Ok(())
     }

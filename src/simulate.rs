@@ -448,7 +448,10 @@ pub fn simulate_with(
     // §9: measures.
     let (a, b) = schedule.cycle_points(schedule.cycles);
     let last_cycle = measure_cycle(&curve.strain[a..=b], &curve.stress[a..=b]);
-    let drops = stress_drops(&curve.strain[a..=b], &curve.stress[a..=b]);
+    let drop_threshold = config.record.drop_threshold.unwrap_or_else(|| {
+        crate::measure::drops::default_threshold(config.minimizer.ftol, n, box_l)
+    });
+    let drops = stress_drops(&curve.strain[a..=b], &curve.stress[a..=b], drop_threshold);
     let msd = msd_per_cycle(&snapshots);
     let last = snapshots.last().expect("at least one cycle").clone();
     let mut ff_end = force_field(config);

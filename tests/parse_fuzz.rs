@@ -191,6 +191,8 @@ const CONFIG: &[(&str, &str, &str)] = &[
     ("minimizer", "polish_below", "0.0"),
     ("minimizer", "polish_forcing", "0.0"),
     ("minimizer", "polish_factor", "false"),
+    ("minimizer", "continuation", "false"),
+    ("minimizer", "check_invariants", "true"),
     ("quench", "max_iterations", "5000000"),
     ("drive", "strain_step", "5e-4"),
     ("drive", "displacement_step", "5e-4"),
@@ -201,6 +203,7 @@ const CONFIG: &[(&str, &str, &str)] = &[
     ("moduli", "cg_max_iterations", "100000"),
     ("record", "snapshots", "true"),
     ("record", "curve", "true"),
+    ("record", "drop_threshold", "5e-11"),
 ];
 
 /// Every key of a job with a valid value (config: tests/configs/tiny.toml, by absolute path).

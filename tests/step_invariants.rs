@@ -502,3 +502,36 @@ fn lowest_mode(p: &Packing) -> Vec<f64> {
         .unwrap();
     eig.eigenvectors.column(k).iter().copied().collect()
 }
+
+/// The stress drops found do not depend on the force tolerance: the reversal fixture's whole
+/// run (its trajectory is not chaotic: one avalanche, then an elastic loop) at ftol = 1e-12
+/// and 1e-13, each with its default threshold (100 ftol √(N/3)/L, `measure::drops`), has the
+/// same drops at the same steps with the same sizes to 1e-9 (the σ agreement of the two runs).
+#[test]
+fn drops_do_not_depend_on_ftol() {
+    use memsweep::measure::drops::{default_threshold, stress_drops};
+    let (p, fix) = reversal_fixture();
+    let mut found = Vec::new();
+    for ftol in [1e-12, 1e-13] {
+        let mut c = config("configs/small.toml");
+        c.minimizer.ftol = ftol;
+        c.drive.cycles = fix["cycles"].as_u64().unwrap() as usize;
+        let t = task(Protocol::Aqs, None, f(&fix["amplitude"]), 1);
+        let opts = RunOptions {
+            initial: Some(p.clone()),
+            ..Default::default()
+        };
+        let r = simulate_with(&c, &t, opts).unwrap();
+        let thr = default_threshold(ftol, r.n, r.box_l);
+        found.push(stress_drops(&r.curve.strain, &r.curve.stress, thr));
+    }
+    let (a, b) = (&found[0], &found[1]);
+    assert!(!a.is_empty(), "the avalanche at the step to −A is a drop");
+    assert_eq!(
+        a.iter().map(|d| d.step).collect::<Vec<_>>(),
+        b.iter().map(|d| d.step).collect::<Vec<_>>()
+    );
+    for (x, y) in a.iter().zip(b) {
+        assert!((x.size - y.size).abs() <= 1e-9, "{x:?} vs {y:?}");
+    }
+}
