@@ -3,7 +3,7 @@
 //!
 //! Every struct is `deny_unknown_fields`; after parsing, [`Config::validate`] checks every value
 //! against its allowed range and returns an [`InputError`] naming file, key and range.
-//! Omitted keys take the study's values (PHYSICS.md §11), so `configs/paper.toml` only spells
+//! Omitted keys take the study's values (docs/physics.md §11), so `configs/paper.toml` only spells
 //! them out for the reader.
 
 use crate::error::InputError;
@@ -119,7 +119,7 @@ pub struct Minimizer {
     /// predictor, then corrections); a step where it does not contract is redone by FIRE (off
     /// by default: plain FIRE).
     pub continuation: bool,
-    /// The invariants of every step (PHYSICS.md §12): the energy gained is at most the work
+    /// The invariants of every step (docs/physics.md §12): the energy gained is at most the work
     /// done, and the accepted state is a minimum (Sylvester inertia of the Hessian's LDLᵀ
     /// factor) — checked after every Newton polish and every refactorization; a violation is
     /// redone with plain FIRE, and if that violates too the task fails. On by default.

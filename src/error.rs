@@ -47,7 +47,7 @@ impl fmt::Display for InputError {
 
 impl std::error::Error for InputError {}
 
-/// Why a minimization stopped (argmin-style typed termination; PHYSICS.md §5).
+/// Why a minimization stopped (argmin-style typed termination; docs/physics.md §5).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 pub enum Termination {
     /// max_i |F_i| < ftol (for AQRD the projected force).
@@ -75,7 +75,7 @@ impl fmt::Display for Termination {
 /// A task that ran and could not produce a result.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum SimError {
-    /// A minimization failed; carries where and its numbers (PHYSICS.md §5: never a silent pass).
+    /// A minimization failed; carries where and its numbers (docs/physics.md §5: never a silent pass).
     #[error("minimization failed during {stage} (step {step}): {termination} after {iterations} iterations, max|F| = {max_force:.3e} (ftol {ftol:.1e})")]
     Minimization {
         stage: String,
@@ -85,7 +85,7 @@ pub enum SimError {
         max_force: f64,
         ftol: f64,
     },
-    /// A step's result violates an invariant of PHYSICS.md §12 even after it was redone with
+    /// A step's result violates an invariant of docs/physics.md §12 even after it was redone with
     /// plain FIRE (energy gained beyond the work done, or a saddle accepted).
     #[error("invariant violated during {stage} (step {step}): {what}")]
     Invariant {

@@ -2,7 +2,7 @@
 //! or by a frozen, spatially correlated random displacement field (AQRD), and the sweep machinery
 //! that runs thousands of such tasks over MPI into one HDF5 file.
 //!
-//! The physics is specified in PHYSICS.md (cited as §N in doc comments). Data flows one way:
+//! The physics is specified in docs/physics.md (cited as §N in doc comments). Data flows one way:
 //! `config` → `simulate` (built from `model`, `minimize`, `drive`, `measure`) → `sweep`/`store`
 //! → `report`. Physics modules never import `sweep`, `store` or `mpi`.
 

@@ -88,7 +88,7 @@ pub struct Curve {
     pub stress: Vec<f64>,
     pub energy: Vec<f64>,
     /// Work done by the drive in each step, W = U(affine state) − U(previous step) (0 in row 0;
-    /// PHYSICS.md §12, `drive::step`).
+    /// docs/physics.md §12, `drive::step`).
     pub work: Vec<f64>,
     pub iterations: Vec<u32>,
 }

@@ -50,7 +50,7 @@ fn determinism_and_shared_initial_state() {
     let r3 = simulate(&c, &task(Protocol::Aqrd, Some(4.0), 0.0025, 4)).unwrap();
     assert_eq!(bits(&r3.initial_positions), bits(&r1.initial_positions));
     assert_ne!(r3.response0.pattern_variance, r1.response0.pattern_variance);
-    // ξ larger → smoother pattern → smaller 𝔉 and κ (§9; κ₀(ξ) decreases, PHYSICS.md §11).
+    // ξ larger → smoother pattern → smaller 𝔉 and κ (§9; κ₀(ξ) decreases, docs/physics.md §11).
     assert!(r3.response0.pattern_variance < r1.response0.pattern_variance);
 }
 

@@ -1,4 +1,4 @@
-//! The invariants of every quasistatic step (PHYSICS.md §12), checked independently of the code
+//! The invariants of every quasistatic step (docs/physics.md §12), checked independently of the code
 //! that enforces them:
 //! * the presets reproduce an independent code's AQS trajectory (LAMMPS, tests/data/
 //!   aqs_reversal_N256.json: a plastic event at the first reversal, then an elastic limit

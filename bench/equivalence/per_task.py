@@ -11,7 +11,7 @@ state), PRESETS the presets' options (branch continuation, Newton polish). Per t
 * chaotic: whether plain FIRE itself resolves the task chaotically — PLAIN and PLAIN13 differ by
   more than 1e-9 in sigma at some step (a plastic event whose outcome depends on the minimizer's
   details); where it is not, the presets must give the same trajectory (|d sigma| <= 1e-9 at every
-  step, PHYSICS.md §12: correct minimizers agree where no event is chaotic);
+  step, docs/physics.md §12: correct minimizers agree where no event is chaotic);
 * the energy balance of every step in every file: U(k) - U(k-1) <= W(k) + 1e-12 (|U(k)| + |U(k-1) + W(k)|)
   (W the stored work of the drive);
 * locked: MSD(T, T-1) < 1e-20 (the packing repeats its last cycle to the numerical floor).

@@ -221,7 +221,7 @@ mod tests {
     /// Core-hours are Σ steps × cost of the task's protocol: with one protocol priced at 1 ms
     /// and the other free, the estimate is that protocol's step count / 3.6e6, computed
     /// independently from the amplitudes: a task of amplitude A has K = A/Δ steps per quarter
-    /// cycle and K(1 + 4T) steps (ramp + T cycles, PHYSICS.md §8).
+    /// cycle and K(1 + 4T) steps (ramp + T cycles, docs/physics.md §8).
     #[test]
     fn core_hours_sum_each_protocols_steps_at_its_own_cost() {
         let j = LoadedJob::load(&PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("jobs/paper.toml"))

@@ -1,4 +1,4 @@
-//! The oscillation schedule (PHYSICS.md §8): ramp 0 → +A, then T cycles +A → −A → +A, in steps
+//! The oscillation schedule (docs/physics.md §8): ramp 0 → +A, then T cycles +A → −A → +A, in steps
 //! of the protocol's increment. Positions are counted with integers (position n means n·Δ), never
 //! by accumulating floats.
 

@@ -1,4 +1,4 @@
-//! The correlated driving field C_ξ and the pattern |c⟩ (PHYSICS.md §7; the convention of
+//! The correlated driving field C_ξ and the pattern |c⟩ (docs/physics.md §7; the convention of
 //! tests/data/FIXTURES.md §2, which reproduces the study's κ₀(ξ)).
 //!
 //! 1. Grid M × M with spacing h = L/M (M = round(L) by default), node (p h, q h), p along x.

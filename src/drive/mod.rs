@@ -1,4 +1,4 @@
-//! Driving (PHYSICS.md §6–§8): the correlated random field and pattern (AQRD), one quasistatic
+//! Driving (docs/physics.md §6–§8): the correlated random field and pattern (AQRD), one quasistatic
 //! step of either protocol, and the oscillation schedule (ramp + cycles).
 
 pub mod cycle;

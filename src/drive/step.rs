@@ -1,4 +1,4 @@
-//! One quasistatic step of either protocol, checked (PHYSICS.md §12).
+//! One quasistatic step of either protocol, checked (docs/physics.md §12).
 //!
 //! * AQS (§6): γ ← nΔγ at fixed reduced positions (the affine displacement x ← x + Δγ y), then
 //!   relaxation at fixed γ. Recorded: γ and σ = (1/L²) Σ V' d_x d_y / r.

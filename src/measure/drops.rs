@@ -1,4 +1,4 @@
-//! Stress drops (PHYSICS.md §9): steps where the stress moves against the drive — σ decreases
+//! Stress drops (docs/physics.md §9): steps where the stress moves against the drive — σ decreases
 //! while γ increases, or increases while γ decreases — by more than a threshold, with their
 //! position and size |Δσ|.
 //!

@@ -1,4 +1,4 @@
-//! The finite-difference route to the moduli (PHYSICS.md §9), the cross-check of the exact
+//! The finite-difference route to the moduli (docs/physics.md §9), the cross-check of the exact
 //! linear response: steps of ±h (default 1e-6; larger steps cross plastic events at small ξ),
 //! re-minimized, central difference of the stress.
 //! * μ_AQS ≈ [σ(γ₀ + h) − σ(γ₀ − h)] / 2h, AQS steps at fixed reduced positions (§6);

@@ -1,4 +1,4 @@
-//! Loop measures of the last cycle (PHYSICS.md §9): σmax, the loop centre σ_c, the centre
+//! Loop measures of the last cycle (docs/physics.md §9): σmax, the loop centre σ_c, the centre
 //! crossings γ_d and γ_u, γ₀ and the loop area I. For AQRD the same functions take σ̃ and γ̃.
 //!
 //! The cycle is given as its path of 4K + 1 points (K = A/Δ steps per quarter): point 0 at +A

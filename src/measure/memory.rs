@@ -1,4 +1,4 @@
-//! Memory: mean square displacement between consecutive snapshots (PHYSICS.md §9),
+//! Memory: mean square displacement between consecutive snapshots (docs/physics.md §9),
 //! MSD(t, t−1) = (1/N) Σᵢ |rᵢ(t) − rᵢ(t−1)|², with the Lees-Edwards minimum image.
 
 use crate::model::{min_image, Packing};

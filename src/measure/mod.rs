@@ -1,4 +1,4 @@
-//! Observables (PHYSICS.md §9): contact structure and rattlers, exact and finite-difference
+//! Observables (docs/physics.md §9): contact structure and rattlers, exact and finite-difference
 //! moduli, κ and the pattern variance 𝔉, loop measures (σmax, γ₀, I), memory (MSD) and stress
 //! drops.
 

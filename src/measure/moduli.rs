@@ -1,4 +1,4 @@
-//! Exact linear-response moduli, κ and the pattern variance 𝔉 (PHYSICS.md §9).
+//! Exact linear-response moduli, κ and the pattern variance 𝔉 (docs/physics.md §9).
 //!
 //! With H = ∂²U/∂r∂r (real coordinates, dof order x₀, y₀, x₁, y₁, …), whose pair block for a
 //! contact with unit vector n̂ is K = V'' n̂n̂ᵀ + (V'/r)(I − n̂n̂ᵀ):

@@ -1,4 +1,4 @@
-//! Soundness of a quasistatic step (PHYSICS.md §12) and the continuation of an elastic branch.
+//! Soundness of a quasistatic step (docs/physics.md §12) and the continuation of an elastic branch.
 //!
 //! **Which states are minima.** [`BranchFactor`] is the sparse LDLᵀ factor of the Hessian of one
 //! configuration, M = H + δ d̄ I on the non-rattler dofs (`model::factor`; δ = 1e-8 lifts the

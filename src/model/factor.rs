@@ -9,7 +9,7 @@
 //! per decade right after the factorization and more as the state moves away; the caller
 //! refactors when a solve gets slow.
 //!
-//! The factored matrix is M = H₀ (non-rattler rows and columns; PHYSICS.md §9 pair blocks) with
+//! The factored matrix is M = H₀ (non-rattler rows and columns; docs/physics.md §9 pair blocks) with
 //! rattler dofs replaced by the mean diagonal entry d̄, plus δ d̄ I with δ = 1e-8 to lift the two
 //! translations (M⁻¹ is only ever applied to translation-free vectors, and the result is projected
 //! again, so δ only fixes the null space; it is far below the softest non-zero mode, λ/d̄ ≳ 1e-4).

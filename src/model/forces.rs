@@ -1,4 +1,4 @@
-//! Forces, energy, virial and contacts of a configuration (PHYSICS.md §2, §6), evaluated over
+//! Forces, energy, virial and contacts of a configuration (docs/physics.md §2, §6), evaluated over
 //! the Verlet list.
 //!
 //! With d = r_j − r_i the separation from i to j, r = |d|, σ = ρᵢ + ρⱼ, ε = 1 − r/σ:

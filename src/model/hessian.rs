@@ -1,4 +1,4 @@
-//! The Hessian H = ∂²U/∂r∂r of a configuration (PHYSICS.md §9), restricted to its non-rattlers,
+//! The Hessian H = ∂²U/∂r∂r of a configuration (docs/physics.md §9), restricted to its non-rattlers,
 //! applied matrix-free, with the projection onto the non-rattler, translation-free space (and
 //! optionally ⊥ an AQRD constraint direction), and its solvers: block-Jacobi-preconditioned CG,
 //! MINRES for indefinite states. Used by the exact moduli (`measure::moduli`) and the Newton

@@ -1,4 +1,4 @@
-//! The model (PHYSICS.md §1–§3): particles in a Lees-Edwards box, the Hertzian pair law, the
+//! The model (docs/physics.md §1–§3): particles in a Lees-Edwards box, the Hertzian pair law, the
 //! neighbor lists and the force/energy/virial evaluation built on them.
 
 pub mod factor;

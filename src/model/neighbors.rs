@@ -1,4 +1,4 @@
-//! Neighbor search that knows Lees-Edwards (PHYSICS.md §3): a cell list finds candidate pairs, a
+//! Neighbor search that knows Lees-Edwards (docs/physics.md §3): a cell list finds candidate pairs, a
 //! Verlet list with skin keeps them, and a displacement-plus-strain criterion decides rebuilds.
 //!
 //! * Half list in CSR form: for each i, the partners j > i (and, in tiny boxes, further images)

@@ -1,4 +1,4 @@
-//! Particles, the box and the Lees-Edwards frame (PHYSICS.md §1, §3, §4).
+//! Particles, the box and the Lees-Edwards frame (docs/physics.md §1, §3, §4).
 //!
 //! Positions are stored in reduced (shear-frame) coordinates s, with real positions
 //! r = H s / L, H = [[L, γL], [0, L]], i.e. r = (s_x + γ s_y, s_y). An AQS strain step at fixed s

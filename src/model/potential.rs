@@ -1,4 +1,4 @@
-//! The pair law (PHYSICS.md §2): ε = 1 − r/(ρᵢ+ρⱼ), V = ε^α/α for ε > 0, else 0.
+//! The pair law (docs/physics.md §2): ε = 1 − r/(ρᵢ+ρⱼ), V = ε^α/α for ε > 0, else 0.
 //! V'(r) = −ε^(α−1)/σᵢⱼ, V''(r) = (α−1) ε^(α−2)/σᵢⱼ² with σᵢⱼ = ρᵢ + ρⱼ.
 //!
 //! Kernels are monomorphized per law ([`PairLaw`]) so the Hertz case evaluates ε^1.5 as ε·√ε and

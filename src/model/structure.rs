@@ -1,4 +1,4 @@
-//! Contact structure: contact numbers and rattlers (PHYSICS.md §2).
+//! Contact structure: contact numbers and rattlers (docs/physics.md §2).
 
 use super::Contact;
 

@@ -1,7 +1,7 @@
 //! Every number of the report, computed from the rows of a sweep file whose status is `done`.
 //!
 //! **Groups.** Rows are grouped by (protocol, ξ, amplitude); the amplitude is γmax (AQS) or
-//! ũmax/L (AQRD). A group's strain amplitude is γmax, or γ̃max = (ũmax/L)/√(N/3) (PHYSICS.md §7).
+//! ũmax/L (AQRD). A group's strain amplitude is γmax, or γ̃max = (ũmax/L)/√(N/3) (docs/physics.md §7).
 //! Within a group every done row is one seed.
 //!
 //! **Seed averages** (σmax, γ₀, I, μ₀, κ₀, 𝔉₀, 𝔉 and κ at the last snapshot, MSD(t, t−1) for

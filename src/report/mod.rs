@@ -7,7 +7,7 @@
 //! - [`aggregate`]: reading the file and every number of the report — groups
 //!   (protocol, ξ, amplitude), Student-t intervals over seeds, the ratio-of-seed-means estimates
 //!   κ₀(ξ) and 𝔉₀(ξ)/𝔉₀^AQS with their paired bootstrap, the power-law fits, effective strains
-//!   √κ₀·γ̃max, averaged loops and pooled stress drops (PHYSICS.md §7–§9, §11).
+//!   √κ₀·γ̃max, averaged loops and pooled stress drops (docs/physics.md §7–§9, §11).
 //! - [`table`]: writing those numbers as CSV files (one per table) and the Markdown summary.
 //! - [`plots`]: the four PNG figures (plotters, embedded DejaVu Sans font).
 //!

@@ -334,7 +334,7 @@ pub fn summary_md(r: &Report, figures: &Figures) -> String {
     }
     s += "\n\n";
     s += "## Methods\n\n";
-    s += "- Groups are (protocol, ξ, amplitude); the amplitude is γmax (AQS) or ũmax/L (AQRD), and γ̃max = (ũmax/L)/√(N/3) (PHYSICS.md §7). AQRD columns hold the tilde quantities σ̃, γ̃, Ĩ.\n";
+    s += "- Groups are (protocol, ξ, amplitude); the amplitude is γmax (AQS) or ũmax/L (AQRD), and γ̃max = (ũmax/L)/√(N/3) (docs/physics.md §7). AQRD columns hold the tilde quantities σ̃, γ̃, Ĩ.\n";
     s += "- Seed averages: mean over the seeds with a finite value, and the two-sided 95 % Student-t interval mean ± t(0.975, n−1)·s/√n (s the sample standard deviation). Shown as mean ± half width (n). A group with one seed has no interval and is flagged `single_seed`; NaN values (e.g. γ₀ of a loop that never crosses its centre) are left out of that quantity only.\n";
     let _ = writeln!(
         s,

@@ -60,7 +60,7 @@ impl Status {
     }
 }
 
-/// A float summary field: name (= the `--json` key), unit/definition and PHYSICS.md section.
+/// A float summary field: name (= the `--json` key), unit/definition and docs/physics.md section.
 pub struct FloatField {
     pub name: &'static str,
     pub doc: &'static str,

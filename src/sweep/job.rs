@@ -444,7 +444,7 @@ mod tests {
     fn paper_job_has_the_studys_3270_tasks() {
         let j = LoadedJob::load(&PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("jobs/paper.toml"))
             .unwrap();
-        // 16 AQS amplitudes + 6×16 − 3 AQRD combinations, times 30 seeds (PHYSICS.md §11).
+        // 16 AQS amplitudes + 6×16 − 3 AQRD combinations, times 30 seeds (docs/physics.md §11).
         assert_eq!(j.tasks.len(), (16 + 6 * 16 - 3) * 30);
         assert_eq!(j.tasks.len(), 3270);
         // Ids are the positions in the list.

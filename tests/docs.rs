@@ -1,0 +1,103 @@
+//! The documentation is self-contained: every section §N that the code, the README, the docs,
+//! the configs or the fixture notes cite is a heading `## §N …` of docs/physics.md, and nothing
+//! tracked links outside the repository.
+
+use std::path::{Path, PathBuf};
+
+fn root() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+}
+
+/// Text files under `dir` (recursively) with one of the extensions.
+fn files(dir: &Path, exts: &[&str], out: &mut Vec<PathBuf>) {
+    let Ok(rd) = std::fs::read_dir(dir) else {
+        return;
+    };
+    for e in rd.flatten() {
+        let p = e.path();
+        if p.is_dir() {
+            files(&p, exts, out);
+        } else if p
+            .extension()
+            .and_then(|x| x.to_str())
+            .is_some_and(|x| exts.contains(&x))
+        {
+            out.push(p);
+        }
+    }
+}
+
+/// The numbers N of every "§N" in a text.
+fn cited(text: &str) -> Vec<u32> {
+    let mut out = Vec::new();
+    let mut rest = text;
+    while let Some(i) = rest.find('§') {
+        rest = &rest[i + '§'.len_utf8()..];
+        let digits: String = rest.chars().take_while(|c| c.is_ascii_digit()).collect();
+        if let Ok(n) = digits.parse() {
+            out.push(n);
+        }
+    }
+    out
+}
+
+#[test]
+fn every_cited_section_is_a_heading_of_docs_physics() {
+    let physics = std::fs::read_to_string(root().join("docs/physics.md")).unwrap();
+    let headings: Vec<u32> = physics
+        .lines()
+        .filter_map(|l| l.strip_prefix("## §"))
+        .filter_map(|l| {
+            l.chars()
+                .take_while(|c| c.is_ascii_digit())
+                .collect::<String>()
+                .parse()
+                .ok()
+        })
+        .collect();
+    assert_eq!(headings, (1..=12).collect::<Vec<_>>(), "sections in order");
+    let mut paths = vec![
+        root().join("README.md"),
+        root().join("tests/data/FIXTURES.md"),
+    ];
+    for (dir, exts) in [
+        ("src", &["rs"][..]),
+        ("docs", &["md"][..]),
+        ("configs", &["toml"][..]),
+        ("jobs", &["toml"][..]),
+        ("slurm", &["md", "sbatch", "sh"][..]),
+        ("benches", &["rs"][..]),
+    ] {
+        files(&root().join(dir), exts, &mut paths);
+    }
+    let mut total = 0;
+    for p in &paths {
+        let text = std::fs::read_to_string(p).unwrap();
+        for n in cited(&text) {
+            total += 1;
+            assert!(
+                headings.contains(&n),
+                "{} cites §{n}, which docs/physics.md does not have",
+                p.display()
+            );
+        }
+    }
+    assert!(total > 200, "{total} citations found");
+}
+
+#[test]
+fn nothing_links_outside_the_repository() {
+    let mut paths = vec![root().join("README.md")];
+    files(&root().join("docs"), &["md"], &mut paths);
+    files(&root().join("src"), &["rs"], &mut paths);
+    files(&root().join("configs"), &["toml"], &mut paths);
+    files(&root().join("tests/data"), &["md"], &mut paths);
+    for p in &paths {
+        let text = std::fs::read_to_string(p).unwrap();
+        assert!(
+            !text.contains("../shared"),
+            "{} points into ../shared, which a clone does not have",
+            p.display()
+        );
+    }
+}
