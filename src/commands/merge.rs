@@ -5,6 +5,7 @@ use std::path::{Path, PathBuf};
 
 pub fn merge(inputs: &[PathBuf], output: &Path) -> Result<usize, CommandError> {
     check_output(output, None, "memsweep merge")?;
+    let _lock = super::lock_output(output, "memsweep merge")?;
     let refs: Vec<&Path> = inputs.iter().map(|p| p.as_path()).collect();
     Ok(crate::store::merge::merge(&refs, output, utc_now())?)
 }

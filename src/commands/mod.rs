@@ -34,6 +34,28 @@ pub enum CommandError {
     Other(String),
 }
 
+impl From<crate::store::lock::LockError> for CommandError {
+    fn from(e: crate::store::lock::LockError) -> Self {
+        match e {
+            crate::store::lock::LockError::Held { output, message } => {
+                InputError::whole(output, message).into()
+            }
+            crate::store::lock::LockError::Io(m) => CommandError::Other(m),
+        }
+    }
+}
+
+/// Takes the writer lock of `output` for `command` (`store::lock`), then removes the temporary
+/// files that dead earlier writers of it left behind.
+pub fn lock_output(
+    output: &std::path::Path,
+    command: &str,
+) -> Result<crate::store::lock::WriterLock, CommandError> {
+    let lock = crate::store::lock::WriterLock::acquire(output, command, &utc_now())?;
+    crate::store::lock::remove_dead_partials(output);
+    Ok(lock)
+}
+
 impl CommandError {
     pub fn exit_code(&self) -> i32 {
         match self {

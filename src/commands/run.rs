@@ -307,6 +307,8 @@ pub fn run(args: &RunArgs) -> Result<(), CommandError> {
         available_memory(),
     )?;
     check_output(&args.output, Some(args.force), "memsweep run")?;
+    // One writer per output, for the whole run (store::lock).
+    let _lock = super::lock_output(&args.output, "memsweep run")?;
     let initial = match &args.initial {
         Some(p) => Some(load_initial(p, &args.initial_snapshot, args.initial_row)?),
         None => None,

@@ -124,6 +124,36 @@ pub fn status(path: &Path) -> Result<StatusReport, CommandError> {
          were redone by plain FIRE; {} in all)",
         total.steps_redone
     );
+    match crate::store::lock::holder(path) {
+        Some((who, true)) => {
+            let _ = writeln!(
+                s,
+                "writer: {who} (running; its lock file is {})",
+                crate::store::lock::lock_path(path).display()
+            );
+        }
+        Some((who, false)) => {
+            let _ = writeln!(s, "stale lock file {} of a writer that is not running here ({who}); the next writer takes it over", crate::store::lock::lock_path(path).display());
+        }
+        None => {}
+    }
+    let partials = crate::store::lock::partial_files(path);
+    if !partials.is_empty() {
+        let _ = writeln!(s, "leftover temporary files (a new file is created under such a name and moved into place complete):");
+        for o in &partials {
+            let _ = writeln!(
+                s,
+                "  {} (pid {}: {})",
+                o.path.display(),
+                o.pid,
+                if o.alive {
+                    "running: still being created"
+                } else {
+                    "not running: removed by the next writer of this output"
+                }
+            );
+        }
+    }
     if total.running > 0 {
         let _ = writeln!(s, "('running' tasks are unfinished: if no sweep is writing this file now, they run again on resume)");
     }

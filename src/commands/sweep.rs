@@ -408,12 +408,25 @@ pub fn sweep(args: &SweepArgs) -> Result<SweepSummary, CommandError> {
         .into());
     }
 
-    // Rank 0 decides about the output; everyone follows.
+    // Rank 0 takes the output's writer lock for the whole sweep (store::lock), then decides
+    // about the output; everyone follows.
     let mut decision = [Action::Refuse as u8];
     let mut err: Option<CommandError> = None;
+    let mut _lock = None;
     if rank == 0 {
-        match decide(args, &job, shard, &layout) {
-            Ok(a) => decision[0] = a as u8,
+        let what = match &args.shard {
+            Some(s) => format!("memsweep sweep --shard {s}"),
+            None => "memsweep sweep".to_string(),
+        };
+        match super::check_output_location(&args.output)
+            .map_err(CommandError::from)
+            .and_then(|_| super::lock_output(&args.output, &what))
+            .and_then(|l| decide(args, &job, shard, &layout).map(|a| (l, a)))
+        {
+            Ok((l, a)) => {
+                _lock = Some(l);
+                decision[0] = a as u8;
+            }
             Err(e) => err = Some(e),
         }
     }

@@ -26,16 +26,7 @@ type Result<T> = std::result::Result<T, StoreError>;
 /// The MPI communicator handle HDF5's MPI-IO driver takes.
 pub type RawComm = mpi::ffi::MPI_Comm;
 
-const TASK_U64: &[&str] = &[
-    "id",
-    "seed",
-    "job_seed",
-    "steps_per_amplitude",
-    "curve_offset",
-    "curve_length",
-    "drop_offset",
-    "drop_capacity",
-];
+use super::validate::TASK_U64;
 
 /// An open sweep file.
 pub struct SweepFile {
@@ -301,6 +292,7 @@ impl SweepFile {
                 ),
             });
         }
+        super::validate::check(&file, &shown)?;
         let e = io_err(path);
         let s = |k: &str| read_str_attr(&file, k).map_err(&e);
         let provenance = Provenance {

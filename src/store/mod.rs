@@ -5,8 +5,10 @@
 
 pub mod compare;
 pub mod file;
+pub mod lock;
 pub mod merge;
 pub mod schema;
+pub mod validate;
 
 pub use file::{StoreError, SweepFile};
 pub use schema::{Layout, Provenance, Status};
