@@ -10,6 +10,30 @@ use crate::error::InputError;
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 
+/// The presets built into the binary: (name, the file they come from, its text with comments).
+/// `--config paper|small` (and `config = "paper"` in a job) use them from any folder;
+/// `memsweep config show NAME` prints one to start a new config from.
+pub const PRESETS: &[(&str, &str, &str)] = &[
+    (
+        "paper",
+        "configs/paper.toml",
+        include_str!("../configs/paper.toml"),
+    ),
+    (
+        "small",
+        "configs/small.toml",
+        include_str!("../configs/small.toml"),
+    ),
+];
+
+/// The preset of a name: (its file, its text).
+pub fn preset(name: &str) -> Option<(&'static str, &'static str)> {
+    PRESETS
+        .iter()
+        .find(|(n, _, _)| *n == name)
+        .map(|(_, f, t)| (*f, *t))
+}
+
 /// Largest N accepted; beyond this the neighbor list and snapshots of one task no longer fit a
 /// typical node's memory per rank (≈ 1 KiB per particle in the working set).
 pub const MAX_PARTICLES: usize = 4_000_000;
@@ -292,6 +316,46 @@ impl Config {
         let config: Config = toml::from_str(text).map_err(|e| toml_error(source, text, &e))?;
         config.validate(source)?;
         Ok(config)
+    }
+
+    /// A preset by name (`paper`, `small`: see [`PRESETS`]) or a config file: the config, its
+    /// text, and how to name its source in messages ("configs/small.toml (preset small)" or the
+    /// path). A file that happens to be called like a preset is given as `./small`.
+    pub fn load_spec(spec: &Path) -> Result<(Config, String, String), InputError> {
+        if let Some((file, text)) = spec.to_str().and_then(preset) {
+            let source = format!("{file} (preset {})", spec.display());
+            return Ok((
+                Config::from_toml_str(text, &source)?,
+                text.to_string(),
+                source,
+            ));
+        }
+        let (c, text) = Config::load(spec)?;
+        Ok((c, text, spec.display().to_string()))
+    }
+
+    /// Warnings (not errors) about physically doubtful parameters of this config driven along
+    /// correlation lengths `xis`: an exponent α outside the [2, 3] of the harmonic–Hertz family
+    /// the study's observables were checked with, and ξ ≥ L/2, where the periodic box cuts the
+    /// Gaussian correlator off (the pattern is then dominated by the box's longest mode).
+    pub fn physics_warnings(&self, xis: &[f64]) -> Vec<String> {
+        let mut out = Vec::new();
+        let a = self.system.alpha;
+        if !(2.0..=3.0).contains(&a) {
+            out.push(format!(
+                "[system] alpha = {a} lies outside [2, 3] (harmonic to beyond Hertz): the study's conventions were checked for α = 2 and 2.5 only"
+            ));
+        }
+        let half = 0.5 * self.box_length();
+        for &xi in xis {
+            if xi >= half {
+                out.push(format!(
+                    "ξ = {xi} is at least L/2 = {half:.4} (N = {}, φ = {}): the periodic box truncates the field's correlations",
+                    self.system.n, self.system.phi
+                ));
+            }
+        }
+        out
     }
 
     /// Reads and validates a config file.

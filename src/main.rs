@@ -27,8 +27,8 @@ enum ProtocolArg {
 enum Command {
     /// Run one task (ramp + T cycles) and write its HDF5 file.
     Run {
-        /// Config file (configs/*.toml).
-        #[arg(long, default_value = "configs/small.toml")]
+        /// A preset (paper: the study, N = 2048; small: N = 256) or a config file.
+        #[arg(long, default_value = "small")]
         config: PathBuf,
         /// aqs (global shear) or aqrd (random displacement field).
         #[arg(long, value_enum)]
@@ -51,12 +51,12 @@ enum Command {
         /// Start from this configuration: a memsweep .h5 file or the plain-text format.
         #[arg(long)]
         initial: Option<PathBuf>,
-        /// With an .h5 --initial: "initial" or a snapshot index t.
-        #[arg(long, default_value = "initial")]
-        initial_snapshot: String,
-        /// With an .h5 --initial: the row (task) to take it from.
-        #[arg(long, default_value_t = 0)]
-        initial_row: usize,
+        /// With an .h5 --initial: "initial" (default) or a snapshot index t.
+        #[arg(long)]
+        initial_snapshot: Option<String>,
+        /// With an .h5 --initial: the row (task) to take it from (default 0).
+        #[arg(long)]
+        initial_row: Option<usize>,
         /// Output HDF5 file.
         #[arg(short, long)]
         output: PathBuf,
@@ -112,7 +112,7 @@ enum Command {
     },
     /// Measure the hot loops (force, FIRE, AQS/AQRD steps, moduli, scheduler) on the standard state.
     Bench {
-        /// Config of the standard state (default: the embedded configs/paper.toml, N = 2048).
+        /// Config of the standard state: a preset or a file (default: the paper preset, N = 2048).
         #[arg(long)]
         config: Option<PathBuf>,
         /// Force tolerance of the benchmark minimizations.
@@ -134,6 +134,11 @@ enum Command {
         #[arg(long, default_value_t = 20000)]
         tasks: usize,
     },
+    /// The built-in config presets.
+    Config {
+        #[command(subcommand)]
+        action: ConfigAction,
+    },
     /// Merge the shard files of one job into one file.
     Merge {
         /// Shard files (all K of them).
@@ -152,6 +157,17 @@ enum Command {
         #[arg(short, long = "output", default_value = "report")]
         output_dir: PathBuf,
     },
+}
+
+#[derive(Subcommand)]
+enum ConfigAction {
+    /// Print a preset with its comments (paper, small): a start for a config of your own.
+    Show {
+        /// paper or small.
+        name: String,
+    },
+    /// List the presets.
+    List,
 }
 
 fn main() {
@@ -249,6 +265,36 @@ fn main() {
                 output.display()
             )
         }),
+        Command::Config { action } => match action {
+            ConfigAction::Show { name } => match memsweep::config::preset(&name) {
+                Some((_, text)) => {
+                    print!("{text}");
+                    Ok(())
+                }
+                None => Err(memsweep::InputError::new(
+                    "command line",
+                    "NAME",
+                    format!(
+                        "is not a preset (got '{name}'); the presets are: {}",
+                        memsweep::config::PRESETS
+                            .iter()
+                            .map(|(n, _, _)| *n)
+                            .collect::<Vec<_>>()
+                            .join(", ")
+                    ),
+                )
+                .into()),
+            },
+            ConfigAction::List => {
+                for (n, f, t) in memsweep::config::PRESETS {
+                    // The first comment line: "# configs/x.toml — what it is".
+                    let first = t.lines().next().unwrap_or("");
+                    let what = first.split_once(" — ").map_or(first, |(_, w)| w);
+                    println!("{n:<6} ({f}) {what}");
+                }
+                Ok(())
+            }
+        },
         Command::Report { input, output_dir } => {
             commands::report::run(&commands::report::ReportArgs { input, output_dir })
         }

@@ -332,6 +332,13 @@ fn cli_workspace() -> tempfile::TempDir {
     std::fs::write(p.join("garbage.h5"), "this is not an HDF5 file\n").unwrap();
     std::fs::write(p.join("existing.h5"), "an existing output\n").unwrap();
     std::fs::write(p.join("initial.txt"), "N 4\nL abc\n").unwrap();
+    // A text state of the config's N in another box (L = 9 instead of 8.849…).
+    let mut other_box = String::from("N 64\nL 9.0\ngamma 0.0\n");
+    for i in 0..64 {
+        let r = if i < 32 { 0.5 } else { 0.7 };
+        other_box += &format!("{} {} {r}\n", (i % 8) as f64 * 1.1, (i / 8) as f64 * 1.1);
+    }
+    std::fs::write(p.join("other_box.txt"), other_box).unwrap();
     std::fs::create_dir(p.join("adir")).unwrap();
     // An HDF5 file of another program.
     let f = hdf5::File::create(p.join("foreign.h5")).unwrap();
@@ -526,6 +533,24 @@ fn bad_command_lines_and_outputs_are_refused() {
             "",
         ),
         (
+            "run --initial-snapshot with a text state",
+            run(&["--initial", "initial.txt", "--initial-snapshot", "2"]),
+            "command line: --initial-snapshot applies to a memsweep .h5 state only; initial.txt is a text state",
+            "",
+        ),
+        (
+            "run --initial-row without --initial",
+            run(&["--initial-row", "1"]),
+            "command line: --initial-row applies only with --initial FILE.h5",
+            "",
+        ),
+        (
+            "run --initial a state in another box",
+            run(&["--initial", "other_box.txt"]),
+            "other_box.txt: L is 9 (φ = 0.918",
+            "",
+        ),
+        (
             "sweep of a missing job",
             s(&["sweep", "nope.toml", "-o", "out.h5"]),
             "nope.toml: no such file",
@@ -704,4 +729,53 @@ fn bad_command_lines_and_outputs_are_refused() {
         problems.extend(check_case(d.path(), name, args, expect, names));
     }
     report(problems, n);
+}
+
+/// Physically doubtful parameters are warnings, not errors: ξ ≥ L/2 (N = 64: L/2 = 4.42) runs,
+/// says so on stderr and records it in the file's `warnings` attribute; a plain task has an
+/// empty one.
+#[test]
+fn doubtful_parameters_are_warned_about_and_recorded() {
+    let d = cli_workspace();
+    let go = |xi: &str, out: &str| {
+        let o = Command::new(memsweep_bin())
+            .current_dir(d.path())
+            .args([
+                "run",
+                "--config",
+                "tests/configs/tiny.toml",
+                "--protocol",
+                "aqrd",
+                "--xi",
+                xi,
+                "--amplitude",
+                "0.001",
+                "--cycles",
+                "1",
+                "-q",
+                "-o",
+                out,
+            ])
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let f = hdf5::File::open(d.path().join(out)).unwrap();
+        let w: hdf5::types::VarLenUnicode = f.attr("warnings").unwrap().read_scalar().unwrap();
+        (
+            String::from_utf8_lossy(&o.stderr).to_string(),
+            w.as_str().to_string(),
+        )
+    };
+    let (err, attr) = go("5.0", "wide.h5");
+    let want = "ξ = 5 is at least L/2 = 4.4246 (N = 64, φ = 0.95)";
+    assert!(
+        err.contains(&format!("memsweep run: warning: {want}")),
+        "{err}"
+    );
+    assert!(attr.contains(want), "{attr}");
+    let (err, attr) = go("1.0", "narrow.h5");
+    assert!(
+        !err.contains("warning") && attr.is_empty(),
+        "{err} / {attr}"
+    );
 }

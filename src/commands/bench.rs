@@ -69,7 +69,7 @@ pub struct BenchReport {
 
 fn load(args: &BenchArgs) -> Result<Config, CommandError> {
     let mut c = match &args.config {
-        Some(p) => Config::load(p)?.0,
+        Some(p) => Config::load_spec(p)?.0,
         None => Config::from_toml_str(
             include_str!("../../configs/paper.toml"),
             "configs/paper.toml (embedded)",

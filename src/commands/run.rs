@@ -28,9 +28,9 @@ pub struct RunArgs {
     pub cycles: Option<usize>,
     pub initial: Option<PathBuf>,
     /// For an .h5 initial file: "initial" or a snapshot index t.
-    pub initial_snapshot: String,
+    pub initial_snapshot: Option<String>,
     /// For an .h5 initial file: which row (task) to take it from.
-    pub initial_row: usize,
+    pub initial_row: Option<usize>,
     pub output: PathBuf,
     pub force: bool,
     pub json: bool,
@@ -41,7 +41,7 @@ const CLI: &str = "command line";
 
 /// Loads the config and applies `--cycles`.
 pub fn load_config(path: &Path, cycles: Option<usize>) -> Result<(Config, String), InputError> {
-    let (mut config, text) = Config::load(path)?;
+    let (mut config, text, _) = Config::load_spec(path)?;
     if let Some(c) = cycles {
         config.drive.cycles = c;
         config
@@ -104,7 +104,11 @@ pub fn task_from_args(args: &RunArgs, config: &Config) -> Result<Task, InputErro
 
 /// Reads `--initial`: a memsweep .h5 file (a row's initial state or snapshot t) or the
 /// plain-text format of `model::snapshot`.
-pub fn load_initial(path: &Path, snapshot: &str, row: usize) -> Result<Packing, CommandError> {
+pub fn load_initial(
+    path: &Path,
+    snapshot: Option<&str>,
+    row: Option<usize>,
+) -> Result<Packing, CommandError> {
     let shown = path.display().to_string();
     let is_h5 = std::fs::read(path)
         .map(|b| b.starts_with(b"\x89HDF\r\n\x1a\n"))
@@ -119,9 +123,25 @@ pub fn load_initial(path: &Path, snapshot: &str, row: usize) -> Result<Packing, 
             )
         })?;
     if !is_h5 {
+        // Options that only apply to an .h5 state are errors here, not silently ignored.
+        for (key, given) in [
+            ("--initial-snapshot", snapshot.is_some()),
+            ("--initial-row", row.is_some()),
+        ] {
+            if given {
+                return Err(InputError::new(
+                    CLI,
+                    key,
+                    format!("applies to a memsweep .h5 state only; {shown} is a text state"),
+                )
+                .into());
+            }
+        }
         let text = crate::config::read_text(path)?;
         return Ok(parse_text(&text, &shown)?);
     }
+    let snapshot = snapshot.unwrap_or("initial");
+    let row = row.unwrap_or(0);
     let f = SweepFile::open_read(path)?;
     let l = &f.layout;
     if row >= l.rows() {
@@ -298,6 +318,9 @@ pub fn partial_path(output: &Path) -> PathBuf {
 pub fn run(args: &RunArgs) -> Result<(), CommandError> {
     let (config, _text) = load_config(&args.config, args.cycles)?;
     let task = task_from_args(args, &config)?;
+    for w in config.physics_warnings(task.xi.as_slice()) {
+        eprintln!("memsweep run: warning: {w}");
+    }
     let k = Schedule::steps_per_amplitude(task.amplitude, protocol_step(&config, task.protocol))
         .expect("validated by task_from_args");
     check_task_memory(
@@ -310,10 +333,44 @@ pub fn run(args: &RunArgs) -> Result<(), CommandError> {
     // One writer per output, for the whole run (store::lock).
     let _lock = super::lock_output(&args.output, "memsweep run")?;
     let initial = match &args.initial {
-        Some(p) => Some(load_initial(p, &args.initial_snapshot, args.initial_row)?),
-        None => None,
+        Some(p) => Some(load_initial(
+            p,
+            args.initial_snapshot.as_deref(),
+            args.initial_row,
+        )?),
+        None => {
+            for (key, given) in [
+                ("--initial-snapshot", args.initial_snapshot.is_some()),
+                ("--initial-row", args.initial_row.is_some()),
+            ] {
+                if given {
+                    return Err(
+                        InputError::new(CLI, key, "applies only with --initial FILE.h5").into(),
+                    );
+                }
+            }
+            None
+        }
     };
     if let Some(p) = &initial {
+        // The state's box must be the config's: a different L is a different φ, which the
+        // file's config_text would misstate.
+        let want_l = config.box_length();
+        if p.n() == config.system.n && (p.box_l - want_l).abs() > 1e-9 * want_l {
+            return Err(InputError::new(
+                args.initial.as_ref().unwrap().display().to_string(),
+                "L",
+                format!(
+                    "is {} (φ = {:.6}) but the config's box for N = {} at φ = {} is L = {}; use a config with that φ, or a state in this box",
+                    p.box_l,
+                    p.packing_fraction(),
+                    config.system.n,
+                    config.system.phi,
+                    want_l
+                ),
+            )
+            .into());
+        }
         if p.n() != config.system.n {
             return Err(InputError::new(
                 args.initial.as_ref().unwrap().display().to_string(),
@@ -384,7 +441,12 @@ pub fn run(args: &RunArgs) -> Result<(), CommandError> {
         task.xi.map_or("nan".to_string(), |x| x.to_string()),
         task.seed,
         task.job_seed,
-        args.initial.as_ref().map_or(String::new(), |p| format!("{}:{}:{}", p.display(), args.initial_row, args.initial_snapshot)),
+        args.initial.as_ref().map_or(String::new(), |p| format!(
+            "{}:{}:{}",
+            p.display(),
+            args.initial_row.unwrap_or(0),
+            args.initial_snapshot.as_deref().unwrap_or("initial")
+        )),
     );
     let provenance = Provenance {
         kind: "run".into(),
@@ -397,6 +459,7 @@ pub fn run(args: &RunArgs) -> Result<(), CommandError> {
         git_commit: crate::GIT_COMMIT.into(),
         created: utc_now(),
         shard: String::new(),
+        warnings: config.physics_warnings(task.xi.as_slice()).join("\n"),
         job_tasks: 1,
     };
     let layout = Layout::new(

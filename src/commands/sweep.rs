@@ -93,6 +93,14 @@ pub fn layout_for(job: &LoadedJob, shard: Option<(u64, u64)>) -> Layout {
 }
 
 /// Provenance of a new file of this job.
+/// The physics warnings of a job (`Config::physics_warnings` over its ξ values).
+pub fn job_warnings(job: &LoadedJob) -> Vec<String> {
+    let mut xis: Vec<f64> = job.tasks.iter().filter_map(|t| t.xi).collect();
+    xis.sort_by(f64::total_cmp);
+    xis.dedup();
+    job.config.physics_warnings(&xis)
+}
+
 pub fn provenance_for(job: &LoadedJob, shard: Option<(u64, u64)>, created: String) -> Provenance {
     Provenance {
         kind: if shard.is_some() {
@@ -109,6 +117,7 @@ pub fn provenance_for(job: &LoadedJob, shard: Option<(u64, u64)>, created: Strin
         git_commit: crate::GIT_COMMIT.into(),
         created,
         shard: shard.map_or(String::new(), |(i, k)| format!("{i}/{k}")),
+        warnings: job_warnings(job).join("\n"),
         job_tasks: job.tasks.len() as u64,
     }
 }
@@ -386,6 +395,11 @@ pub fn sweep(args: &SweepArgs) -> Result<SweepSummary, CommandError> {
     // Every rank loads and validates the job (same files, same answer).
     let shard = args.shard.as_deref().map(parse_shard).transpose()?;
     let job = load_job(args.job.as_deref())?;
+    if rank == 0 {
+        for w in job_warnings(&job) {
+            eprintln!("memsweep sweep: warning: {}: {w}", job.source);
+        }
+    }
     if !(args.grace.is_finite() && args.grace >= 0.0) {
         return Err(InputError::new(
             CLI,

@@ -118,6 +118,7 @@ impl SweepFile {
             ("job_hash", &provenance.job_hash),
             ("config_hash", &provenance.config_hash),
             ("shard", &provenance.shard),
+            ("warnings", &provenance.warnings),
         ] {
             write_str_attr(&file, k, v).map_err(&e)?;
         }
@@ -306,6 +307,7 @@ impl SweepFile {
             git_commit: s("git_commit")?,
             created: s("created")?,
             shard: s("shard")?,
+            warnings: s("warnings")?,
             job_tasks: read_u64_attr(&file, "job_tasks").map_err(&e)?,
         };
         let cycles = read_u64_attr(&file, "cycles").map_err(&e)? as usize;

@@ -4,8 +4,8 @@
 //! ```text
 //! /                      attributes: format, format_version, kind (run|sweep|shard|merged),
 //!                        memsweep_version, git_commit, created, job_name, job_text, config_text,
-//!                        job_hash, config_hash, shard ("i/K" or ""), job_tasks, cycles, n,
-//!                        record_curve, record_snapshots
+//!                        job_hash, config_hash, shard ("i/K" or ""), warnings, job_tasks,
+//!                        cycles, n, record_curve, record_snapshots
 //! /tasks/<field>         one row per task of this file (see TASK_FIELDS)
 //! /summary/<field>       one row per task: FLOAT_FIELDS (f64), INT_FIELDS (u64)
 //! /msd                   [rows, T]     MSD(t, t−1), t = 1..T (§9)
@@ -363,6 +363,9 @@ pub struct Provenance {
     pub created: String,
     /// "i/K" for a shard file, "" otherwise.
     pub shard: String,
+    /// Warnings about physically doubtful parameters (ξ ≥ L/2, α outside [2, 3]; see
+    /// `Config::physics_warnings`), one per line; empty if none.
+    pub warnings: String,
     /// Number of tasks of the whole job (this file may hold a shard of them).
     pub job_tasks: u64,
 }

@@ -24,6 +24,7 @@ pub const STRING_ATTRS: &[&str] = &[
     "job_hash",
     "config_hash",
     "shard",
+    "warnings",
 ];
 /// Root attributes that must be unsigned 64-bit integers.
 pub const U64_ATTRS: &[&str] = &[

@@ -8,7 +8,7 @@
 //!
 //! ```toml
 //! name = "paper"                      # optional, default: file stem
-//! config = "../configs/paper.toml"    # relative to the job file
+//! config = "../configs/paper.toml"    # relative to the job file, or a preset: "paper", "small"
 //! job_seed = 0                        # base of the random streams (§10)
 //! cycles = 10                         # optional: overrides [drive] cycles
 //! [seeds]
@@ -171,6 +171,17 @@ impl LoadedJob {
         let source = path.display().to_string();
         let text = read_text(path)?;
         let job = Job::parse(&text, &source)?;
+        if let Some((file, preset_text)) = crate::config::preset(&job.config) {
+            let config_source = format!("{file} (preset {})", job.config);
+            return Self::build(
+                job,
+                text,
+                source,
+                preset_text,
+                config_source,
+                default_name(path),
+            );
+        }
         let config_path = resolve(path, &job.config);
         let config_source = config_path.display().to_string();
         let config_text = read_text(&config_path).map_err(|e| {
