@@ -9,7 +9,7 @@ use crate::drive::{Driver, Pattern, Schedule, StepRecord};
 use crate::error::{SimError, Termination};
 use crate::measure::drops::{stress_drops, StressDrop};
 use crate::measure::loops::{measure_cycle, LoopMeasures};
-use crate::measure::memory::msd_per_cycle;
+use crate::measure::memory::{lock, msd_per_cycle, msd_two_cycles, Lock};
 use crate::measure::moduli::{linear_response, LinearResponse, SolveOptions};
 use crate::minimize::{BranchFactor, Fire, FireParams};
 use crate::model::structure::rattlers;
@@ -137,6 +137,10 @@ pub struct TaskResult {
     pub last_cycle: LoopMeasures,
     /// MSD(t, t−1) for t = 1..T.
     pub msd: Vec<f64>,
+    /// MSD(t, t−2) for t = 1..T (NaN for t = 1).
+    pub msd2: Vec<f64>,
+    /// When the packing locked into its limit cycle, and its period (§9).
+    pub lock: Lock,
     /// Stress drops of the last cycle (step index counted from the cycle's start point).
     pub drops: Vec<StressDrop>,
     /// FIRE iterations of the quench to the initial state.
@@ -453,6 +457,8 @@ pub fn simulate_with(
     });
     let drops = stress_drops(&curve.strain[a..=b], &curve.stress[a..=b], drop_threshold);
     let msd = msd_per_cycle(&snapshots);
+    let msd2 = msd_two_cycles(&snapshots);
+    let lock = lock(&msd, &msd2);
     let last = snapshots.last().expect("at least one cycle").clone();
     let mut ff_end = force_field(config);
     let end = summarize_state(&last, &mut ff_end);
@@ -472,6 +478,8 @@ pub fn simulate_with(
         response_end,
         last_cycle,
         msd,
+        msd2,
+        lock,
         drops,
         quench_iterations,
         fire_iterations,

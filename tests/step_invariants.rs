@@ -118,6 +118,14 @@ fn presets_reproduce_the_independent_reversal_trajectory() {
     let e = &fix["curve"]["energy_per_particle"];
     let u_end = f(&e[want.len() - 1]);
     assert!((r.end.energy_per_particle - u_end).abs() < 1e-12);
+    // The independent run is in its limit cycle from cycle 2 on (MSD(t, t−1) < 1e-20 for
+    // t ≥ 2; cycle 1 holds the avalanche): period 1 from t* = 2.
+    assert!(
+        r.msd[0] > 1e-10 && r.msd[1..].iter().all(|&m| m < 1e-20),
+        "{:?}",
+        r.msd
+    );
+    assert_eq!((r.lock.period, r.lock.cycle), (1, 2.0));
 }
 
 /// The reversal case in isolation: after the avalanche at step 60 (γ = −A), the pre-event

@@ -228,6 +228,7 @@ pub fn summary_json(r: &TaskResult, wall_seconds: f64) -> Value {
         m.insert(f.name.into(), json!((f.get)(r)));
     }
     m.insert("msd".into(), json!(r.msd));
+    m.insert("msd2".into(), json!(r.msd2));
     m.insert("wall_seconds".into(), json!(wall_seconds));
     Value::Object(m)
 }
@@ -283,6 +284,17 @@ pub fn summary_text(r: &TaskResult, wall_seconds: f64, output: &Path) -> String 
     );
     let msd: Vec<String> = r.msd.iter().map(|&v| format!("{v:.3e}")).collect();
     s += &format!("  MSD(t,t-1)    : {}\n", msd.join(" "));
+    s += &format!(
+        "  limit cycle   : {}\n",
+        match r.lock.period {
+            0 =>
+                "not reached by the end of the run (MSD(T,T-1) and MSD(T,T-2) ≥ 1e-16)".to_string(),
+            p => format!(
+                "period {p}, from cycle {} on (MSD(t,t-{p}) < 1e-16 from there)",
+                r.lock.cycle
+            ),
+        }
+    );
     s += &format!(
         "  end           : μ = {}, κ = {}, 𝔉 = {}, contacts = {}, rattlers = {}\n",
         fmt(r.mu_end()),

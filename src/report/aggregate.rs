@@ -243,10 +243,12 @@ pub enum Quantity {
     PatternVarianceEnd,
     PatternRatioEnd,
     StressDrops,
+    Locked,
+    LockCycle,
 }
 
 impl Quantity {
-    pub const ALL: [Quantity; 13] = [
+    pub const ALL: [Quantity; 15] = [
         Quantity::SigmaMax,
         Quantity::Gamma0,
         Quantity::LoopArea,
@@ -260,6 +262,8 @@ impl Quantity {
         Quantity::PatternVarianceEnd,
         Quantity::PatternRatioEnd,
         Quantity::StressDrops,
+        Quantity::Locked,
+        Quantity::LockCycle,
     ];
 
     /// ASCII name: the CSV column prefix.
@@ -278,6 +282,8 @@ impl Quantity {
             Quantity::PatternVarianceEnd => "F_end",
             Quantity::PatternRatioEnd => "F_end_over_F0_aqs",
             Quantity::StressDrops => "stress_drops",
+            Quantity::Locked => "locked",
+            Quantity::LockCycle => "lock_cycle",
         }
     }
 
@@ -297,6 +303,8 @@ impl Quantity {
             Quantity::PatternVarianceEnd => "𝔉(end)",
             Quantity::PatternRatioEnd => "𝔉(end)/𝔉₀^AQS",
             Quantity::StressDrops => "drops (last cycle)",
+            Quantity::Locked => "locked fraction",
+            Quantity::LockCycle => "t* (lock cycle)",
         }
     }
 
@@ -316,6 +324,8 @@ impl Quantity {
             Quantity::PatternVarianceEnd => "pattern variance of the task's pattern at the last snapshot (§9)",
             Quantity::PatternRatioEnd => "per-task 𝔉(end)/𝔉₀^AQS, 𝔉₀^AQS of the same task's initial state (§9)",
             Quantity::StressDrops => "number of stress drops in the last cycle (§9)",
+            Quantity::Locked => "1 if the packing is in a limit cycle (period 1 or 2) at the end of the run, else 0: its seed mean is the locked fraction (interval: Student-t of the 0/1 values) (§9)",
+            Quantity::LockCycle => "the cycle t* from which the snapshots repeat with the final period, over the locked seeds (§9)",
         }
     }
 }
@@ -681,6 +691,7 @@ struct Columns {
     cols: BTreeMap<&'static str, Vec<f64>>,
     drops: Vec<u64>,
     redone: Vec<u64>,
+    lock_period: Vec<u64>,
 }
 
 const COLUMNS: &[&str] = &[
@@ -697,6 +708,7 @@ const COLUMNS: &[&str] = &[
     "mu_end",
     "kappa_end",
     "pattern_variance_end",
+    "lock_cycle",
 ];
 
 impl Columns {
@@ -709,6 +721,7 @@ impl Columns {
             cols,
             drops: file.int_column("stress_drops_last_cycle")?,
             redone: file.int_column("steps_redone")?,
+            lock_period: file.int_column("lock_period")?,
         })
     }
 
@@ -733,6 +746,8 @@ impl Columns {
                 self.f("pattern_variance_end", row) / self.f("pattern_variance0_aqs", row)
             }
             Quantity::StressDrops => self.drops[row] as f64,
+            Quantity::Locked => f64::from(u8::from(self.lock_period[row] > 0)),
+            Quantity::LockCycle => self.f("lock_cycle", row),
         }
     }
 }

@@ -19,8 +19,10 @@ fn datasets() -> Vec<(String, &'static str)> {
     for c in super::schema::CURVE_F64 {
         v.push((format!("curves/{c}"), "f64"));
     }
+    for c in super::schema::PER_CYCLE {
+        v.push((c.to_string(), "f64"));
+    }
     for (n, t) in [
-        ("msd", "f64"),
         ("curves/iterations", "u32"),
         ("drops/step", "u32"),
         ("drops/strain", "f64"),

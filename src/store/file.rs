@@ -184,7 +184,9 @@ impl SweepFile {
                     .map_err(&e)?,
             );
         }
-        mk_f64("msd", vec![rows, t], Some(f64::NAN)).map_err(&e)?;
+        for name in PER_CYCLE {
+            mk_f64(name, vec![rows, t], Some(f64::NAN)).map_err(&e)?;
+        }
         let ct = layout.curve_total() as usize;
         for name in CURVE_F64 {
             mk_f64(&format!("curves/{name}"), vec![ct], None).map_err(&e)?;
@@ -454,6 +456,11 @@ impl SweepFile {
         self.ds("msd")?.read_raw().map_err(self.e())
     }
 
+    /// MSD(t, t−2), [rows, T] row-major.
+    pub fn msd2(&self) -> Result<Vec<f64>> {
+        self.ds("msd2")?.read_raw().map_err(self.e())
+    }
+
     /// The curve of one row.
     pub fn curve(&self, row: usize) -> Result<Curve> {
         let (o, l) = (
@@ -574,6 +581,9 @@ impl SweepFile {
         }
         self.ds("msd")?
             .write_slice(&r.msd[..], s![row, ..])
+            .map_err(&e)?;
+        self.ds("msd2")?
+            .write_slice(&r.msd2[..], s![row, ..])
             .map_err(&e)?;
         if l.record_curve {
             let (o, len) = (l.curve_offset[row] as usize, l.curve_length[row] as usize);

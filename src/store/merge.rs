@@ -182,13 +182,15 @@ fn copy_row(src: &SweepFile, sr: usize, dst: &SweepFile, dr: usize) -> Result<()
     for f in INT_FIELDS {
         copy1!(&format!("summary/{}", f.name), u64);
     }
-    let msd = a
-        .dataset("msd")
-        .and_then(|d| d.read_slice_1d::<f64, _>(s![sr, ..]))
-        .map_err(io)?;
-    b.dataset("msd")
-        .and_then(|d| d.write_slice(&msd, s![dr, ..]))
-        .map_err(io)?;
+    for name in super::schema::PER_CYCLE {
+        let v = a
+            .dataset(name)
+            .and_then(|d| d.read_slice_1d::<f64, _>(s![sr, ..]))
+            .map_err(io)?;
+        b.dataset(name)
+            .and_then(|d| d.write_slice(&v, s![dr, ..]))
+            .map_err(io)?;
+    }
     let (sl, dl) = (&src.layout, &dst.layout);
     let (so, len, doff) = (
         sl.curve_offset[sr] as usize,

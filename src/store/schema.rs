@@ -9,6 +9,7 @@
 //! /tasks/<field>         one row per task of this file (see TASK_FIELDS)
 //! /summary/<field>       one row per task: FLOAT_FIELDS (f64), INT_FIELDS (u64)
 //! /msd                   [rows, T]     MSD(t, t−1), t = 1..T (§9)
+//! /msd2                  [rows, T]     MSD(t, t−2), t = 1..T (NaN at t = 1) (§9)
 //! /curves/{strain,stress,energy,work,iterations}
 //!                        flat; task r owns [curve_offset[r], curve_offset[r] + curve_length[r])
 //!                        = 1 + K + 4KT points (row 0 is the initial state)
@@ -29,6 +30,8 @@ pub const FORMAT: &str = "memsweep-sweep";
 pub const FORMAT_VERSION: u32 = 2;
 /// The f64 per-step curves (`/curves/<name>`, [`crate::simulate::Curve`]); `iterations` is u32.
 pub const CURVE_F64: &[&str] = &["strain", "stress", "energy", "work"];
+/// The [rows, T] per-cycle datasets: MSD(t, t−1) and MSD(t, t−2).
+pub const PER_CYCLE: &[&str] = &["msd", "msd2"];
 /// Bytes of the fixed-length UTF-8 error message per task (longer messages are truncated).
 pub const ERROR_BYTES: usize = 400;
 
@@ -197,6 +200,11 @@ pub const FLOAT_FIELDS: &[FloatField] = &[
         get: |r| r.response_end.pattern_variance_aqs,
     },
     FloatField {
+        name: "lock_cycle",
+        doc: "the first cycle t from which the snapshots repeat with the final period to the end, MSD(t', t' − p) < 1e-16 for all t' ≥ t; NaN if not in a limit cycle at the end (§9)",
+        get: |r| r.lock.cycle,
+    },
+    FloatField {
         name: "max_residual_force",
         doc: "largest residual max|Fᵢ| over all steps (projected for AQRD) (§5)",
         get: |r| r.max_residual_force,
@@ -239,6 +247,11 @@ pub const INT_FIELDS: &[IntField] = &[
         name: "hessian_products",
         doc: "Hessian-vector products of the Newton polish over all driving steps (0 without `polish_below`) (§5)",
         get: |r| r.hessian_products,
+    },
+    IntField {
+        name: "lock_period",
+        doc: "period of the limit cycle in cycles: 1 (fixed point), 2 (period-2 orbit), 0 (not locked by the end) (§9)",
+        get: |r| r.lock.period,
     },
     IntField {
         name: "steps_redone",
@@ -339,7 +352,7 @@ impl Layout {
         let t = self.cycles as u64;
         let mut b = rows * (8 * 16 + ERROR_BYTES as u64)
             + rows * 8 * (FLOAT_FIELDS.len() + INT_FIELDS.len()) as u64;
-        b += rows * t * 8;
+        b += rows * t * 8 * PER_CYCLE.len() as u64;
         b += self.curve_total() * 28 + self.drops_total() * 20;
         if self.record_snapshots {
             b += rows * n * 8 * (2 + 2 * (t + 1) + 1);

@@ -7,7 +7,7 @@
 //! beyond it and nothing is changed. After this check no reader can index out of bounds.
 
 use super::file::StoreError;
-use super::schema::{CURVE_F64, ERROR_BYTES, FLOAT_FIELDS, INT_FIELDS};
+use super::schema::{CURVE_F64, ERROR_BYTES, FLOAT_FIELDS, INT_FIELDS, PER_CYCLE};
 use hdf5::types::{FixedUnicode, VarLenUnicode};
 use hdf5::{File, H5Type};
 
@@ -218,7 +218,9 @@ pub fn check(file: &File, path: &str) -> Result<(), StoreError> {
     for &f in INT_FIELDS.iter().map(|f| &f.name) {
         dataset::<u64>(file, path, &format!("summary/{f}"), &[rows])?;
     }
-    dataset::<f64>(file, path, "msd", &[rows, t])?;
+    for name in PER_CYCLE {
+        dataset::<f64>(file, path, name, &[rows, t])?;
+    }
     // Curve and drop slots: every task's slot inside its dataset, slots in row order without
     // overlap (the layout the writer makes).
     let curve_len = file.dataset("curves/strain").map(|d| d.shape()).ok();
