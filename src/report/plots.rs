@@ -25,7 +25,9 @@
 //! says how many); MSD values below [`MSD_FLOOR`] are drawn at the floor (the panel says so),
 //! and an interval reaching below zero is drawn to the bottom edge.
 //!
-//! Log axes are drawn as linear axes of log₁₀ of the value, labelled with the values.
+//! Log axes are drawn as linear axes of log₁₀ of the value, labelled with the values at the
+//! decades (every k-th of many; 1, 2, 5 × 10ᵏ within less than two decades); linear axes at
+//! multiples of 1, 2 or 5 × 10ᵏ (`key_points`). Every figure is written as PNG and as SVG.
 
 use super::aggregate::{self, Estimate, Group, Quantity, Report};
 use super::ReportError;
@@ -269,6 +271,86 @@ fn tick(v: f64) -> String {
 /// A tick label of a linear axis spanning `span`: a tick within round-off of zero is "0".
 fn lin_tick(v: f64, span: f64) -> String {
     tick(if v.abs() < 1e-9 * span { 0.0 } else { v })
+}
+
+/// The ticks of an axis from `lo` to `hi` (log₁₀ of the data on a log axis): on a log axis the
+/// decades (every k-th, at most 8), or 1, 2 and 5 times the decades when fewer than two
+/// decades are in range; on a linear axis multiples of 1, 2 or 5 × 10ᵏ, about six of them
+/// (integers only for an integer axis).
+fn key_points(lo: f64, hi: f64, log: bool, integer: bool) -> Vec<f64> {
+    if !(lo.is_finite() && hi.is_finite() && hi > lo) {
+        return vec![lo];
+    }
+    if log {
+        let (a, b) = (lo.ceil() as i64, hi.floor() as i64);
+        if b > a {
+            let count = (b - a + 1) as usize;
+            let step = count.div_ceil(8).max(1) as i64;
+            return (a..=b)
+                .filter(|d| (d - a) % step == 0)
+                .map(|d| d as f64)
+                .collect();
+        }
+        let mut out = Vec::new();
+        for d in (lo.floor() as i64)..=(hi.ceil() as i64) {
+            for m in [1.0f64, 2.0, 5.0] {
+                let v = d as f64 + m.log10();
+                if v >= lo - 1e-9 && v <= hi + 1e-9 {
+                    out.push(v);
+                }
+            }
+        }
+        return out;
+    }
+    let raw = (hi - lo) / 6.0;
+    let mag = 10f64.powf(raw.log10().floor());
+    let mut step = [1.0, 2.0, 5.0, 10.0]
+        .into_iter()
+        .map(|m| m * mag)
+        .find(|&s| s >= raw)
+        .unwrap_or(10.0 * mag);
+    if integer {
+        step = step.max(1.0).round();
+    }
+    let first = (lo / step).ceil() as i64;
+    let last = (hi / step).floor() as i64;
+    (first..=last).map(|k| k as f64 * step).collect()
+}
+
+/// A linear f64 axis with the ticks of [`key_points`] (plotters' `RangedCoordf64` maps, these
+/// ticks label and grid).
+struct TickAxis {
+    inner: plotters::coord::types::RangedCoordf64,
+    ticks: Vec<f64>,
+}
+
+impl TickAxis {
+    fn new(lo: f64, hi: f64, log: bool, integer: bool) -> TickAxis {
+        TickAxis {
+            inner: (lo..hi).into(),
+            ticks: key_points(lo, hi, log, integer),
+        }
+    }
+}
+
+impl plotters::coord::ranged1d::Ranged for TickAxis {
+    type FormatOption = plotters::coord::ranged1d::NoDefaultFormatting;
+    type ValueType = f64;
+    fn map(&self, value: &f64, limit: (i32, i32)) -> i32 {
+        self.inner.map(value, limit)
+    }
+    fn key_points<H: plotters::coord::ranged1d::KeyPointHint>(&self, _hint: H) -> Vec<f64> {
+        self.ticks.clone()
+    }
+    fn range(&self) -> std::ops::Range<f64> {
+        self.inner.range()
+    }
+}
+
+impl plotters::coord::ranged1d::ValueFormatter<f64> for TickAxis {
+    fn format(value: &f64) -> String {
+        tick(*value)
+    }
 }
 
 /// A tick label of a log axis (the axis value is log₁₀ of the data): the value, rounded to two
@@ -556,7 +638,10 @@ fn draw_panel<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, p: &Panel) -> D
         .margin_right(24)
         .x_label_area_size(70)
         .y_label_area_size(118)
-        .build_cartesian_2d(x0..x1, y0..y1)
+        .build_cartesian_2d(
+            TickAxis::new(x0, x1, p.x_log, p.x_integer),
+            TickAxis::new(y0, y1, p.y_log, false),
+        )
         .map_err(|e| e.to_string())?;
     let (xs_span, ys_span) = (x1 - x0, y1 - y0);
     let xf = |v: &f64| {
@@ -584,15 +669,6 @@ fn draw_panel<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, p: &Panel) -> D
         .axis_desc_style((FONT, 25))
         .x_label_formatter(&xf)
         .y_label_formatter(&yf)
-        .x_labels(
-            if p.x_integer {
-                (x1 - x0).ceil() as usize + 1
-            } else {
-                7
-            }
-            .min(12),
-        )
-        .y_labels(7)
         .light_line_style(RGBColor(242, 242, 242))
         .bold_line_style(RGBColor(215, 215, 215))
         .draw()
@@ -702,7 +778,8 @@ fn draw_panel<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, p: &Panel) -> D
 }
 
 /// Draws a figure of `rows × cols` panels with a title and, if `shared` is not empty, a legend
-/// row under it; returns "file — panel: reason" for the empty panels.
+/// row under it, as PNG at `path` and as SVG (vector, for a paper) beside it; returns
+/// "file — panel: reason" for the empty panels.
 fn draw_figure(
     path: &Path,
     title: &str,
@@ -714,22 +791,55 @@ fn draw_figure(
         path: path.display().to_string(),
         message: m,
     };
-    let root = BitMapBackend::new(path, SIZE).into_drawing_area();
-    root.fill(&WHITE).map_err(|e| err(e.to_string()))?;
+    let empty = render(
+        BitMapBackend::new(path, SIZE).into_drawing_area(),
+        path,
+        title,
+        grid,
+        panels,
+        shared,
+    )
+    .map_err(err)?;
+    let svg = path.with_extension("svg");
+    render(
+        SVGBackend::new(&svg, SIZE).into_drawing_area(),
+        path,
+        title,
+        grid,
+        panels,
+        shared,
+    )
+    .map_err(|m| ReportError::Output {
+        path: svg.display().to_string(),
+        message: m,
+    })?;
+    Ok(empty)
+}
+
+/// One rendering of [`draw_figure`] on a backend.
+fn render<DB: DrawingBackend>(
+    root: DrawingArea<DB, Shift>,
+    path: &Path,
+    title: &str,
+    grid: (usize, usize),
+    panels: &[Panel],
+    shared: &[Entry],
+) -> Result<Vec<String>, String> {
+    root.fill(&WHITE).map_err(|e| e.to_string())?;
     let body = root
         .titled(&txt(title), (FONT, 32))
-        .map_err(|e| err(e.to_string()))?;
+        .map_err(|e| e.to_string())?;
     let body = if shared.is_empty() {
         body
     } else {
         let (top, rest) = body.split_vertically(40);
-        draw_shared_legend(&top, shared).map_err(err)?;
+        draw_shared_legend(&top, shared)?;
         rest
     };
     let areas = body.split_evenly(grid);
     let mut empty = Vec::new();
     for (area, p) in areas.iter().zip(panels) {
-        if !draw_panel(area, p).map_err(err)? {
+        if !draw_panel(area, p)? {
             empty.push(format!(
                 "{} — {}: {}",
                 path.file_name()
@@ -740,7 +850,7 @@ fn draw_figure(
             ));
         }
     }
-    root.present().map_err(|e| err(e.to_string()))?;
+    root.present().map_err(|e| e.to_string())?;
     Ok(empty)
 }
 
