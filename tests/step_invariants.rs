@@ -543,3 +543,24 @@ fn drops_do_not_depend_on_ftol() {
         assert!((x.size - y.size).abs() <= 1e-9, "{x:?} vs {y:?}");
     }
 }
+
+/// A packing with a rattler in its limit cycle repeats to the numerical floor with the presets:
+/// the rattler's equilibrium is degenerate, so the corrector relaxes it after the network with
+/// its current contacts (its end point depends only on the affine state, not on the solver's
+/// path). This task (N = 256, AQS γmax = 0.03, job seed 2026, seed 4: one rattler at the end)
+/// showed MSD(t, t−1) of 1e-13 … 1e-10 after locking when the rattler moved with the network's
+/// line search and a factor's stale stiffness; plain FIRE: ≤ 3e-21 from cycle 2 on.
+#[test]
+fn a_limit_cycle_with_a_rattler_repeats_to_the_floor() {
+    let c = config("configs/small.toml");
+    let mut t = task(Protocol::Aqs, None, 0.03, 4);
+    t.job_seed = 2026;
+    let r = memsweep::simulate::simulate(&c, &t).unwrap();
+    assert!(r.end.rattlers >= 1, "the case needs a rattler");
+    assert!(
+        r.msd[1..].iter().all(|&m| m < 1e-20),
+        "MSD after locking: {:?}",
+        r.msd
+    );
+    assert_eq!((r.lock.period, r.lock.cycle), (1, 2.0));
+}

@@ -241,7 +241,7 @@ pub fn polish(
                     // No usable factor where H is not positive definite on the relaxation
                     // space (close to an instability): the lagged one, which is, goes on
                     // serving.
-                    if let Some(f) = BranchFactor::new(h.clone(), p, &contacts, &rattler) {
+                    if let Some(f) = BranchFactor::new(h.clone(), p, &rattler) {
                         fresh = cache.offer(f);
                     }
                 }
@@ -254,7 +254,7 @@ pub fn polish(
                     // A lagged factor may be too far off (contacts changed): once more with a
                     // factor of this state, if it has one.
                     cache.factorizations += 1;
-                    if let Some(f) = BranchFactor::new(h.clone(), p, &contacts, &rattler) {
+                    if let Some(f) = BranchFactor::new(h.clone(), p, &rattler) {
                         if cache.offer(f) {
                             out.hessian_products += its as u64;
                             (delta, its, res) = solve(&cache.factor);
