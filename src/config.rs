@@ -358,6 +358,37 @@ impl Config {
         out
     }
 
+    /// The keys whose values differ between two configs' TOML texts, as "[section] key: a → b"
+    /// (keys present in one only show "(none)").
+    pub fn differences(a: &str, b: &str) -> Vec<String> {
+        let parse = |t: &str| t.parse::<toml::Table>().unwrap_or_default();
+        let (a, b) = (parse(a), parse(b));
+        let mut out = Vec::new();
+        let mut sections: Vec<&String> = a.keys().chain(b.keys()).collect();
+        sections.sort();
+        sections.dedup();
+        let empty = toml::Table::new();
+        for sec in sections {
+            let ta = a.get(sec).and_then(|v| v.as_table()).unwrap_or(&empty);
+            let tb = b.get(sec).and_then(|v| v.as_table()).unwrap_or(&empty);
+            let mut keys: Vec<&String> = ta.keys().chain(tb.keys()).collect();
+            keys.sort();
+            keys.dedup();
+            for k in keys {
+                let (va, vb) = (ta.get(k), tb.get(k));
+                if va != vb {
+                    let show = |v: Option<&toml::Value>| match v {
+                        None => "(none)".to_string(),
+                        Some(toml::Value::Float(f)) => num(*f),
+                        Some(v) => v.to_string(),
+                    };
+                    out.push(format!("[{sec}] {k}: {} → {}", show(va), show(vb)));
+                }
+            }
+        }
+        out
+    }
+
     /// Reads and validates a config file.
     pub fn load(path: &Path) -> Result<(Config, String), InputError> {
         let source = path.display().to_string();

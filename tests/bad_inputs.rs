@@ -299,6 +299,12 @@ fn cli_workspace() -> tempfile::TempDir {
     };
     job("one.toml", 1);
     job("two.toml", 2);
+    // Another amplitude: the finished task of one.toml is not a task of it.
+    std::fs::write(
+        p.join("elsewhere.toml"),
+        "config = \"tests/configs/tiny.toml\"\njob_seed = 3\n[seeds]\nfirst = 0\ncount = 1\n[aqs]\namplitudes = [0.003]\n",
+    )
+    .unwrap();
     let ok = |args: &[&str]| {
         let out = Command::new(memsweep_bin())
             .current_dir(p)
@@ -593,9 +599,9 @@ fn bad_command_lines_and_outputs_are_refused() {
             "",
         ),
         (
-            "sweep -o a file of another job",
-            sweep(&["-o", "other.h5"]),
-            "other.h5: cannot be resumed: other.h5 belongs to another job ('one',",
+            "sweep -o a file of another job that it cannot grow into",
+            s(&["sweep", "elsewhere.toml", "-q", "-o", "other.h5"]),
+            "other.h5: cannot be resumed: other.h5 belongs to another job ('one', job hash",
             "",
         ),
         (

@@ -141,6 +141,8 @@ enum Action {
     Create = 0,
     Resume = 1,
     Refuse = 2,
+    /// The file holds a smaller job under the same config: grow it (`store::grow`).
+    Grow = 3,
 }
 
 /// Rank 0's check of an existing output: same job → resume; otherwise refuse, or with --force
@@ -179,19 +181,41 @@ fn decide(
         Ok(f) => {
             let p = &f.provenance;
             let want_shard = shard.map_or(String::new(), |(i, k)| format!("{i}/{k}"));
-            if p.job_hash != job.job_hash() {
+            if p.config_hash != job.config_hash() {
+                let diff =
+                    crate::config::Config::differences(&p.config_text, &job.config.to_toml());
+                Some(format!(
+                    "{shown} was written with another config (config hash {}…; now {}…){}",
+                    &p.config_hash[..12.min(p.config_hash.len())],
+                    &job.config_hash()[..12],
+                    if diff.is_empty() {
+                        String::new()
+                    } else {
+                        format!("; differing keys (file → now): {}", diff.join(", "))
+                    }
+                ))
+            } else if p.job_hash != job.job_hash()
+                && p.shard == shard.map_or(String::new(), |(i, k)| format!("{i}/{k}"))
+                && (p.kind == "sweep" || p.kind == "shard")
+            {
+                // The same config, another job: grow the file if no finished task is lost.
+                match crate::store::grow::carried_rows(&f, layout) {
+                    Ok(_) => return Ok(Action::Grow),
+                    Err(why) => Some(format!(
+                        "{shown} belongs to another job ('{}', job hash {}…; this job '{}' has {}…) under the same config, and cannot grow into this one: {why}",
+                        p.job_name,
+                        &p.job_hash[..12.min(p.job_hash.len())],
+                        job.name,
+                        &job.job_hash()[..12]
+                    )),
+                }
+            } else if p.job_hash != job.job_hash() {
                 Some(format!(
                     "{shown} belongs to another job ('{}', job hash {}…; this job '{}' has {}…)",
                     p.job_name,
                     &p.job_hash[..12.min(p.job_hash.len())],
                     job.name,
                     &job.job_hash()[..12]
-                ))
-            } else if p.config_hash != job.config_hash() {
-                Some(format!(
-                    "{shown} was written with another config (config hash {}…; now {}…)",
-                    &p.config_hash[..12.min(p.config_hash.len())],
-                    &job.config_hash()[..12]
                 ))
             } else if p.shard != want_shard {
                 Some(format!(
@@ -224,6 +248,64 @@ fn decide(
         )
         .into()),
     }
+}
+
+/// Grows the output into the file of this (larger) job (`store::grow`): the new file is written
+/// under a temporary name, the old one moved aside (kept: nothing is deleted), the new one put
+/// in its place; the caller then resumes it.
+fn grow_output(
+    args: &SweepArgs,
+    job: &LoadedJob,
+    shard: Option<(u64, u64)>,
+    layout: &Layout,
+) -> Result<(), CommandError> {
+    let out = &args.output;
+    let shown = out.display().to_string();
+    let old = SweepFile::open_read(out)?;
+    let rows = crate::store::grow::carried_rows(&old, layout)
+        .map_err(|m| InputError::whole(shown.clone(), m))?;
+    let tmp = super::run::partial_path(out);
+    let _ = std::fs::remove_file(&tmp);
+    let carried = crate::store::grow::grow(
+        &old,
+        &rows,
+        &tmp,
+        layout.clone(),
+        provenance_for(job, shard, utc_now()),
+    );
+    let old_job = old.provenance.job_name.clone();
+    let old_rows = old.layout.rows();
+    drop(old);
+    let carried = match carried {
+        Ok(n) => n,
+        Err(e) => {
+            let _ = std::fs::remove_file(&tmp);
+            return Err(e.into());
+        }
+    };
+    let aside = PathBuf::from(format!(
+        "{}.before-growth-{}",
+        out.display(),
+        utc_now().replace(':', "")
+    ));
+    std::fs::rename(out, &aside)
+        .map_err(|e| CommandError::Other(format!("{shown}: cannot move it aside: {e}")))?;
+    if let Err(e) = std::fs::rename(&tmp, out) {
+        let _ = std::fs::rename(&aside, out);
+        return Err(CommandError::Other(format!(
+            "{shown}: cannot move the grown file into place: {e}"
+        )));
+    }
+    if !args.quiet {
+        eprintln!(
+            "memsweep sweep: grew {shown} from job '{old_job}' ({old_rows} tasks) into job '{}' ({} tasks): {carried} finished task(s) carried over, {} to run; the old file is kept as {}",
+            job.name,
+            layout.rows(),
+            layout.rows() - carried,
+            aside.display()
+        );
+    }
+    Ok(())
 }
 
 /// Moves a newly created file into place without replacing anything there (a hard link, which
@@ -486,6 +568,25 @@ pub fn sweep(args: &SweepArgs) -> Result<SweepSummary, CommandError> {
             return Err(place_err.unwrap_or_else(|| {
                 CommandError::Other(format!(
                     "{}: rank 0 could not move the new file into place",
+                    args.output.display()
+                ))
+            }));
+        }
+    }
+    if decision[0] == Action::Grow as u8 {
+        let mut ok = [1u8];
+        let mut grow_err = None;
+        if rank == 0 {
+            if let Err(e) = grow_output(args, &job, shard, &layout) {
+                ok[0] = 0;
+                grow_err = Some(e);
+            }
+        }
+        root.broadcast_into(&mut ok[..]);
+        if ok[0] == 0 {
+            return Err(grow_err.unwrap_or_else(|| {
+                CommandError::Other(format!(
+                    "{}: rank 0 could not grow the file",
                     args.output.display()
                 ))
             }));

@@ -159,7 +159,12 @@ fn parse_shard(path: &Path, s: &str) -> Result<(u64, u64), StoreError> {
 }
 
 /// Copies every dataset row of `src_row` in `src` to `dst_row` in `dst`, status last.
-fn copy_row(src: &SweepFile, sr: usize, dst: &SweepFile, dr: usize) -> Result<(), StoreError> {
+pub(crate) fn copy_row(
+    src: &SweepFile,
+    sr: usize,
+    dst: &SweepFile,
+    dr: usize,
+) -> Result<(), StoreError> {
     let io = |e: hdf5::Error| StoreError::Io {
         path: dst.path.display().to_string(),
         message: e.to_string(),

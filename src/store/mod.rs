@@ -5,6 +5,7 @@
 
 pub mod compare;
 pub mod file;
+pub mod grow;
 pub mod lock;
 pub mod merge;
 pub mod schema;

@@ -1,0 +1,125 @@
+//! Growing a study (`store::grow`): a job extended with more seeds, amplitudes and ξ values under
+//! the same config grows the existing file — every finished task kept, the new ones run — and the
+//! result equals a fresh sweep of the larger job in every result dataset (`store::compare`); a
+//! different config, or a job that would drop finished tasks, is refused and nothing changes.
+
+mod common;
+use common::*;
+use std::path::{Path, PathBuf};
+
+fn scratch(name: &str) -> PathBuf {
+    let d = PathBuf::from(env!("CARGO_TARGET_TMPDIR"))
+        .join(format!("grow-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+fn job(d: &Path, name: &str, config: &str, body: &str) -> PathBuf {
+    let p = d.join(format!("{name}.toml"));
+    std::fs::write(
+        &p,
+        format!(
+            "name = \"{name}\"\nconfig = {:?}\njob_seed = 5\n{body}",
+            Path::new(env!("CARGO_MANIFEST_DIR")).join(config)
+        ),
+    )
+    .unwrap();
+    p
+}
+
+const SMALL: &str = "[seeds]\nfirst = 0\ncount = 2\n[aqs]\namplitudes = [0.001]\n";
+const LARGE: &str = "[seeds]\nfirst = 0\ncount = 3\n[aqs]\namplitudes = [0.003, 0.001]\n[aqrd]\nxi = [1.0]\namplitudes = [0.001]\n";
+
+#[test]
+fn a_study_grown_in_two_steps_equals_the_one_step_sweep() {
+    let d = scratch("two-steps");
+    let small = job(&d, "small", "tests/configs/tiny.toml", SMALL);
+    let large = job(&d, "large", "tests/configs/tiny.toml", LARGE);
+    let grown = d.join("grown.h5");
+    run_ok(memsweep().arg("sweep").arg(&small).arg("-o").arg(&grown));
+    let o = run_ok(memsweep().arg("sweep").arg(&large).arg("-o").arg(&grown));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        err.contains("grew") && err.contains("2 finished task(s) carried over, 7 to run"),
+        "{err}"
+    );
+    let kept: Vec<_> = std::fs::read_dir(&d)
+        .unwrap()
+        .flatten()
+        .filter(|e| {
+            e.file_name()
+                .to_string_lossy()
+                .starts_with("grown.h5.before-growth-")
+        })
+        .collect();
+    assert_eq!(kept.len(), 1, "the old file is kept aside");
+    let fresh = d.join("fresh.h5");
+    run_ok(memsweep().arg("sweep").arg(&large).arg("-o").arg(&fresh));
+    let diff = memsweep::store::compare::differing_datasets(&grown, &fresh).unwrap();
+    assert!(diff.is_empty(), "{diff:?}");
+    // The grown file is the larger job's: resuming it runs nothing.
+    let o = run_ok(memsweep().arg("sweep").arg(&large).arg("-o").arg(&grown));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("0 of 9 tasks to run"));
+}
+
+#[test]
+fn growth_is_refused_where_it_would_change_or_lose_results() {
+    let d = scratch("refused");
+    let small = job(&d, "small", "tests/configs/tiny.toml", SMALL);
+    let out = d.join("out.h5");
+    run_ok(memsweep().arg("sweep").arg(&small).arg("-o").arg(&out));
+    let before = std::fs::read(&out).unwrap();
+    // Another config: the message names the keys that differ.
+    let cfg = d.join("other.toml");
+    std::fs::write(
+        &cfg,
+        std::fs::read_to_string(
+            Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/configs/tiny.toml"),
+        )
+        .unwrap()
+        .replace("ftol = 1e-11", "ftol = 1e-12"),
+    )
+    .unwrap();
+    let other = d.join("other-job.toml");
+    std::fs::write(
+        &other,
+        format!("name = \"other\"\nconfig = {cfg:?}\njob_seed = 5\n{LARGE}"),
+    )
+    .unwrap();
+    let o = memsweep()
+        .arg("sweep")
+        .arg(&other)
+        .arg("-o")
+        .arg(&out)
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(err.contains("[minimizer] ftol: 1e-11 → 1e-12"), "{err}");
+    // A job without one of the finished tasks (seed 1).
+    let fewer = job(
+        &d,
+        "fewer",
+        "tests/configs/tiny.toml",
+        "[seeds]\nfirst = 0\ncount = 1\n[aqs]\namplitudes = [0.001, 0.003]\n",
+    );
+    let o = memsweep()
+        .arg("sweep")
+        .arg(&fewer)
+        .arg("-o")
+        .arg(&out)
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(
+        err.contains("1 finished task(s) of the file are not tasks of this job"),
+        "{err}"
+    );
+    assert_eq!(
+        std::fs::read(&out).unwrap(),
+        before,
+        "the file is unchanged"
+    );
+}
