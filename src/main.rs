@@ -134,6 +134,21 @@ enum Command {
         #[arg(long, default_value_t = 20000)]
         tasks: usize,
     },
+    /// Export a result file for other tools: a per-task CSV table and curves, or extended XYZ
+    /// snapshots (OVITO, ASE) with the box tilt, radii and the AQRD pattern.
+    Export {
+        /// A sweep, shard, merged or run file.
+        input: PathBuf,
+        /// Task ids to export, e.g. 0,3,5-7 (default: every done task).
+        #[arg(long)]
+        tasks: Option<String>,
+        /// csv (summary.csv and curves/task_ID.csv) or xyz (task_ID.xyz).
+        #[arg(long, default_value = "csv")]
+        format: String,
+        /// Output directory (created if missing; only files in it are written).
+        #[arg(short, long = "output", default_value = "export")]
+        output_dir: PathBuf,
+    },
     /// The built-in config presets.
     Config {
         #[command(subcommand)]
@@ -264,6 +279,23 @@ fn main() {
                 inputs.len(),
                 output.display()
             )
+        }),
+        Command::Export {
+            input,
+            tasks,
+            format,
+            output_dir,
+        } => commands::export::export(&commands::export::ExportArgs {
+            input,
+            tasks,
+            format,
+            output_dir,
+        })
+        .map(|files| {
+            for f in &files {
+                println!("{}", f.display());
+            }
+            eprintln!("memsweep export: {} file(s) written", files.len());
         }),
         Command::Config { action } => match action {
             ConfigAction::Show { name } => match memsweep::config::preset(&name) {

@@ -3,6 +3,7 @@
 //! anything else.
 
 pub mod bench;
+pub mod export;
 pub mod merge;
 pub mod plan;
 pub mod report;

@@ -122,6 +122,33 @@ pub fn load_initial(
                 },
             )
         })?;
+    let is_xyz = !is_h5
+        && std::fs::read_to_string(path).is_ok_and(|t| {
+            let mut l = t.lines();
+            l.next().is_some_and(|a| a.trim().parse::<usize>().is_ok())
+                && l.next().is_some_and(|b| b.contains("Lattice="))
+        });
+    if is_xyz {
+        if row.is_some() {
+            return Err(InputError::new(
+                CLI,
+                "--initial-row",
+                format!("applies to a memsweep .h5 state only; {shown} is extended XYZ"),
+            )
+            .into());
+        }
+        let which = match snapshot {
+            None => None,
+            Some("initial") => Some("initial".to_string()),
+            Some(t) => Some(format!("snapshot_{t}")),
+        };
+        let text = crate::config::read_text(path)?;
+        return Ok(crate::model::xyz::parse_xyz(
+            &text,
+            which.as_deref(),
+            &shown,
+        )?);
+    }
     if !is_h5 {
         // Options that only apply to an .h5 state are errors here, not silently ignored.
         for (key, given) in [

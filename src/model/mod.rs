@@ -10,6 +10,7 @@ pub mod potential;
 pub mod snapshot;
 pub mod structure;
 pub mod sums;
+pub mod xyz;
 
 pub use forces::{Contact, Evaluation, ForceField};
 pub use neighbors::NeighborList;

@@ -1,0 +1,224 @@
+//! Exports (`memsweep export`): the CSV tables hold the file's values bit for bit, and an
+//! extended-XYZ state read back by `run --initial` is the stored state — running the same task
+//! from it reproduces the task's results; the AQRD pattern in the XYZ is the task's own.
+
+mod common;
+use common::*;
+use std::path::{Path, PathBuf};
+
+fn scratch(name: &str) -> PathBuf {
+    let d = PathBuf::from(env!("CARGO_TARGET_TMPDIR"))
+        .join(format!("export-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+fn sweep(d: &Path) -> PathBuf {
+    let out = d.join("tiny.h5");
+    run_ok(
+        memsweep()
+            .args(["sweep", "tests/jobs/tiny.toml", "-q", "-o"])
+            .arg(&out),
+    );
+    out
+}
+
+/// A value of the CSV: empty is NaN, else the shortest round-trip decimal.
+fn value(s: &str) -> f64 {
+    if s.is_empty() {
+        f64::NAN
+    } else {
+        s.parse().unwrap()
+    }
+}
+
+fn same(a: f64, b: f64) -> bool {
+    a.to_bits() == b.to_bits() || (a.is_nan() && b.is_nan())
+}
+
+#[test]
+fn csv_holds_the_files_values_bit_for_bit() {
+    let d = scratch("csv");
+    let h5 = sweep(&d);
+    let ex = d.join("csv");
+    run_ok(
+        memsweep()
+            .arg("export")
+            .arg(&h5)
+            .args(["--format", "csv", "-o"])
+            .arg(&ex),
+    );
+    let f = memsweep::store::SweepFile::open_read(&h5).unwrap();
+    let text = std::fs::read_to_string(ex.join("summary.csv")).unwrap();
+    let mut lines = text.lines();
+    let head: Vec<&str> = lines.next().unwrap().split(',').collect();
+    let rows: Vec<Vec<&str>> = lines.map(|l| l.split(',').collect()).collect();
+    assert_eq!(rows.len(), f.layout.rows());
+    let col = |name: &str| head.iter().position(|h| *h == name).unwrap();
+    let mut checked = 0;
+    for fld in memsweep::store::schema::FLOAT_FIELDS {
+        let want = f.float_column(fld.name).unwrap();
+        let c = col(fld.name);
+        for (r, row) in rows.iter().enumerate() {
+            let got = value(row[c]);
+            assert!(
+                same(got, want[row[0].parse::<usize>().unwrap()]),
+                "{} row {r}",
+                fld.name
+            );
+            checked += 1;
+        }
+    }
+    for fld in memsweep::store::schema::INT_FIELDS {
+        let want = f.int_column(fld.name).unwrap();
+        let c = col(fld.name);
+        for row in &rows {
+            assert_eq!(
+                row[c].parse::<u64>().unwrap(),
+                want[row[0].parse::<usize>().unwrap()]
+            );
+            checked += 1;
+        }
+    }
+    let (msd, t) = (f.msd().unwrap(), f.layout.cycles);
+    for row in &rows {
+        let r: usize = row[0].parse().unwrap();
+        for k in 1..=t {
+            assert!(same(
+                value(row[col(&format!("msd_{k}"))]),
+                msd[r * t + k - 1]
+            ));
+        }
+    }
+    assert!(checked > 500, "{checked}");
+    // One task's curve.
+    let id = f.layout.tasks[4].id;
+    let curve = f.curve(4).unwrap();
+    let text = std::fs::read_to_string(ex.join("curves").join(format!("task_{id}.csv"))).unwrap();
+    for (k, line) in text.lines().skip(1).enumerate() {
+        let v: Vec<&str> = line.split(',').collect();
+        assert!(same(value(v[1]), curve.strain[k]) && same(value(v[2]), curve.stress[k]));
+        assert!(same(value(v[3]), curve.energy[k]) && same(value(v[4]), curve.work[k]));
+        assert_eq!(v[5].parse::<u32>().unwrap(), curve.iterations[k]);
+    }
+    assert_eq!(text.lines().count(), curve.strain.len() + 1);
+}
+
+#[test]
+fn xyz_states_round_trip_through_initial() {
+    let d = scratch("xyz");
+    let h5 = sweep(&d);
+    let ex = d.join("xyz");
+    let f = memsweep::store::SweepFile::open_read(&h5).unwrap();
+    // Row 0: AQS A = 0.001 seed 0; an AQRD row for the pattern.
+    let aqs = &f.layout.tasks[0];
+    let (aqrd_row, aqrd) = f
+        .layout
+        .tasks
+        .iter()
+        .enumerate()
+        .find(|(_, t)| t.xi.is_some())
+        .unwrap();
+    run_ok(
+        memsweep()
+            .arg("export")
+            .arg(&h5)
+            .args(["--format", "xyz", "--tasks"])
+            .arg(format!("{},{}", aqs.id, aqrd.id))
+            .arg("-o")
+            .arg(&ex),
+    );
+    // The same task from the exported initial state and from the HDF5 file's stored one: the
+    // same state, hence the same results bit for bit; and the original task's to rounding (the
+    // stored state is the quench's, wrapped into the box: sums over wrapped coordinates round
+    // differently, ~1e-12 relative, far below the 1e-9 σ agreement of two converged runs).
+    let run_from = |initial: &Path, extra: &[&str], out: &Path| {
+        run_ok(
+            memsweep()
+                .args([
+                    "run",
+                    "--config",
+                    "tests/configs/tiny.toml",
+                    "--protocol",
+                    "aqs",
+                    "--amplitude",
+                    &aqs.amplitude.to_string(),
+                    "--seed",
+                    &aqs.seed.to_string(),
+                    "--job-seed",
+                    &aqs.job_seed.to_string(),
+                    "--cycles",
+                    "2",
+                    "-q",
+                    "--initial",
+                ])
+                .arg(initial)
+                .args(extra)
+                .arg("-o")
+                .arg(out),
+        );
+        memsweep::store::SweepFile::open_read(out).unwrap()
+    };
+    let from_xyz = run_from(
+        &ex.join(format!("task_{}.xyz", aqs.id)),
+        &["--initial-snapshot", "initial"],
+        &d.join("from-xyz.h5"),
+    );
+    let from_h5 = run_from(&h5, &["--initial-row", "0"], &d.join("from-h5.h5"));
+    let diff = memsweep::store::compare::differing_datasets(&from_xyz.path, &from_h5.path).unwrap();
+    assert!(diff.is_empty(), "{diff:?}");
+    // Tolerance 1e-9 of each quantity's scale: γ₀ and I of this elastic loop sit at the
+    // numerical floor (γ₀ ≈ 3e-11 of γmax = 1e-3), so their scales are γmax and σmax·γmax.
+    let sigma = f.float_column("sigma_max").unwrap()[0];
+    for (name, scale) in [
+        ("sigma_max", sigma),
+        ("gamma_0", aqs.amplitude),
+        ("loop_area", sigma * aqs.amplitude),
+        ("mu0_aqs", f.float_column("mu0_aqs").unwrap()[0]),
+        (
+            "energy_end_per_particle",
+            f.float_column("energy_end_per_particle").unwrap()[0],
+        ),
+    ] {
+        let (a, b) = (
+            f.float_column(name).unwrap()[0],
+            from_xyz.float_column(name).unwrap()[0],
+        );
+        assert!((a - b).abs() <= 1e-9 * scale.abs(), "{name}: {a} vs {b}");
+    }
+    assert_eq!(
+        f.snapshots(0).unwrap().0,
+        from_xyz.snapshots(0).unwrap().0,
+        "initial positions"
+    );
+    // The AQRD frame's pattern is the task's: regenerated from the seed on a fresh quench.
+    let text = std::fs::read_to_string(ex.join(format!("task_{}.xyz", aqrd.id))).unwrap();
+    let (c, _) = memsweep::Config::load(
+        &Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/configs/tiny.toml"),
+    )
+    .unwrap();
+    let (p0, _) = memsweep::simulate::initial_state(&c, aqrd.job_seed, aqrd.seed, None).unwrap();
+    let mut ff =
+        memsweep::model::ForceField::new(memsweep::model::Potential::Hertz, c.neighbors.skin);
+    let pat = memsweep::simulate::task_pattern(&c, aqrd, &p0, &mut ff);
+    let rows: Vec<Vec<f64>> = text
+        .lines()
+        .skip(2)
+        .take(c.system.n)
+        .map(|l| {
+            l.split_whitespace()
+                .skip(1)
+                .map(|v| v.parse().unwrap())
+                .collect()
+        })
+        .collect();
+    for (i, r) in rows.iter().enumerate() {
+        assert!(
+            same(r[4], pat.cx[i]) && same(r[5], pat.cy[i]),
+            "particle {i}"
+        );
+    }
+    assert_eq!(text.matches("frame=snapshot_").count(), f.layout.cycles + 1);
+    let _ = aqrd_row;
+}
