@@ -545,11 +545,11 @@ fn drops_do_not_depend_on_ftol() {
 }
 
 /// A packing with a rattler in its limit cycle repeats to the numerical floor with the presets:
-/// the rattler's equilibrium is degenerate, so the corrector relaxes it after the network with
-/// its current contacts (its end point depends only on the affine state, not on the solver's
-/// path). This task (N = 256, AQS γmax = 0.03, job seed 2026, seed 4: one rattler at the end)
-/// showed MSD(t, t−1) of 1e-13 … 1e-10 after locking when the rattler moved with the network's
-/// line search and a factor's stale stiffness; plain FIRE: ≤ 3e-21 from cycle 2 on.
+/// the rattler's equilibrium is degenerate, and the corrector's rattler steps use its current
+/// contacts, which have no component along the degenerate directions, so its end point does not
+/// depend on the solver's path. This task (N = 256, AQS γmax = 0.03, job seed 2026, seed 4: one
+/// rattler at the end) showed MSD(t, t−1) of 1e-13 … 1e-10 after locking when the rattler's
+/// steps used the stiffness of the factor's older state; plain FIRE: ≤ 3e-21 from cycle 2 on.
 #[test]
 fn a_limit_cycle_with_a_rattler_repeats_to_the_floor() {
     let c = config("configs/small.toml");

@@ -30,7 +30,7 @@
 //! minimum as the branch of the previous step. Otherwise (the branch ended: a plastic event,
 //! or the factor is too old) the driver redoes the step with FIRE from the affine state.
 
-use super::newton::rattler_blocks;
+use super::newton::{complete_step, rattler_blocks};
 use crate::model::factor::HessianFactor;
 use crate::model::hessian::Hessian;
 use crate::model::structure::rattlers;
@@ -211,35 +211,13 @@ pub struct Reach {
     pub allowed: Option<f64>,
 }
 
-/// Max |Fᵢ|² over the particles not `held`.
-fn free_max2(fx: &[f64], fy: &[f64], held: &[bool]) -> f64 {
-    crate::model::sums::sticky_max(
-        (0..fx.len())
-            .filter(|&i| !held[i])
-            .map(|i| fx[i] * fx[i] + fy[i] * fy[i]),
-    )
-}
-
-/// Rounds of network relaxation and rattler relaxation a corrector may take.
-const CORRECTOR_ROUNDS: usize = 3;
-/// Newton iterations of the rattler phase per round (a one-contact rattler gains a factor 3
-/// in its overlap per iteration: ten decades of force in ≈ 14).
-const RATTLER_ITERATIONS: usize = 40;
-
 /// The corrector (module doc) from `p`, whose (projected) forces are in (fx, fy) with max²
-/// `fmax2`. In rounds of block Gauss–Seidel: first the network (the factor's non-rattlers) by
-/// preconditioned nonlinear conjugate gradients with C, Polak–Ribière⁺ directions and a secant
-/// line search on the directional force, the factor's rattlers held; then the rattlers by their
-/// own Newton steps with their current contacts, the network held; then the centre of mass put
-/// back. A rattler's equilibrium is degenerate (a one-contact rattler may sit anywhere along its
-/// contact's tangent), so its end position must not depend on the solver's path — here it
-/// depends only on where the affine state left it and on the network's minimum, which is
-/// unique: a packing in a limit cycle repeats its rattlers too. Stops converged at max|F| <
-/// ftol over all particles, or not converged (with the reason) as soon as a direction has
-/// non-positive curvature, the network's max|F| grows by more than [`CHORD_FAIL_RATIO`], a
-/// value is not finite, the network's displacement from the origin exceeds the allowed reach,
-/// or the budget is spent; `p` is then left where the iteration stopped (the caller restores
-/// it). `reach.allowed` is set on return.
+/// `fmax2`: preconditioned nonlinear conjugate gradients with C, Polak–Ribière⁺ directions and
+/// a secant line search on the directional force. Stops converged at max|F| < ftol, or not
+/// converged (with the reason) as soon as a direction has non-positive curvature, max|F| grows
+/// by more than [`CHORD_FAIL_RATIO`], a value is not finite, the displacement from the origin
+/// exceeds the allowed reach, or the budget is spent; `p` is then left where the iteration
+/// stopped (the caller restores it). `reach.allowed` is set on return.
 #[allow(clippy::too_many_arguments)]
 pub fn chord(
     p: &mut Packing,
@@ -264,16 +242,28 @@ pub fn chord(
         evaluation,
         force_along_pattern: fc,
     };
-    let held: Vec<bool> = (0..n).map(|i| !bf.h.is_active(i)).collect();
     let mut b = vec![0.0; 2 * n];
-    // z = P C P F: the network's preconditioned force (zero on the held rattlers).
-    let mut precondition = |fx: &[f64], fy: &[f64], z: &mut [f64]| {
-        for i in 0..n {
-            b[2 * i] = fx[i];
-            b[2 * i + 1] = fy[i];
-        }
-        bf.apply(&b, z);
-    };
+    let rattler: Vec<bool> = (0..n).map(|i| !bf.h.is_active(i)).collect();
+    // z = C F (the preconditioned force) with the rattlers' own Newton steps, their blocks from
+    // the current contacts. A rattler's equilibrium is degenerate (a one-contact rattler may sit
+    // anywhere along its contact's tangent); its current-contact block has no component along
+    // the degenerate directions, so the rattler never moves along them and its end point does
+    // not depend on the solver's path. (Blocks of the factor's older state can have full rank
+    // where the rattler has since lost a contact: they moved it along its tangent, differently
+    // in every cycle — MSD 1e-13 … 1e-10 in a limit cycle.)
+    let mut precondition =
+        |p: &Packing, ff: &mut ForceField, fx: &[f64], fy: &[f64], z: &mut [f64]| {
+            for i in 0..n {
+                b[2 * i] = fx[i];
+                b[2 * i + 1] = fy[i];
+            }
+            bf.apply(&b, z);
+            if bf.has_rattlers {
+                let contacts = ff.contacts(p);
+                let blocks = rattler_blocks(ff.potential, &contacts, &rattler);
+                complete_step(&blocks, fx, fy, constraint, z);
+            }
+        };
     let move_by = |p: &mut Packing, t: f64, d: &[f64]| {
         let g = p.strain;
         for i in 0..n {
@@ -285,161 +275,94 @@ pub fn chord(
     let (start_x, start_y) = (&reach.origin.0, &reach.origin.1);
     let mut z = vec![0.0; 2 * n];
     let mut d = vec![0.0; 2 * n];
+    // ⟨z, F⟩ of the last direction's start and the force there (for Polak–Ribière).
+    let mut zf_old = 0.0;
     let (mut fx_old, mut fy_old) = (vec![0.0; n], vec![0.0; n]);
-    let mut iterations = 0usize;
-    for _round in 0..CORRECTOR_ROUNDS {
+    for it in 0..CHORD_MAX_ITERATIONS {
         if fmax2 < ftol * ftol {
             break;
         }
-        // The network, rattlers held.
-        let mut net2 = free_max2(fx, fy, &held);
-        // ⟨z, F⟩ of the last direction's start (Polak–Ribière).
-        let mut zf_old = 0.0;
-        let mut first = true;
-        while net2 >= ftol * ftol {
-            if iterations == CHORD_MAX_ITERATIONS {
-                out.iterations = iterations;
-                return out; // the budget (stop: Budget)
+        precondition(p, ff, fx, fy, &mut z);
+        let zf = force_dot(fx, fy, &z);
+        if it == 0 {
+            d.copy_from_slice(&z);
+        } else {
+            // β = max(0, ⟨z, F − F_old⟩ / ⟨z_old, F_old⟩).
+            let zdf: f64 = (0..n)
+                .map(|i| z[2 * i] * (fx[i] - fx_old[i]) + z[2 * i + 1] * (fy[i] - fy_old[i]))
+                .sum();
+            let beta = (zdf / zf_old).max(0.0);
+            for k in 0..2 * n {
+                d[k] = z[k] + beta * d[k];
             }
-            iterations += 1;
-            precondition(fx, fy, &mut z);
-            let zf = force_dot(fx, fy, &z);
-            if first {
-                d.copy_from_slice(&z);
-                first = false;
-            } else {
-                // β = max(0, ⟨z, F − F_old⟩ / ⟨z_old, F_old⟩).
-                let zdf: f64 = (0..n)
-                    .map(|i| z[2 * i] * (fx[i] - fx_old[i]) + z[2 * i + 1] * (fy[i] - fy_old[i]))
-                    .sum();
-                let beta = (zdf / zf_old).max(0.0);
-                for k in 0..2 * n {
-                    d[k] = z[k] + beta * d[k];
-                }
-                let g = force_dot(fx, fy, &d);
-                if g.is_nan() || g <= 0.0 {
-                    d.copy_from_slice(&z); // not a descent direction: restart
-                }
+            let g = force_dot(fx, fy, &d);
+            if g.is_nan() || g <= 0.0 {
+                d.copy_from_slice(&z); // not a descent direction: restart
             }
-            let g0 = force_dot(fx, fy, &d);
-            if !(g0 > 0.0 && zf > 0.0) {
-                out.stop = ChordStop::Curvature;
-                return out;
-            }
-            zf_old = zf;
-            fx_old.copy_from_slice(fx);
-            fy_old.copy_from_slice(fy);
-            // Trial unit step, then the secant minimizer of the energy along d:
-            // U(x + t d) ≈ U − t g₀ + ½ t² (g₀ − g₁), g = ⟨F, d⟩.
-            let (sx0, sy0) = (p.sx.clone(), p.sy.clone());
-            move_by(p, 1.0, &d);
-            let ev1 = ff.compute(p, fx, fy);
+        }
+        let g0 = force_dot(fx, fy, &d);
+        if !(g0 > 0.0 && zf > 0.0) {
+            out.stop = ChordStop::Curvature;
+            return out;
+        }
+        zf_old = zf;
+        fx_old.copy_from_slice(fx);
+        fy_old.copy_from_slice(fy);
+        // Trial unit step, then the secant minimizer of the energy along d:
+        // U(x + t d) ≈ U − t g₀ + ½ t² (g₀ − g₁), g = ⟨F, d⟩.
+        let (sx0, sy0) = (p.sx.clone(), p.sy.clone());
+        move_by(p, 1.0, &d);
+        let ev1 = ff.compute(p, fx, fy);
+        out.evaluations += 1;
+        let (m1, c1) = project_force(fx, fy, constraint);
+        let g1 = force_dot(fx, fy, &d);
+        let curvature = g0 - g1;
+        if !(curvature > 0.0 && ev1.energy.is_finite() && m1.is_finite()) {
+            // Not positive curvature along a descent direction: not an elastic branch.
+            out.stop = ChordStop::Curvature;
+            return out;
+        }
+        let t = g0 / curvature;
+        if reach.allowed.is_none() {
+            // The first step is the linear response.
+            let first = crate::model::sums::sticky_max(
+                (0..n).map(|i| t * t * (d[2 * i] * d[2 * i] + d[2 * i + 1] * d[2 * i + 1])),
+            );
+            reach.allowed = Some(DISPLACEMENT_FACTOR * first.sqrt());
+        }
+        let (m2, ev2, c2) = if (t - 1.0).abs() <= 1e-3 {
+            (m1, ev1, c1)
+        } else {
+            p.sx.copy_from_slice(&sx0);
+            p.sy.copy_from_slice(&sy0);
+            move_by(p, t, &d);
+            let ev = ff.compute(p, fx, fy);
             out.evaluations += 1;
-            let (m1, c1) = project_force(fx, fy, constraint);
-            let g1 = force_dot(fx, fy, &d);
-            let curvature = g0 - g1;
-            if !(curvature > 0.0 && ev1.energy.is_finite() && m1.is_finite()) {
-                // Not positive curvature along a descent direction: not an elastic branch.
-                out.stop = ChordStop::Curvature;
-                return out;
-            }
-            let t = g0 / curvature;
-            if reach.allowed.is_none() {
-                // The first step is the linear response.
-                let first = crate::model::sums::sticky_max(
-                    (0..n).map(|i| t * t * (d[2 * i] * d[2 * i] + d[2 * i + 1] * d[2 * i + 1])),
-                );
-                reach.allowed = Some(DISPLACEMENT_FACTOR * first.sqrt());
-            }
-            let (m2, ev2, c2) = if (t - 1.0).abs() <= 1e-3 {
-                (m1, ev1, c1)
-            } else {
-                p.sx.copy_from_slice(&sx0);
-                p.sy.copy_from_slice(&sy0);
-                move_by(p, t, &d);
-                let ev = ff.compute(p, fx, fy);
-                out.evaluations += 1;
-                let (m, c) = project_force(fx, fy, constraint);
-                (m, ev, c)
-            };
-            let n2 = free_max2(fx, fy, &held);
-            let ratio = (n2 / net2).sqrt();
-            if !(ev2.energy.is_finite() && ratio.is_finite()) || ratio > CHORD_FAIL_RATIO {
-                out.worst_ratio = if ratio.is_nan() { f64::INFINITY } else { ratio };
-                out.stop = ChordStop::Divergence;
-                return out;
-            }
-            // The network's displacement from the origin in real coordinates: Δy = Δs_y,
-            // Δx = Δs_x + γΔs_y.
-            let g = p.strain;
-            let moved = crate::model::sums::sticky_max((0..n).filter(|&i| !held[i]).map(|i| {
-                let dy = p.sy[i] - start_y[i];
-                let dx = p.sx[i] - start_x[i] + g * dy;
-                dx * dx + dy * dy
-            }));
-            let allowed = reach.allowed.unwrap_or(f64::INFINITY);
-            if moved.is_nan() || moved.sqrt() > allowed {
-                out.stop = ChordStop::Displacement; // beyond linear response: a plastic event
-                return out;
-            }
-            out.worst_ratio = out.worst_ratio.max(ratio);
-            (fmax2, evaluation, fc, net2) = (m2, ev2, c2, n2);
+            let (m, c) = project_force(fx, fy, constraint);
+            (m, ev, c)
+        };
+        let ratio = (m2 / fmax2).sqrt();
+        if !(ev2.energy.is_finite() && ratio.is_finite()) || ratio > CHORD_FAIL_RATIO {
+            out.worst_ratio = if ratio.is_nan() { f64::INFINITY } else { ratio };
+            out.stop = ChordStop::Divergence;
+            return out;
         }
-        // The rattlers, network held.
-        if bf.has_rattlers {
-            let mut moved = (0.0f64, 0.0f64);
-            let mut delta = vec![0.0; 2 * n];
-            for _ in 0..RATTLER_ITERATIONS {
-                let r2 = crate::model::sums::sticky_max(
-                    (0..n)
-                        .filter(|&i| held[i])
-                        .map(|i| fx[i] * fx[i] + fy[i] * fy[i]),
-                );
-                if r2 < ftol * ftol {
-                    break;
-                }
-                let contacts = ff.contacts(p);
-                let blocks = rattler_blocks(ff.potential, &contacts, &held);
-                delta.fill(0.0);
-                for &(i, [a, bb, dd]) in &blocks {
-                    let i = i as usize;
-                    delta[2 * i] = a * fx[i] + bb * fy[i];
-                    delta[2 * i + 1] = bb * fx[i] + dd * fy[i];
-                }
-                if let Some((cx, cy)) = constraint {
-                    // A rattler that carries a pattern component moves the constraint.
-                    let dc: f64 = (0..n)
-                        .map(|i| delta[2 * i] * cx[i] + delta[2 * i + 1] * cy[i])
-                        .sum();
-                    for i in 0..n {
-                        delta[2 * i] -= dc * cx[i];
-                        delta[2 * i + 1] -= dc * cy[i];
-                    }
-                }
-                for i in 0..n {
-                    moved.0 += delta[2 * i];
-                    moved.1 += delta[2 * i + 1];
-                }
-                move_by(p, 1.0, &delta);
-                evaluation = ff.compute(p, fx, fy);
-                out.evaluations += 1;
-                (fmax2, fc) = project_force(fx, fy, constraint);
-                if !(evaluation.energy.is_finite() && fmax2.is_finite()) {
-                    out.stop = ChordStop::Divergence;
-                    return out;
-                }
-            }
-            // The centre of mass back where it was, as under FIRE (Σ F = 0): a uniform shift,
-            // which changes no force (nor ⟨c|x⟩: Σᵢ cᵢ = 0).
-            let (mx, my) = (moved.0 / n as f64, moved.1 / n as f64);
-            let g = p.strain;
-            for i in 0..n {
-                p.sx[i] -= mx - g * my;
-                p.sy[i] -= my;
-            }
+        // Displacement from the start in real coordinates: Δy = Δs_y, Δx = Δs_x + γΔs_y.
+        let g = p.strain;
+        let moved = crate::model::sums::sticky_max((0..n).map(|i| {
+            let dy = p.sy[i] - start_y[i];
+            let dx = p.sx[i] - start_x[i] + g * dy;
+            dx * dx + dy * dy
+        }));
+        let allowed = reach.allowed.unwrap_or(f64::INFINITY);
+        if moved.is_nan() || moved.sqrt() > allowed {
+            out.stop = ChordStop::Displacement; // beyond linear response: a plastic event
+            return out;
         }
+        out.worst_ratio = out.worst_ratio.max(ratio);
+        out.iterations = it + 1;
+        (fmax2, evaluation, fc) = (m2, ev2, c2);
     }
-    out.iterations = iterations;
     out.converged = fmax2 < ftol * ftol;
     if out.converged {
         out.stop = ChordStop::Converged;
