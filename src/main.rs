@@ -166,8 +166,10 @@ enum Command {
     /// Seed averages with confidence intervals, κ₀(ξ), the conversion table and figures of a
     /// sweep file (done rows only; the file may still be being written).
     Report {
-        /// The sweep HDF5 file.
-        input: PathBuf,
+        /// The sweep HDF5 file(s): several files of one config with disjoint tasks are reported
+        /// together.
+        #[arg(required = true)]
+        inputs: Vec<PathBuf>,
         /// Output directory (created if missing; only files in it are written).
         #[arg(short, long = "output", default_value = "report")]
         output_dir: PathBuf,
@@ -327,8 +329,12 @@ fn main() {
                 Ok(())
             }
         },
-        Command::Report { input, output_dir } => {
-            commands::report::run(&commands::report::ReportArgs { input, output_dir })
+        Command::Report { inputs, output_dir } => {
+            commands::report::run(&commands::report::ReportArgs {
+                input: inputs[0].clone(),
+                more: inputs[1..].to_vec(),
+                output_dir,
+            })
         }
     };
     if let Err(e) = result {

@@ -123,3 +123,68 @@ fn growth_is_refused_where_it_would_change_or_lose_results() {
         "the file is unchanged"
     );
 }
+
+/// Files of one config with disjoint tasks — a study run as two jobs, one per protocol —
+/// combine with `memsweep merge` into the file a sweep of the union job writes (every result
+/// dataset equal, the tasks numbered by row), and `memsweep report` takes both files at once.
+/// Overlapping files are refused.
+#[test]
+fn files_of_one_config_combine_and_report_together() {
+    let d = scratch("combine");
+    let a = job(
+        &d,
+        "aqs-part",
+        "tests/configs/tiny.toml",
+        "[seeds]\nfirst = 0\ncount = 2\n[aqs]\namplitudes = [0.001]\n",
+    );
+    let b = job(
+        &d,
+        "aqrd-part",
+        "tests/configs/tiny.toml",
+        "[seeds]\nfirst = 0\ncount = 2\n[aqrd]\nxi = [1.0]\namplitudes = [0.001]\n",
+    );
+    let both = job(&d, "both", "tests/configs/tiny.toml", "[seeds]\nfirst = 0\ncount = 2\n[aqs]\namplitudes = [0.001]\n[aqrd]\nxi = [1.0]\namplitudes = [0.001]\n");
+    let (fa, fb, fu) = (d.join("a.h5"), d.join("b.h5"), d.join("union.h5"));
+    for (j, f) in [(&a, &fa), (&b, &fb), (&both, &fu)] {
+        run_ok(memsweep().arg("sweep").arg(j).arg("-q").arg("-o").arg(f));
+    }
+    let ab = d.join("ab.h5");
+    run_ok(memsweep().arg("merge").arg(&fa).arg(&fb).arg("-o").arg(&ab));
+    let diff = memsweep::store::compare::differing_datasets(&ab, &fu).unwrap();
+    assert!(diff.is_empty(), "{diff:?}");
+    let rep = d.join("report");
+    let o = run_ok(
+        memsweep()
+            .arg("report")
+            .arg(&fa)
+            .arg(&fb)
+            .arg("-o")
+            .arg(&rep),
+    );
+    let out = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        out.contains("a.h5 + ") && out.contains("4 of 4 rows done"),
+        "{out}"
+    );
+    let groups = std::fs::read_to_string(rep.join("groups.csv")).unwrap();
+    assert!(
+        groups.lines().any(|l| l.starts_with("aqs,"))
+            && groups.lines().any(|l| l.starts_with("aqrd,"))
+    );
+    assert!(!std::fs::read_dir(&rep)
+        .unwrap()
+        .flatten()
+        .any(|e| e.file_name().to_string_lossy().starts_with(".combined")));
+    // The same file twice overlaps.
+    let o = memsweep()
+        .arg("merge")
+        .arg(&fa)
+        .arg(&fa)
+        .arg("-o")
+        .arg(d.join("twice.h5"))
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(err.contains("the files must be disjoint"), "{err}");
+}

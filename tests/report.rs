@@ -149,6 +149,7 @@ fn full_report() -> &'static Path {
         let out = shared_dir().join("report");
         run(&ReportArgs {
             input: full_file().to_path_buf(),
+            more: Vec::new(),
             output_dir: out.clone(),
         })
         .expect("report");
@@ -474,6 +475,7 @@ fn the_report_is_reproducible_bit_for_bit() {
     let out = tempfile::tempdir().unwrap();
     run(&ReportArgs {
         input: full_file().to_path_buf(),
+        more: Vec::new(),
         output_dir: out.path().to_path_buf(),
     })
     .unwrap();
@@ -644,6 +646,7 @@ fn a_file_without_curves_or_aqs_still_gets_every_figure() {
     let out = dir.path().join("rep");
     run(&ReportArgs {
         input: p.clone(),
+        more: Vec::new(),
         output_dir: out.clone(),
     })
     .unwrap();

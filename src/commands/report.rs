@@ -15,6 +15,9 @@ use std::path::PathBuf;
 pub struct ReportArgs {
     /// The sweep (or run, shard, merged) HDF5 file.
     pub input: PathBuf,
+    /// More files of the same config with disjoint tasks: the report covers all of them
+    /// (combined as `memsweep merge` would, into a temporary file in the output directory).
+    pub more: Vec<PathBuf>,
     /// Output directory (created if missing).
     pub output_dir: PathBuf,
 }
@@ -42,13 +45,44 @@ pub fn run(args: &ReportArgs) -> Result<(), CommandError> {
         )
         .into());
     }
-    let file = SweepFile::open_read(&args.input)?;
+    // Several files: combined into a temporary file (removed afterwards), then reported.
+    let combined = if args.more.is_empty() {
+        None
+    } else {
+        std::fs::create_dir_all(dir)
+            .map_err(|e| CommandError::Other(format!("{}: cannot create: {e}", dir.display())))?;
+        let tmp = dir.join(format!(".combined-{}.h5", std::process::id()));
+        let _ = std::fs::remove_file(&tmp);
+        let files: Vec<SweepFile> = std::iter::once(&args.input)
+            .chain(&args.more)
+            .map(|p| SweepFile::open_read(p))
+            .collect::<Result<_, _>>()?;
+        if let Err(e) = crate::store::merge::combine(&files, &tmp, super::utc_now()) {
+            let _ = std::fs::remove_file(&tmp);
+            return Err(e.into());
+        }
+        Some(tmp)
+    };
+    struct Remove(Option<PathBuf>);
+    impl Drop for Remove {
+        fn drop(&mut self) {
+            if let Some(p) = &self.0 {
+                let _ = std::fs::remove_file(p);
+            }
+        }
+    }
+    let _cleanup = Remove(combined.clone());
+    let file = SweepFile::open_read(combined.as_deref().unwrap_or(&args.input))?;
     let (report, written) = write_report(&file, dir)?;
     let mut out = String::new();
     let _ = writeln!(
         out,
         "memsweep report: {} ({} of {} rows done; pending {}, running {}, failed {})",
-        args.input.display(),
+        std::iter::once(&args.input)
+            .chain(&args.more)
+            .map(|p| p.display().to_string())
+            .collect::<Vec<_>>()
+            .join(" + "),
         report.rows_done,
         report.rows_total,
         report.rows_pending,

@@ -1,6 +1,8 @@
-//! Merging shard files (`memsweep merge`): checks they come from one job (same job and config
-//! hashes, same K), are disjoint and together complete (every task of the job, all finished),
-//! then copies every row into one new file, rows in task-id order.
+//! Merging files (`memsweep merge`). Shard files of one job: checks they come from one job (same
+//! job and config hashes, same K), are disjoint and together complete (every task of the job, all
+//! finished), then copies every row into one new file, rows in task-id order — the file an
+//! unsharded sweep writes. Any other files of the same config whose tasks are disjoint (studies
+//! run as separate jobs, e.g. one per protocol): [`combine`].
 
 use super::file::{RawComm, StoreError, SweepFile};
 use super::schema::{Layout, Status, FLOAT_FIELDS, INT_FIELDS};
@@ -14,7 +16,8 @@ fn input(path: &Path, message: String) -> StoreError {
     }
 }
 
-/// Merges `shards` into a new file `output` (which must not exist).
+/// Merges `shards` into a new file `output` (which must not exist): the shards of one job, or
+/// else files of one config with disjoint tasks ([`combine`]).
 pub fn merge(shards: &[&Path], output: &Path, created: String) -> Result<usize, StoreError> {
     if shards.is_empty() {
         return Err(input(output, "merge needs at least one shard file".into()));
@@ -24,6 +27,12 @@ pub fn merge(shards: &[&Path], output: &Path, created: String) -> Result<usize, 
         .map(|p| SweepFile::open_read(p))
         .collect::<Result<_, _>>()?;
     let first = &files[0];
+    let shards_of_one_job = files.iter().all(|f| {
+        f.provenance.kind == "shard" && f.provenance.job_hash == first.provenance.job_hash
+    });
+    if !shards_of_one_job {
+        return combine(&files, output, created);
+    }
     let p0 = &first.provenance;
     let (_, k0) = parse_shard(&first.path, &p0.shard)?;
     let mut seen = vec![false; k0 as usize];
@@ -128,6 +137,141 @@ pub fn merge(shards: &[&Path], output: &Path, created: String) -> Result<usize, 
     prov.kind = "merged".into();
     prov.shard = String::new();
     prov.created = created;
+    let out = SweepFile::create(output, layout, prov, None::<RawComm>, true)?;
+    let result = (|| {
+        for (dst, &(fi, src)) in owner.iter().enumerate() {
+            copy_row(&files[fi], src, &out, dst)?;
+        }
+        Ok(())
+    })();
+    match result {
+        Ok(()) => {
+            out.close()?;
+            Ok(owner.len())
+        }
+        Err(e) => {
+            drop(out);
+            let _ = std::fs::remove_file(output);
+            Err(e)
+        }
+    }
+}
+
+/// Combines files of one config whose tasks are disjoint (by their parameters: protocol, ξ,
+/// amplitude, seed, job seed) into a new file `output`: every row of every file, in the order of
+/// the files and their rows, with its status (unfinished rows stay unfinished), the tasks
+/// numbered by row. The combined file is of kind "merged"; its job text records where each part
+/// came from.
+pub fn combine(files: &[SweepFile], output: &Path, created: String) -> Result<usize, StoreError> {
+    let first = &files[0];
+    let p0 = &first.provenance;
+    let l0 = &first.layout;
+    let mut seen = std::collections::HashMap::new();
+    for f in files {
+        let p = &f.provenance;
+        if p.config_hash != p0.config_hash {
+            let diff = crate::config::Config::differences(&p0.config_text, &p.config_text);
+            return Err(input(
+                &f.path,
+                format!(
+                    "was written with another config than {} and cannot be merged with it{}",
+                    first.path.display(),
+                    if diff.is_empty() {
+                        String::new()
+                    } else {
+                        format!(" (differing keys: {})", diff.join(", "))
+                    }
+                ),
+            ));
+        }
+        if f.layout.cycles != l0.cycles
+            || f.layout.record_curve != l0.record_curve
+            || f.layout.record_snapshots != l0.record_snapshots
+        {
+            return Err(input(
+                &f.path,
+                format!(
+                    "records other cycles or data than {} (T = {} vs {}, curves {} vs {}, snapshots {} vs {})",
+                    first.path.display(),
+                    f.layout.cycles,
+                    l0.cycles,
+                    f.layout.record_curve,
+                    l0.record_curve,
+                    f.layout.record_snapshots,
+                    l0.record_snapshots
+                ),
+            ));
+        }
+        for t in &f.layout.tasks {
+            if let Some(other) = seen.insert(super::grow::identity(t), f.path.clone()) {
+                return Err(input(
+                    &f.path,
+                    format!(
+                        "holds a task that {} holds too ({} A={} seed {}): the files must be disjoint",
+                        other.display(),
+                        t.protocol,
+                        t.amplitude,
+                        t.seed
+                    ),
+                ));
+            }
+        }
+    }
+    let owner: Vec<(usize, usize)> = files
+        .iter()
+        .enumerate()
+        .flat_map(|(fi, f)| (0..f.layout.rows()).map(move |r| (fi, r)))
+        .collect();
+    // No single job numbers the tasks of a combination: they are numbered by row (each part's
+    // job text, with its own numbering, is kept in the combined job text).
+    let tasks = owner
+        .iter()
+        .enumerate()
+        .map(|(row, &(f, r))| {
+            let mut t = files[f].layout.tasks[r];
+            t.id = row as u64;
+            t
+        })
+        .collect();
+    let ks = owner.iter().map(|&(f, r)| files[f].layout.k[r]).collect();
+    let layout = Layout::new(
+        tasks,
+        ks,
+        l0.cycles,
+        l0.n,
+        l0.record_curve,
+        l0.record_snapshots,
+    );
+    let mut job_text = String::new();
+    let mut warnings: Vec<String> = Vec::new();
+    for f in files {
+        let p = &f.provenance;
+        job_text += &format!(
+            "# part: {} (job '{}', {} rows)\n{}\n",
+            f.path.display(),
+            p.job_name,
+            f.layout.rows(),
+            p.job_text
+        );
+        for w in p.warnings.lines().filter(|w| !w.is_empty()) {
+            if !warnings.iter().any(|x| x == w) {
+                warnings.push(w.to_string());
+            }
+        }
+    }
+    let mut prov = p0.clone();
+    prov.kind = "merged".into();
+    prov.shard = String::new();
+    prov.created = created;
+    prov.job_name = files
+        .iter()
+        .map(|f| f.provenance.job_name.as_str())
+        .collect::<Vec<_>>()
+        .join(" + ");
+    prov.job_hash = super::schema::sha256_hex(&job_text);
+    prov.job_text = job_text;
+    prov.job_tasks = owner.len() as u64;
+    prov.warnings = warnings.join("\n");
     let out = SweepFile::create(output, layout, prov, None::<RawComm>, true)?;
     let result = (|| {
         for (dst, &(fi, src)) in owner.iter().enumerate() {
