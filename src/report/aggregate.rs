@@ -245,10 +245,11 @@ pub enum Quantity {
     StressDrops,
     Locked,
     LockCycle,
+    MsdDecay,
 }
 
 impl Quantity {
-    pub const ALL: [Quantity; 15] = [
+    pub const ALL: [Quantity; 16] = [
         Quantity::SigmaMax,
         Quantity::Gamma0,
         Quantity::LoopArea,
@@ -264,6 +265,7 @@ impl Quantity {
         Quantity::StressDrops,
         Quantity::Locked,
         Quantity::LockCycle,
+        Quantity::MsdDecay,
     ];
 
     /// ASCII name: the CSV column prefix.
@@ -284,6 +286,7 @@ impl Quantity {
             Quantity::StressDrops => "stress_drops",
             Quantity::Locked => "locked",
             Quantity::LockCycle => "lock_cycle",
+            Quantity::MsdDecay => "msd_decay_rate",
         }
     }
 
@@ -305,6 +308,7 @@ impl Quantity {
             Quantity::StressDrops => "drops (last cycle)",
             Quantity::Locked => "locked fraction",
             Quantity::LockCycle => "t* (lock cycle)",
+            Quantity::MsdDecay => "λ (MSD decay per cycle)",
         }
     }
 
@@ -326,6 +330,7 @@ impl Quantity {
             Quantity::StressDrops => "number of stress drops in the last cycle (§9)",
             Quantity::Locked => "1 if the packing is in a limit cycle (period 1 or 2) at the end of the run, else 0: its seed mean is the locked fraction (interval: Student-t of the 0/1 values) (§9)",
             Quantity::LockCycle => "the cycle t* from which the snapshots repeat with the final period, over the locked seeds (§9)",
+            Quantity::MsdDecay => "decay rate λ of MSD(t, t−1) ≈ A e^(−λt) per cycle: least squares of ln MSD on t over the cycles above 1e-16, per seed with at least two such cycles (§9)",
         }
     }
 }
@@ -365,6 +370,33 @@ pub struct Group {
     pub gamma_0_rescaled: Estimate,
     /// MSD(t, t−1) for t = 1..T.
     pub msd: Vec<Estimate>,
+    /// Quartiles (q₁, median, q₃) of MSD(t, t−1) over the done seeds, t = 1..T (NaN without
+    /// data): MSD spans decades between seeds, so the median and quartiles describe it where a
+    /// mean's t interval would cross zero on a log axis.
+    pub msd_quartiles: Vec<(f64, f64, f64)>,
+}
+
+/// The decay rate λ of MSD(t, t−1) ≈ A e^(−λt) of one task: least squares of ln MSD on t over the
+/// cycles before it locked (MSD ≥ [`crate::measure::memory::LOCK_MSD`]); NaN with fewer than two
+/// such cycles. Per cycle.
+pub fn msd_decay_rate(msd: &[f64]) -> f64 {
+    let pts: Vec<(f64, f64)> = msd
+        .iter()
+        .enumerate()
+        .filter(|(_, &m)| m.is_finite() && m >= crate::measure::memory::LOCK_MSD)
+        .map(|(i, &m)| ((i + 1) as f64, m.ln()))
+        .collect();
+    if pts.len() < 2 {
+        return f64::NAN;
+    }
+    let n = pts.len() as f64;
+    let (mx, my) = (
+        pts.iter().map(|p| p.0).sum::<f64>() / n,
+        pts.iter().map(|p| p.1).sum::<f64>() / n,
+    );
+    let sxy: f64 = pts.iter().map(|p| (p.0 - mx) * (p.1 - my)).sum();
+    let sxx: f64 = pts.iter().map(|p| (p.0 - mx) * (p.0 - mx)).sum();
+    -sxy / sxx
 }
 
 impl Group {
@@ -692,6 +724,8 @@ struct Columns {
     drops: Vec<u64>,
     redone: Vec<u64>,
     lock_period: Vec<u64>,
+    /// Per row, [`msd_decay_rate`].
+    msd_decay: Vec<f64>,
 }
 
 const COLUMNS: &[&str] = &[
@@ -722,6 +756,10 @@ impl Columns {
             drops: file.int_column("stress_drops_last_cycle")?,
             redone: file.int_column("steps_redone")?,
             lock_period: file.int_column("lock_period")?,
+            msd_decay: {
+                let t = file.layout.cycles.max(1);
+                file.msd()?.chunks(t).map(msd_decay_rate).collect()
+            },
         })
     }
 
@@ -748,6 +786,7 @@ impl Columns {
             Quantity::StressDrops => self.drops[row] as f64,
             Quantity::Locked => f64::from(u8::from(self.lock_period[row] > 0)),
             Quantity::LockCycle => self.f("lock_cycle", row),
+            Quantity::MsdDecay => self.msd_decay[row],
         }
     }
 }
@@ -844,14 +883,15 @@ pub fn build(file: &SweepFile) -> Result<Report, ReportError> {
                 )
             })
             .collect();
-        let msd_t: Vec<Estimate> = (0..t_cycles)
+        let msd_at =
+            |t: usize| -> Vec<f64> { rows.iter().map(|&r| msd[r * t_cycles + t]).collect() };
+        let msd_t: Vec<Estimate> = (0..t_cycles).map(|t| Estimate::of(&msd_at(t))).collect();
+        let msd_quartiles = (0..t_cycles)
             .map(|t| {
-                Estimate::of(
-                    &rows
-                        .iter()
-                        .map(|&r| msd[r * t_cycles + t])
-                        .collect::<Vec<_>>(),
-                )
+                let v = msd_at(t);
+                let mut v: Vec<f64> = v.into_iter().filter(|x| x.is_finite()).collect();
+                v.sort_by(f64::total_cmp);
+                (quantile(&v, 0.25), quantile(&v, 0.5), quantile(&v, 0.75))
             })
             .collect();
         let box_l = if rows.is_empty() {
@@ -892,6 +932,7 @@ pub fn build(file: &SweepFile) -> Result<Report, ReportError> {
             sigma_max_rescaled: Estimate::EMPTY,
             gamma_0_rescaled: Estimate::EMPTY,
             msd: msd_t,
+            msd_quartiles,
         });
         start = end;
     }
@@ -1274,5 +1315,21 @@ mod tests {
     fn quantile_interpolates() {
         assert_eq!(quantile(&[0.0, 10.0], 0.25), 2.5);
         assert_eq!(quantile(&[1.0, 2.0, 3.0], 0.5), 2.0);
+    }
+}
+
+#[cfg(test)]
+mod memory_tests {
+    use super::*;
+
+    /// MSD(t, t−1) = 1e-3 e^(−0.7 t) for five cycles, then the numerical floor: the rate is 0.7
+    /// (the floor is left out); fewer than two cycles above the floor give NaN.
+    #[test]
+    fn msd_decay_rate_of_an_exponential() {
+        let mut m: Vec<f64> = (1..=5).map(|t| 1e-3 * (-0.7 * t as f64).exp()).collect();
+        m.extend([3e-24, 1e-25, 2e-24]);
+        assert!((msd_decay_rate(&m) - 0.7).abs() < 1e-12);
+        assert!(msd_decay_rate(&[1e-3, 1e-25, 1e-25]).is_nan());
+        assert!(msd_decay_rate(&[]).is_nan());
     }
 }

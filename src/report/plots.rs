@@ -1224,6 +1224,30 @@ fn rescaled_figure(r: &Report, path: &Path) -> Result<Vec<String>, ReportError> 
             p.legend = None;
             p.series = protocol_series(r, true, *get);
             p.notes.push("bars: 95 % t interval over seeds".into());
+            if log && c > 0 {
+                // γ₀ and I of a reversible loop are zero up to round-off (≈ 1e-15): drawn at
+                // the resolution, 1e-6 of the smallest loop's scale (γmax, σmax·γmax), not as data.
+                let min_pos = |v: Vec<f64>| {
+                    v.into_iter()
+                        .filter(|x| x.is_finite() && *x > 0.0)
+                        .fold(f64::INFINITY, f64::min)
+                };
+                let scale = if c == 1 {
+                    min_pos(r.groups.iter().map(|g| g.effective_strain.value).collect())
+                } else {
+                    min_pos(
+                        r.groups
+                            .iter()
+                            .map(|g| (g.get(Quantity::SigmaMax).mean * g.strain_amplitude).abs())
+                            .collect(),
+                    )
+                };
+                if scale.is_finite() {
+                    p.y_floor = Some(1e-6 * scale);
+                    p.notes
+                        .push("below 1e-6 of the loop scale: round-off (reversible)".into());
+                }
+            }
             panels.push(p);
         }
     }
@@ -1236,12 +1260,19 @@ fn rescaled_figure(r: &Report, path: &Path) -> Result<Vec<String>, ReportError> 
     )
 }
 
+/// MSD(t, t−1) of a group: the median over seeds, bars from the first to the third quartile
+/// (MSD spans decades between seeds; a mean's t interval would cross zero on the log axis).
 fn msd_series(g: &Group, label: String, color: RGBColor) -> Series {
     let pts = g
-        .msd
+        .msd_quartiles
         .iter()
         .enumerate()
-        .map(|(i, e)| Pt::est((i + 1) as f64, e))
+        .map(|(i, &(q1, med, q3))| Pt {
+            x: (i + 1) as f64,
+            y: med,
+            lo: q1,
+            hi: q3,
+        })
         .collect();
     Series::new(Some(label), color, pts)
 }
@@ -1272,7 +1303,8 @@ fn msd_figure(r: &Report, file: &SweepFile, path: &Path) -> Result<Vec<String>, 
             p.series
                 .push(msd_series(g, amp_text(g), sequential(i, groups.len())));
         }
-        p.notes.push("bars: 95 % t interval over seeds".into());
+        p.notes
+            .push("median over seeds; bars: first to third quartile".into());
         p.empty = format!("no {} data", proto.name().to_uppercase());
         panels.push(p);
     }
@@ -1303,7 +1335,7 @@ fn msd_figure(r: &Report, file: &SweepFile, path: &Path) -> Result<Vec<String>, 
     for (g, label, color, _) in &chosen {
         c.series.push(msd_series(g, label.clone(), *color));
     }
-    c.notes.push("per ξ the amplitude whose √κ₀γ̃max is closest to the target (log scale); bars: 95 % t interval".into());
+    c.notes.push("per ξ the amplitude whose √κ₀γ̃max is closest to the target (log scale); median, bars: quartiles".into());
     c.empty = "no data".into();
     let mut d = Panel::new(
         format!("(d) last-cycle stress drops at effective strain ≈ {tt}"),
@@ -1383,7 +1415,7 @@ pub fn write_figures(r: &Report, file: &SweepFile, dir: &Path) -> Result<Figures
 
     let p = dir.join(FIG_MSD);
     let e = msd_figure(r, file, &p)?;
-    add(FIG_MSD, format!("(a) MSD(t, t−1) per amplitude at ξ = {ref_xi}, (b) for AQS, (c) AQS at γmax = {target} with, per ξ, the amplitude whose √κ₀γ̃max is closest (log scale); log y, values below {MSD_FLOOR:.0e} (round-off in a limit cycle) drawn at {MSD_FLOOR:.0e}; bars: 95 % t interval. (d) last-cycle stress-drop sizes of the same tasks, AQRD |Δσ̃| divided by √κ₀, pooled over seeds, {DROP_BINS} log bins, probability density."), e);
+    add(FIG_MSD, format!("(a) MSD(t, t−1) per amplitude at ξ = {ref_xi}, (b) for AQS, (c) AQS at γmax = {target} with, per ξ, the amplitude whose √κ₀γ̃max is closest (log scale); log y, values below {MSD_FLOOR:.0e} (round-off in a limit cycle) drawn at {MSD_FLOOR:.0e}; the median over seeds, bars from the first to the third quartile. (d) last-cycle stress-drop sizes of the same tasks, AQRD |Δσ̃| divided by √κ₀, pooled over seeds, {DROP_BINS} log bins, probability density."), e);
     Ok(out)
 }
 

@@ -138,13 +138,14 @@ pub fn groups_csv(r: &Report) -> String {
 /// msd.csv: one row per group and cycle t = 1..T.
 pub fn msd_csv(r: &Report) -> String {
     let mut out = String::from(
-        "protocol,xi,amplitude,strain_amplitude,effective_strain,t,n,msd_mean,msd_ci95\n",
+        "protocol,xi,amplitude,strain_amplitude,effective_strain,t,n,msd_mean,msd_ci95,msd_q1,msd_median,msd_q3\n",
     );
     for g in &r.groups {
         for (i, e) in g.msd.iter().enumerate() {
+            let (q1, med, q3) = g.msd_quartiles[i];
             let _ = writeln!(
                 out,
-                "{},{},{},{},{},{},{},{},{}",
+                "{},{},{},{},{},{},{},{},{},{},{},{}",
                 g.key.protocol.name(),
                 xi_text(g),
                 num(g.key.amplitude),
@@ -153,7 +154,10 @@ pub fn msd_csv(r: &Report) -> String {
                 i + 1,
                 e.n,
                 num(e.mean),
-                num(e.ci95)
+                num(e.ci95),
+                num(q1),
+                num(med),
+                num(q3)
             );
         }
     }
@@ -468,7 +472,7 @@ pub fn summary_md(r: &Report, figures: &Figures) -> String {
     );
     let _ = writeln!(
         s,
-        "- `{MSD_CSV}`: MSD(t, t−1) per group and t = 1..T: n, msd_mean, msd_ci95 (diameter²)."
+        "- `{MSD_CSV}`: MSD(t, t−1) per group and t = 1..T: n, msd_mean, msd_ci95, and the quartiles over seeds msd_q1, msd_median, msd_q3 (diameter²; the figures draw the median and the quartiles)."
     );
     let _ = writeln!(s, "- `{XI_CSV}`: per ξ: κ₀ and 𝔉₀/𝔉₀^AQS with bootstrap CI, the seed means entering them, usable resamples, inconsistent rows.");
     let _ = writeln!(
