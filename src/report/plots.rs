@@ -366,8 +366,13 @@ fn log_tick(v: f64) -> String {
 
 /// plotters draws each glyph at the pen position, ignoring its bearing, so a combining mark
 /// (the tilde of σ̃, γ̃) would land on the next character. Placed before its base character it
-/// is drawn over it. The pattern-variance symbol 𝔉 is not in DejaVu Sans; figures write F.
+/// is drawn over it. The pattern-variance symbol 𝔉 is not in DejaVu Sans: the PNG writes F. On
+/// the SVG backend ([`VECTOR_TEXT`]) the text goes out as written: 𝔉 and the marks in place.
 fn txt(s: &str) -> String {
+    if VECTOR_TEXT.with(|v| v.get()) {
+        // SVG: the viewer's fonts draw the text, with the marks and 𝔉 in place.
+        return s.to_string();
+    }
     let mut out: Vec<char> = Vec::with_capacity(s.len());
     for c in s.chars() {
         let c = if c == '𝔉' { 'F' } else { c };
@@ -380,6 +385,11 @@ fn txt(s: &str) -> String {
         }
     }
     out.into_iter().collect()
+}
+
+thread_local! {
+    /// Set while a figure is drawn on the SVG backend: text goes out as written (see [`txt`]).
+    static VECTOR_TEXT: std::cell::Cell<bool> = const { std::cell::Cell::new(false) };
 }
 
 /// A point in axis coordinates: (x, y, interval low, interval high).
@@ -801,15 +811,17 @@ fn draw_figure(
     )
     .map_err(err)?;
     let svg = path.with_extension("svg");
-    render(
+    VECTOR_TEXT.with(|v| v.set(true));
+    let drawn = render(
         SVGBackend::new(&svg, SIZE).into_drawing_area(),
         path,
         title,
         grid,
         panels,
         shared,
-    )
-    .map_err(|m| ReportError::Output {
+    );
+    VECTOR_TEXT.with(|v| v.set(false));
+    drawn.map_err(|m| ReportError::Output {
         path: svg.display().to_string(),
         message: m,
     })?;
@@ -1080,11 +1092,11 @@ fn protocol_entries(r: &Report) -> Vec<Entry> {
 fn pattern_figure(r: &Report, path: &Path) -> Result<Vec<String>, ReportError> {
     let xis = r.xis_with_data();
     let mut a =
-        Panel::new("(a) F/F₀^AQS at the last snapshot", EFF, "F(end) / F₀^AQS").log(true, false);
+        Panel::new("(a) 𝔉/𝔉₀^AQS at the last snapshot", EFF, "𝔉(end) / 𝔉₀^AQS").log(true, false);
     a.legend = None;
     a.series = protocol_series(r, true, |g| g.get(Quantity::PatternRatioEnd));
     a.notes.push(
-        "F: pattern variance (𝔉, §9), per task over the same task's F₀^AQS; bars: 95 % t interval"
+        "𝔉: pattern variance (§9; F in the PNG), per task over the same task's 𝔉₀^AQS; bars: 95 % t interval"
             .into(),
     );
     a.empty = "no pattern variances in this file (moduli disabled?)".into();
@@ -1129,8 +1141,8 @@ fn pattern_figure(r: &Report, path: &Path) -> Result<Vec<String>, ReportError> {
             |x| x.kappa0,
         ),
         (
-            "(d) F₀(ξ)/F₀^AQS = ⟨F₀⟩/⟨F₀^AQS⟩",
-            "F₀ / F₀^AQS",
+            "(d) 𝔉₀(ξ)/𝔉₀^AQS = ⟨𝔉₀⟩/⟨𝔉₀^AQS⟩",
+            "𝔉₀ / 𝔉₀^AQS",
             &r.pattern0_fit,
             |x| x.pattern0,
         ),
