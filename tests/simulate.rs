@@ -5,26 +5,8 @@
 mod common;
 use common::*;
 use memsweep::model::snapshot::to_text;
-use memsweep::simulate::{simulate, Protocol, Task};
+use memsweep::simulate::{simulate, Protocol};
 use memsweep::store::SweepFile;
-use memsweep::Config;
-
-fn config(path: &str) -> Config {
-    let text = std::fs::read_to_string(std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join(path))
-        .unwrap();
-    Config::from_toml_str(&text, path).unwrap()
-}
-
-fn task(protocol: Protocol, xi: Option<f64>, amplitude: f64, seed: u64) -> Task {
-    Task {
-        id: 0,
-        protocol,
-        xi,
-        amplitude,
-        seed,
-        job_seed: 0,
-    }
-}
 
 fn bits<T: serde::Serialize>(v: &T) -> Vec<u8> {
     postcard::to_allocvec(v).unwrap()

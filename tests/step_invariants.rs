@@ -22,23 +22,6 @@ use memsweep::model::{ForceField, Packing, Potential};
 use memsweep::simulate::{initial_state, simulate_with, task_pattern, Protocol, RunOptions, Task};
 use memsweep::Config;
 
-fn config(path: &str) -> Config {
-    let text = std::fs::read_to_string(std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join(path))
-        .unwrap();
-    Config::from_toml_str(&text, path).unwrap()
-}
-
-fn task(protocol: Protocol, xi: Option<f64>, amplitude: f64, seed: u64) -> Task {
-    Task {
-        id: 0,
-        protocol,
-        xi,
-        amplitude,
-        seed,
-        job_seed: 0,
-    }
-}
-
 /// The fixture's inherent state (real coordinates at γ = 0 are the reduced ones) and its curve.
 fn reversal_fixture() -> (Packing, serde_json::Value) {
     let fix = load("aqs_reversal_N256.json");

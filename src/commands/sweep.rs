@@ -266,16 +266,15 @@ fn grow_output(
         .map_err(|m| InputError::whole(shown.clone(), m))?;
     let tmp = super::run::partial_path(out);
     let _ = std::fs::remove_file(&tmp);
+    let old_job = old.provenance.job_name.clone();
+    let old_rows = old.layout.rows();
     let carried = crate::store::grow::grow(
-        &old,
+        old,
         &rows,
         &tmp,
         layout.clone(),
         provenance_for(job, shard, utc_now()),
     );
-    let old_job = old.provenance.job_name.clone();
-    let old_rows = old.layout.rows();
-    drop(old);
     let carried = match carried {
         Ok(n) => n,
         Err(e) => {

@@ -7,7 +7,7 @@
 //! aside, never deleted.
 
 use super::file::{StoreError, SweepFile};
-use super::merge::copy_row;
+use super::merge::write_rows;
 use super::schema::{Layout, Provenance, Status};
 use crate::simulate::Task;
 use std::path::Path;
@@ -60,16 +60,12 @@ pub fn carried_rows(old: &SweepFile, new: &Layout) -> Result<Vec<(usize, usize)>
 /// Writes the grown file at `tmp`: the layout of the larger job, the finished rows of `old`
 /// copied into theirs. Returns the number of rows carried over.
 pub fn grow(
-    old: &SweepFile,
+    old: SweepFile,
     rows: &[(usize, usize)],
     tmp: &Path,
     layout: Layout,
     provenance: Provenance,
 ) -> Result<usize, StoreError> {
-    let new = SweepFile::create(tmp, layout, provenance, None, true)?;
-    for &(r, nr) in rows {
-        copy_row(old, r, &new, nr)?;
-    }
-    new.close()?;
-    Ok(rows.len())
+    let pairs: Vec<(usize, usize, usize)> = rows.iter().map(|&(r, nr)| (0, r, nr)).collect();
+    write_rows(&[old], &pairs, tmp, layout, provenance)
 }

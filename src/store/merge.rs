@@ -137,9 +137,30 @@ pub fn merge(shards: &[&Path], output: &Path, created: String) -> Result<usize, 
     prov.kind = "merged".into();
     prov.shard = String::new();
     prov.created = created;
+    write_rows(&files, &in_order(&owner), output, layout, prov)
+}
+
+/// (file, its row, the new row) for rows copied in order.
+fn in_order(owner: &[(usize, usize)]) -> Vec<(usize, usize, usize)> {
+    owner
+        .iter()
+        .enumerate()
+        .map(|(dst, &(f, r))| (f, r, dst))
+        .collect()
+}
+
+/// Creates `output` with `layout` and `prov`, copies each (file, row) of `files` into its new
+/// row, and closes it; removes it again if a copy fails. Returns the rows copied.
+pub(crate) fn write_rows(
+    files: &[SweepFile],
+    rows: &[(usize, usize, usize)],
+    output: &Path,
+    layout: Layout,
+    prov: super::schema::Provenance,
+) -> Result<usize, StoreError> {
     let out = SweepFile::create(output, layout, prov, None::<RawComm>, true)?;
     let result = (|| {
-        for (dst, &(fi, src)) in owner.iter().enumerate() {
+        for &(fi, src, dst) in rows {
             copy_row(&files[fi], src, &out, dst)?;
         }
         Ok(())
@@ -147,7 +168,7 @@ pub fn merge(shards: &[&Path], output: &Path, created: String) -> Result<usize, 
     match result {
         Ok(()) => {
             out.close()?;
-            Ok(owner.len())
+            Ok(rows.len())
         }
         Err(e) => {
             drop(out);
@@ -272,24 +293,7 @@ pub fn combine(files: &[SweepFile], output: &Path, created: String) -> Result<us
     prov.job_text = job_text;
     prov.job_tasks = owner.len() as u64;
     prov.warnings = warnings.join("\n");
-    let out = SweepFile::create(output, layout, prov, None::<RawComm>, true)?;
-    let result = (|| {
-        for (dst, &(fi, src)) in owner.iter().enumerate() {
-            copy_row(&files[fi], src, &out, dst)?;
-        }
-        Ok(())
-    })();
-    match result {
-        Ok(()) => {
-            out.close()?;
-            Ok(owner.len())
-        }
-        Err(e) => {
-            drop(out);
-            let _ = std::fs::remove_file(output);
-            Err(e)
-        }
-    }
+    write_rows(files, &in_order(&owner), output, layout, prov)
 }
 
 fn parse_shard(path: &Path, s: &str) -> Result<(u64, u64), StoreError> {
@@ -303,12 +307,7 @@ fn parse_shard(path: &Path, s: &str) -> Result<(u64, u64), StoreError> {
 }
 
 /// Copies every dataset row of `src_row` in `src` to `dst_row` in `dst`, status last.
-pub(crate) fn copy_row(
-    src: &SweepFile,
-    sr: usize,
-    dst: &SweepFile,
-    dr: usize,
-) -> Result<(), StoreError> {
+fn copy_row(src: &SweepFile, sr: usize, dst: &SweepFile, dr: usize) -> Result<(), StoreError> {
     let io = |e: hdf5::Error| StoreError::Io {
         path: dst.path.display().to_string(),
         message: e.to_string(),

@@ -198,3 +198,27 @@ pub fn plain_fire_params(ftol: f64) -> FireParams {
         ..FireParams::from_config(&memsweep::config::Minimizer::default())
     }
 }
+
+/// A config file of the repository (a path relative to its root), validated.
+pub fn config(path: &str) -> memsweep::Config {
+    let text = std::fs::read_to_string(std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join(path))
+        .unwrap();
+    memsweep::Config::from_toml_str(&text, path).unwrap()
+}
+
+/// A task of job seed 0.
+pub fn task(
+    protocol: memsweep::Protocol,
+    xi: Option<f64>,
+    amplitude: f64,
+    seed: u64,
+) -> memsweep::Task {
+    memsweep::Task {
+        id: 0,
+        protocol,
+        xi,
+        amplitude,
+        seed,
+        job_seed: 0,
+    }
+}
