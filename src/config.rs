@@ -578,7 +578,7 @@ impl Config {
     pub fn task_memory_bytes(&self, k: usize) -> TaskMemory {
         let n = self.system.n as u128;
         let snaps = self.drive.cycles as u128 + 1;
-        let steps = 1 + k as u128 * (1 + 4 * self.drive.cycles as u128);
+        let steps = 1 + crate::drive::cycle::task_steps(k, self.drive.cycles);
         let per_snapshot = if self.record.snapshots { 24 + 32 } else { 24 };
         let clamp = |b: u128| b.min(u64::MAX as u128) as u64;
         TaskMemory {
@@ -595,11 +595,7 @@ impl Config {
 
     /// The field grid size M actually used (§7).
     pub fn field_grid(&self) -> usize {
-        if self.drive.field_grid == 0 {
-            (self.box_length().round() as usize).max(4)
-        } else {
-            self.drive.field_grid
-        }
+        crate::drive::field::grid_size(self.drive.field_grid, self.box_length())
     }
 
     /// Canonical TOML of the effective configuration (every key spelled out), for provenance.

@@ -238,26 +238,44 @@ pub fn initial_state(
         let mut rng = stream(job_seed, seed, Stream::Packing);
         Packing::random(config.system.n, config.system.phi, &mut rng)
     };
+    let mut ff = force_field(config);
+    quench(
+        config,
+        start,
+        &mut ff,
+        stop,
+        "the quench to the initial state",
+    )
+}
+
+/// FIRE at fixed box from `start` to ftol with the quench's iteration budget (§4), checked to be
+/// a minimum when `check_invariants` is on — a saddle is quenched again from `start` by plain
+/// FIRE (§12). Returns the state and the iterations; `stage` names it in errors.
+fn quench(
+    config: &Config,
+    start: Packing,
+    ff: &mut ForceField,
+    stop: Option<&AtomicBool>,
+    stage: &str,
+) -> Result<(Packing, u64), SimError> {
     let mut fire = fire_for(config);
     fire.params.max_iterations = config.quench.max_iterations;
-    let mut ff = force_field(config);
-    let stage = "the quench to the initial state";
     let mut p = start.clone();
-    let stats = fire.minimize(&mut p, &mut ff, None, stop);
+    let stats = fire.minimize(&mut p, ff, None, stop);
     if stats.termination != Termination::Converged {
         return Err(minimization_error(stage, 0, &stats, config.minimizer.ftol));
     }
-    if !config.minimizer.check_invariants || is_minimum(&p, &mut ff) {
+    if !config.minimizer.check_invariants || is_minimum(&p, ff) {
         return Ok((p, stats.iterations));
     }
     // The polish converged to a saddle (§12): quench again with plain FIRE.
     fire.params.polish_below = 0.0;
     let mut p = start;
-    let stats = fire.minimize(&mut p, &mut ff, None, stop);
+    let stats = fire.minimize(&mut p, ff, None, stop);
     if stats.termination != Termination::Converged {
         return Err(minimization_error(stage, 0, &stats, config.minimizer.ftol));
     }
-    if !is_minimum(&p, &mut ff) {
+    if !is_minimum(&p, ff) {
         return Err(SimError::Invariant {
             stage: stage.into(),
             step: 0,
@@ -282,11 +300,7 @@ pub fn task_pattern(
     ff: &mut ForceField,
 ) -> Pattern {
     let xi = task.xi.expect("AQRD tasks carry ξ");
-    let m = if config.drive.field_grid == 0 {
-        (initial.box_l.round() as usize).max(4)
-    } else {
-        config.drive.field_grid
-    };
+    let m = crate::drive::field::grid_size(config.drive.field_grid, initial.box_l);
     let mut rng = stream(task.job_seed, task.seed, Stream::FieldNoise);
     let noise = WhiteNoise::draw(m, &mut rng);
     let contacts = ff.contacts(initial);
@@ -373,21 +387,13 @@ pub fn simulate_with(
     // §4: the initial state (seeded quench, or a given configuration minimized if needed).
     let mut ff = force_field(config);
     let (initial, quench_iterations) = match opts.initial {
-        Some(p) => {
-            let mut p = p;
-            let mut fire = fire_for(config);
-            fire.params.max_iterations = config.quench.max_iterations;
-            let stats = fire.minimize(&mut p, &mut ff, None, opts.stop);
-            if stats.termination != Termination::Converged {
-                return Err(minimization_error(
-                    "the minimization of the given initial state",
-                    0,
-                    &stats,
-                    ftol,
-                ));
-            }
-            (p, stats.iterations)
-        }
+        Some(p) => quench(
+            config,
+            p,
+            &mut ff,
+            opts.stop,
+            "the minimization of the given initial state",
+        )?,
         None => initial_state(config, task.job_seed, task.seed, opts.stop)?,
     };
     if task.protocol == Protocol::Aqrd && initial.strain != 0.0 {

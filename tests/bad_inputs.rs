@@ -279,9 +279,10 @@ fn plan_reports_the_memory_per_task() {
         "{}",
         String::from_utf8_lossy(&out.stderr)
     );
-    // 28 B per step × (1 + K (1 + 4T)) with K = 2e7, T = 1e4: 22.40 TB (the curve dominates).
+    // 28 B per step × (1 + K (1 + 4T)) with K = 2e7, T = 1e4: 2.24006e13 B = 20.37 TiB (the
+    // curve dominates; binary units, as indicatif writes them).
     assert!(
-        text.contains("memory per task: at least 22.40 TB (largest task); more than the"),
+        text.contains("memory per task: at least 20.37 TiB (largest task); more than the"),
         "{text}"
     );
 }

@@ -71,42 +71,15 @@ impl CommandError {
     }
 }
 
-/// Current UTC time as RFC 3339 (provenance; never part of a result).
+/// Current UTC time as RFC 3339 to the second, e.g. `2026-12-17T12:34:56Z` (provenance; never part
+/// of a result).
 pub fn utc_now() -> String {
-    let secs = std::time::SystemTime::now()
-        .duration_since(std::time::UNIX_EPOCH)
-        .map(|d| d.as_secs() as i64)
-        .unwrap_or(0);
-    let (days, rem) = (secs.div_euclid(86_400), secs.rem_euclid(86_400));
-    // Civil date from days since 1970-01-01 (Howard Hinnant's algorithm).
-    let z = days + 719_468;
-    let era = z.div_euclid(146_097);
-    let doe = z.rem_euclid(146_097);
-    let yoe = (doe - doe / 1460 + doe / 36_524 - doe / 146_096) / 365;
-    let y = yoe + era * 400;
-    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
-    let mp = (5 * doy + 2) / 153;
-    let d = doy - (153 * mp + 2) / 5 + 1;
-    let m = if mp < 10 { mp + 3 } else { mp - 9 };
-    let y = if m <= 2 { y + 1 } else { y };
-    format!(
-        "{y:04}-{m:02}-{d:02}T{:02}:{:02}:{:02}Z",
-        rem / 3600,
-        rem / 60 % 60,
-        rem % 60
-    )
+    humantime::format_rfc3339_seconds(std::time::SystemTime::now()).to_string()
 }
 
-/// Bytes as "12.3 MB" / "4.56 GB" / "7.89 TB".
+/// Bytes in binary units ("12.30 MiB", "4.56 GiB"), as indicatif writes them.
 pub fn human_bytes(b: u64) -> String {
-    let b = b as f64;
-    if b >= 1e12 {
-        format!("{:.2} TB", b / 1e12)
-    } else if b >= 1e9 {
-        format!("{:.2} GB", b / 1e9)
-    } else {
-        format!("{:.1} MB", b / 1e6)
-    }
+    indicatif::HumanBytes(b).to_string()
 }
 
 /// Memory this machine can give a new process now: `MemAvailable` of /proc/meminfo (None where

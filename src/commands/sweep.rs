@@ -128,11 +128,8 @@ fn free_bytes(path: &Path) -> Option<u64> {
         .parent()
         .filter(|p| !p.as_os_str().is_empty())
         .unwrap_or(Path::new("."));
-    let c = std::ffi::CString::new(dir.as_os_str().to_string_lossy().as_bytes()).ok()?;
-    let mut st: libc::statvfs = unsafe { std::mem::zeroed() };
-    // SAFETY: c is a valid NUL-terminated path and st a properly sized out-parameter.
-    let rc = unsafe { libc::statvfs(c.as_ptr(), &mut st) };
-    (rc == 0).then(|| st.f_bavail as u64 * st.f_frsize as u64)
+    let st = rustix::fs::statvfs(dir).ok()?;
+    Some(st.f_bavail.saturating_mul(st.f_frsize))
 }
 
 /// Decision of rank 0 about the output file.
@@ -442,10 +439,9 @@ pub fn sweep(args: &SweepArgs) -> Result<SweepSummary, CommandError> {
     // legitimately exit (nohup).
     #[cfg(target_os = "linux")]
     if std::env::var_os("OMPI_COMM_WORLD_SIZE").is_some() {
-        // SAFETY: prctl with PR_SET_PDEATHSIG and a signal number has no memory effects.
-        unsafe {
-            libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGTERM);
-        }
+        // Best effort: if the kernel refuses, the sweep runs as it would without it.
+        let _ =
+            rustix::process::set_parent_process_death_signal(Some(rustix::process::Signal::TERM));
     }
     let (universe, _threading) = mpi::initialize_with_threading(mpi::Threading::Funneled)
         .ok_or_else(|| CommandError::Other("MPI was already initialized".into()))?;
@@ -613,7 +609,7 @@ pub fn sweep(args: &SweepArgs) -> Result<SweepSummary, CommandError> {
                     || (args.retry_failed && statuses[r] == Status::Failed)
             })
             .collect();
-        let cost = |r: usize| file.layout.k[r] * (1 + 4 * file.layout.cycles);
+        let cost = |r: usize| crate::drive::cycle::task_steps(file.layout.k[r], file.layout.cycles);
         queue.sort_by(|&a, &b| cost(b).cmp(&cost(a)).then(a.cmp(&b)));
         summary.finished_before = statuses
             .iter()

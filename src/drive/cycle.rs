@@ -2,6 +2,13 @@
 //! of the protocol's increment. Positions are counted with integers (position n means n·Δ), never
 //! by accumulating floats.
 
+/// Number of quasistatic steps of a task (the initial state not counted) with K steps per
+/// amplitude and T cycles: the ramp K plus 4K per cycle, K(1 + 4T) (§8). The one definition every
+/// schedule, layout, cost and memory estimate uses; in u128 so that a job's sum cannot overflow.
+pub const fn task_steps(k: usize, cycles: usize) -> u128 {
+    k as u128 * (1 + 4 * cycles as u128)
+}
+
 /// Ramp plus cycles for an amplitude of K steps.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct Schedule {
@@ -41,9 +48,9 @@ impl Schedule {
         Schedule { k, cycles }
     }
 
-    /// Number of steps (excluding the initial state): K + 4KT.
+    /// Number of steps (excluding the initial state): [`task_steps`].
     pub fn total_steps(&self) -> usize {
-        self.k + 4 * self.k * self.cycles
+        task_steps(self.k, self.cycles) as usize
     }
 
     /// Position (in units of Δ) after step s (s = 0 is the initial state).

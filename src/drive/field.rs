@@ -64,6 +64,16 @@ pub fn spectrum(m: usize, box_l: f64, xi: f64) -> Vec<f64> {
     out
 }
 
+/// The grid size M of the field on a box of side L (§7): `[drive] field_grid`, or round(L) (at
+/// least 4) when that setting is 0.
+pub fn grid_size(setting: usize, box_l: f64) -> usize {
+    if setting == 0 {
+        (box_l.round() as usize).max(4)
+    } else {
+        setting
+    }
+}
+
 /// The two grid components (Re C, Im C), row-major [p·M + q].
 pub fn grid_field(noise: &WhiteNoise, spectrum: &[f64]) -> (Vec<f64>, Vec<f64>) {
     let m = noise.m;

@@ -182,14 +182,7 @@ pub fn project_force(
     constraint: Option<(&[f64], &[f64])>,
 ) -> (f64, f64) {
     let n = fx.len();
-    let mut fc = 0.0;
-    if let Some((cx, cy)) = constraint {
-        fc = (0..n).map(|i| fx[i] * cx[i] + fy[i] * cy[i]).sum();
-        for i in 0..n {
-            fx[i] -= fc * cx[i];
-            fy[i] -= fc * cy[i];
-        }
-    }
+    let fc = super::remove_pattern_component(fx, fy, constraint);
     let m = crate::model::sums::sticky_max((0..n).map(|i| fx[i] * fx[i] + fy[i] * fy[i]));
     (m, fc)
 }

@@ -218,11 +218,9 @@ impl Fire {
                 // rounding drift now and then.
                 if it % VELOCITY_REPROJECT_INTERVAL == 0 {
                     let (vx, vy) = (&mut self.vx[..n], &mut self.vy[..n]);
-                    let vc = dot(vx, vy, cx, cy);
+                    super::remove_pattern_component(vx, vy, Some((cx, cy)));
                     vv = 0.0;
                     for i in 0..n {
-                        vx[i] -= vc * cx[i];
-                        vy[i] -= vc * cy[i];
                         vv += vx[i] * vx[i] + vy[i] * vy[i];
                     }
                 }
@@ -328,14 +326,6 @@ impl Fire {
     }
 }
 
-fn dot(ax: &[f64], ay: &[f64], bx: &[f64], by: &[f64]) -> f64 {
-    let mut s = 0.0;
-    for i in 0..ax.len() {
-        s += ax[i] * bx[i] + ay[i] * by[i];
-    }
-    s
-}
-
 /// Projects F ⊥ c in place when constrained; returns (⟨F|c⟩ of the full force, max_i |F_i|²,
 /// |F|², F·v) of the (projected) force, in one pass after the projection.
 fn project(
@@ -346,14 +336,7 @@ fn project(
     vy: &[f64],
 ) -> (f64, f64, f64, f64) {
     let n = fx.len();
-    let mut fc = 0.0;
-    if let Some((cx, cy)) = constraint {
-        fc = dot(fx, fy, cx, cy);
-        for i in 0..n {
-            fx[i] -= fc * cx[i];
-            fy[i] -= fc * cy[i];
-        }
-    }
+    let fc = super::remove_pattern_component(fx, fy, constraint);
     let (vx, vy) = (&vx[..n], &vy[..n]);
     let (mut fmax2, mut fnorm2, mut power) = (0.0f64, 0.0, 0.0);
     for i in 0..n {

@@ -7,5 +7,30 @@ pub mod fire;
 pub mod newton;
 
 pub use crate::error::Termination;
+
+/// Removes the pattern's component from a vector field in place, v⊥ = v − ⟨v|c⟩c (§7; the AQRD
+/// constraint, c normalized), and returns ⟨v|c⟩ of the field as given; without a constraint the
+/// field is left alone and 0 returned. The one definition FIRE (forces and velocities), the polish
+/// and the continuation corrector use; ⟨v|c⟩ is summed in particle order.
+pub fn remove_pattern_component(
+    vx: &mut [f64],
+    vy: &mut [f64],
+    constraint: Option<(&[f64], &[f64])>,
+) -> f64 {
+    let Some((cx, cy)) = constraint else {
+        return 0.0;
+    };
+    let n = vx.len();
+    let (cx, cy, vy) = (&cx[..n], &cy[..n], &mut vy[..n]);
+    let mut along = 0.0;
+    for i in 0..n {
+        along += vx[i] * cx[i] + vy[i] * cy[i];
+    }
+    for i in 0..n {
+        vx[i] -= along * cx[i];
+        vy[i] -= along * cy[i];
+    }
+    along
+}
 pub use branch::BranchFactor;
 pub use fire::{Fire, FireParams, FireStats};

@@ -121,10 +121,10 @@ impl ForceField {
         let g = p.strain;
         let mut out = Vec::new();
         for i in 0..p.n() {
-            for k in l.start[i] as usize..l.start[i + 1] as usize {
-                let j = l.partner[k] as usize;
-                let dsx = p.sx[j] - p.sx[i] + l.shift[k][0];
-                let dsy = p.sy[j] - p.sy[i] + l.shift[k][1];
+            for k in l.start()[i] as usize..l.start()[i + 1] as usize {
+                let j = l.partner()[k] as usize;
+                let dsx = p.sx[j] - p.sx[i] + l.shift()[k][0];
+                let dsy = p.sy[j] - p.sy[i] + l.shift()[k][1];
                 let dx = dsx + g * dsy;
                 let r = (dx * dx + dsy * dsy).sqrt();
                 let sigma = p.radius[i] + p.radius[j];
@@ -246,11 +246,11 @@ fn kernel_body<L: PairLaw>(
     frc.resize(n, [0.0; 2]);
     let pos = &pos[..n];
     let frc = &mut frc[..n];
-    let m = list.partner.len();
-    let partner = &list.partner[..m];
-    let owner = &list.owner[..m];
-    let shift = &list.shift[..m];
-    let inv_sigma = &list.inv_sigma[..m];
+    let m = list.partner().len();
+    let partner = &list.partner()[..m];
+    let owner = &list.owner()[..m];
+    let shift = &list.shift()[..m];
+    let inv_sigma = &list.inv_sigma()[..m];
     // The unchecked indexing below relies on every listed index being < n.
     assert!(list.indices_below(n), "neighbor list built for another N");
     let (mut energy, mut vxx, mut vxy, mut vyy) = (0.0, 0.0, 0.0, 0.0);
@@ -397,18 +397,18 @@ mod tests {
         let (mut fx, mut fy) = (vec![0.0; n], vec![0.0; n]);
         let mut ev = Evaluation::default();
         for k in 0..list.len() {
-            let (i, j) = (list.owner[k] as usize, list.partner[k] as usize);
-            let dsy = p.sy[j] - p.sy[i] + list.shift[k][1];
-            let dx = p.sx[j] - p.sx[i] + list.shift[k][0] + p.strain * dsy;
+            let (i, j) = (list.owner()[k] as usize, list.partner()[k] as usize);
+            let dsy = p.sy[j] - p.sy[i] + list.shift()[k][1];
+            let dx = p.sx[j] - p.sx[i] + list.shift()[k][0] + p.strain * dsy;
             let r = (dx * dx + dsy * dsy).sqrt();
-            let e0 = 1.0 - r * list.inv_sigma[k];
+            let e0 = 1.0 - r * list.inv_sigma()[k];
             let eps = if e0 > 0.0 { e0 } else { 0.0 };
             let (en, gg) = match law {
                 Potential::Hertz => Hertz.energy_and_g(eps),
                 Potential::Harmonic => Harmonic.energy_and_g(eps),
                 Potential::Power(a) => Power(a).energy_and_g(eps),
             };
-            let w = gg * list.inv_sigma[k] / if r > 1e-300 { r } else { 1e-300 };
+            let w = gg * list.inv_sigma()[k] / if r > 1e-300 { r } else { 1e-300 };
             let (ux, uy) = (w * dx, w * dsy);
             fx[i] -= ux;
             fy[i] -= uy;

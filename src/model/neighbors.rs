@@ -54,15 +54,15 @@ fn max_displacement2(p: &Packing, ref_sx: &[f64], ref_sy: &[f64]) -> f64 {
 pub struct NeighborList {
     skin: f64,
     /// CSR offsets: pairs of i are `start[i]..start[i+1]`.
-    pub(crate) start: Vec<u32>,
+    start: Vec<u32>,
     /// Partner index j of each pair.
-    pub(crate) partner: Vec<u32>,
+    partner: Vec<u32>,
     /// Reduced image shift (x, y) of each pair (multiples of L).
-    pub(crate) shift: Vec<[f64; 2]>,
+    shift: Vec<[f64; 2]>,
     /// 1/σᵢⱼ of each pair.
-    pub(crate) inv_sigma: Vec<f64>,
+    inv_sigma: Vec<f64>,
     /// The i of each pair (the CSR row it belongs to), for the flat force loop.
-    pub(crate) owner: Vec<u32>,
+    owner: Vec<u32>,
     ref_sx: Vec<f64>,
     ref_sy: Vec<f64>,
     ref_strain: f64,
@@ -127,6 +127,36 @@ impl NeighborList {
     /// `n` particles (O(1): the indices were checked against that count when the list was built).
     pub(crate) fn indices_below(&self, n: usize) -> bool {
         self.built_n == n || self.partner.is_empty()
+    }
+
+    /// CSR offsets: the pairs of i are `start()[i]..start()[i + 1]`.
+    #[inline]
+    pub fn start(&self) -> &[u32] {
+        &self.start
+    }
+
+    /// Partner index j of each pair.
+    #[inline]
+    pub fn partner(&self) -> &[u32] {
+        &self.partner
+    }
+
+    /// Reduced image shift (x, y) of each pair (multiples of L).
+    #[inline]
+    pub fn shift(&self) -> &[[f64; 2]] {
+        &self.shift
+    }
+
+    /// 1/σᵢⱼ of each pair.
+    #[inline]
+    pub fn inv_sigma(&self) -> &[f64] {
+        &self.inv_sigma
+    }
+
+    /// The i of each pair (its CSR row).
+    #[inline]
+    pub fn owner(&self) -> &[u32] {
+        &self.owner
     }
 
     /// Number of builds so far.
@@ -218,6 +248,13 @@ impl NeighborList {
         self.ref_sy.extend_from_slice(&p.sy);
         self.ref_strain = g;
         self.ref_box = l;
+        // Every index is below n by construction (cell members and CSR rows of this packing);
+        // the force kernel's unchecked indexing relies on it through `indices_below`.
+        debug_assert!(self
+            .partner
+            .iter()
+            .chain(&self.owner)
+            .all(|&j| (j as usize) < n));
         self.built_n = n;
         self.builds += 1;
         self.valid = true;

@@ -303,7 +303,7 @@ impl Layout {
         let (mut co, mut dof) = (0u64, 0u64);
         for &kk in &k {
             let len = if record_curve {
-                (1 + kk + 4 * kk * cycles) as u64
+                1 + crate::drive::cycle::task_steps(kk, cycles) as u64
             } else {
                 0
             };

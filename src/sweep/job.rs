@@ -389,7 +389,7 @@ impl LoadedJob {
         // Bounded so that step totals and file offsets never overflow (u64).
         let total_steps: u128 = k
             .iter()
-            .map(|&kk| kk as u128 * (1 + 4 * config.drive.cycles as u128))
+            .map(|&kk| crate::drive::cycle::task_steps(kk, config.drive.cycles))
             .sum();
         if total_steps > MAX_TOTAL_STEPS {
             return Err(InputError::new(
@@ -411,9 +411,9 @@ impl LoadedJob {
         })
     }
 
-    /// Number of quasistatic steps of task i: K (ramp) + 4KT (cycles).
+    /// Number of quasistatic steps of task i (`drive::cycle::task_steps`).
     pub fn steps(&self, i: usize) -> u64 {
-        (self.k[i] + 4 * self.k[i] * self.config.drive.cycles) as u64
+        crate::drive::cycle::task_steps(self.k[i], self.config.drive.cycles) as u64
     }
 
     /// Total steps of the job.

@@ -106,16 +106,11 @@ impl Progress {
     }
 }
 
+/// A duration in words for the log lines ("4 minutes"; "?" while no estimate exists), as
+/// indicatif writes it.
 pub fn fmt_secs(s: f64) -> String {
-    if !s.is_finite() {
+    if !s.is_finite() || s < 0.0 {
         return "?".into();
     }
-    let s = s.round() as u64;
-    if s >= 3600 {
-        format!("{}h{:02}m", s / 3600, s / 60 % 60)
-    } else if s >= 60 {
-        format!("{}m{:02}s", s / 60, s % 60)
-    } else {
-        format!("{s}s")
-    }
+    indicatif::HumanDuration(std::time::Duration::from_secs_f64(s)).to_string()
 }

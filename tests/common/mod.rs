@@ -78,13 +78,19 @@ pub fn memsweep() -> std::process::Command {
     c
 }
 
-/// `mpirun -n K memsweep ...`, as root and oversubscribed (CI runs as root on 2 cores).
+/// Wall-clock limit of every `mpirun` a test starts: a deadlock fails the test (mpirun kills the
+/// job and exits non-zero) instead of hanging CI. The longest MPI test takes well under a minute.
+pub const MPIRUN_TIMEOUT_S: u32 = 600;
+
+/// `mpirun -n K memsweep ...`, as root and oversubscribed (CI runs as root on 2 cores), with
+/// [`MPIRUN_TIMEOUT_S`].
 pub fn mpirun(ranks: usize) -> std::process::Command {
     let mut c = std::process::Command::new("mpirun");
     c.current_dir(env!("CARGO_MANIFEST_DIR"))
         .env("OMPI_ALLOW_RUN_AS_ROOT", "1")
         .env("OMPI_ALLOW_RUN_AS_ROOT_CONFIRM", "1")
         .env("OMPI_MCA_rmaps_base_oversubscribe", "1")
+        .args(["--timeout", &MPIRUN_TIMEOUT_S.to_string()])
         .args(["--oversubscribe", "-n", &ranks.to_string()])
         .arg(memsweep_bin());
     c
