@@ -396,6 +396,7 @@ impl Driver {
         let (mut fmax2, mut fc) = project_force(&mut fx, &mut fy, constraint);
         let mut evaluations = 1u64;
         let mut reach = Reach {
+            ftol: self.fire.params.ftol,
             origin: self.affine.clone(),
             allowed: None,
         };
@@ -427,7 +428,6 @@ impl Driver {
                 drop((gx, gy));
             }
         }
-        let ftol = self.fire.params.ftol;
         let mut out = None;
         let mut refreshed = false;
         while let Some(bf) = self.fire.factor_cache.factor() {
@@ -436,10 +436,12 @@ impl Driver {
                 &mut self.ff,
                 constraint,
                 bf,
-                &mut fx,
-                &mut fy,
-                (fmax2, ev, fc),
-                ftol,
+                (&mut fx, &mut fy),
+                crate::minimize::Residual {
+                    fmax2,
+                    evaluation: ev,
+                    force_along_pattern: fc,
+                },
                 &mut reach,
             );
             evaluations += ch.evaluations;

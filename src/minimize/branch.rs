@@ -194,9 +194,12 @@ fn force_dot(fx: &[f64], fy: &[f64], d: &[f64]) -> f64 {
         .sum()
 }
 
-/// Where the corrector's displacement is measured from and how far it may go.
+/// Where the corrector's displacement is measured from, how far it may go, and when it has
+/// arrived (max|F| < ftol).
 #[derive(Debug, Clone)]
 pub struct Reach {
+    /// Force tolerance of the converged state.
+    pub ftol: f64,
     /// Reduced positions of the affine state.
     pub origin: (Vec<f64>, Vec<f64>),
     /// Largest allowed max_i |Δrᵢ| from the origin (real coordinates); `None`: set from the
@@ -211,20 +214,20 @@ pub struct Reach {
 /// by more than [`CHORD_FAIL_RATIO`], a value is not finite, the displacement from the origin
 /// exceeds the allowed reach, or the budget is spent; `p` is then left where the iteration
 /// stopped (the caller restores it). `reach.allowed` is set on return.
-#[allow(clippy::too_many_arguments)]
 pub fn chord(
     p: &mut Packing,
     ff: &mut ForceField,
     constraint: Option<(&[f64], &[f64])>,
     bf: &BranchFactor,
-    fx: &mut [f64],
-    fy: &mut [f64],
-    start: (f64, Evaluation, f64),
-    ftol: f64,
+    forces: (&mut [f64], &mut [f64]),
+    start: super::Residual,
     reach: &mut Reach,
 ) -> Chord {
+    let (fx, fy) = forces;
+    let ftol = reach.ftol;
     let n = p.n();
-    let (mut fmax2, mut evaluation, mut fc) = start;
+    let (mut fmax2, mut evaluation, mut fc) =
+        (start.fmax2, start.evaluation, start.force_along_pattern);
     let mut out = Chord {
         converged: false,
         stop: ChordStop::Budget,

@@ -16,6 +16,7 @@
 //! is judged on F⊥. Positions move in real coordinates; the reduced frame follows
 //! (s_x += Δx − γΔy).
 
+use super::Residual;
 use crate::config::Minimizer as MinimizerConfig;
 use crate::error::Termination;
 use crate::model::{Evaluation, ForceField, Packing};
@@ -119,6 +120,10 @@ impl Fire {
     }
 
     /// Minimizes `p` in place at fixed box and strain. `constraint` = (c_x, c_y) with ⟨c|c⟩ = 1.
+    ///
+    /// The loop: one [`Fire::advance`] of the state, a force evaluation, the termination tests,
+    /// and — once max|F| is below `polish_below` — a Newton polish (`minimize::newton`), after
+    /// which FIRE goes on at rest from the polished point if the polish moved it.
     pub fn minimize(
         &mut self,
         p: &mut Packing,
@@ -136,122 +141,38 @@ impl Fire {
         self.fy.resize(n, 0.0);
         let ftol2 = prm.ftol * prm.ftol;
 
-        let mut ev = ff.compute(p, &mut self.fx, &mut self.fy);
-        let (mut fc, mut fmax2, mut fnorm2, _) =
+        let ev = ff.compute(p, &mut self.fx, &mut self.fy);
+        let (fc, fmax2, fnorm2, _) =
             project(&mut self.fx, &mut self.fy, constraint, &self.vx, &self.vy);
-        let mut hessian_products = 0u64;
-        let mut extra_evaluations = 0u64;
+        let mut res = Residual {
+            fmax2,
+            evaluation: ev,
+            force_along_pattern: fc,
+        };
+        let mut tally = Tally::default();
+        if let Some(t) = finished(&res, ftol2) {
+            return tally.stats(t, 0, &res);
+        }
         let mut polish_attempts = 0;
         // max|F|² below which the next polish attempt starts.
         let mut polish_gate2 = prm.polish_below * prm.polish_below;
-        let stats =
-            |termination, iterations: u64, fmax2: f64, ev, fc, hp: u64, extra: u64| FireStats {
-                termination,
-                iterations: iterations + extra,
-                max_force: fmax2.sqrt(),
+        let mut state = FireState::at_rest(&prm, fnorm2);
+        for it in 1..=prm.max_iterations {
+            self.advance(&mut state, it, p, constraint);
+            let ev = ff.compute(p, &mut self.fx, &mut self.fy);
+            let (fc, fmax2, fnorm2, power) =
+                project(&mut self.fx, &mut self.fy, constraint, &self.vx, &self.vy);
+            (state.fnorm2, state.power) = (fnorm2, power);
+            res = Residual {
+                fmax2,
                 evaluation: ev,
                 force_along_pattern: fc,
-                hessian_products: hp,
             };
-        if !ev.energy.is_finite() || !fmax2.is_finite() {
-            return stats(Termination::NonFinite, 0, fmax2, ev, fc, 0, 0);
-        }
-        if fmax2 < ftol2 {
-            return stats(Termination::Converged, 0, fmax2, ev, fc, 0, 0);
-        }
-
-        let mut dt = prm.dt0;
-        let mut alpha = prm.alpha0;
-        let mut n_pos: u32 = 0;
-        // Σ v² and P = F·v of the current state (v = 0 at the start).
-        let (mut vv, mut power) = (0.0f64, 0.0f64);
-        for it in 1..=prm.max_iterations {
-            let uphill = power <= 0.0;
-            if !uphill {
-                n_pos += 1;
-                if n_pos > prm.n_delay {
-                    dt = (dt * prm.f_inc).min(prm.dt_max);
-                    alpha *= prm.f_alpha;
-                }
-            } else {
-                n_pos = 0;
-                if it > prm.n_delay as u64 {
-                    dt = (dt * prm.f_dec).max(prm.dt_min);
-                    alpha = prm.alpha0;
-                }
-            }
-            // One pass: [uphill: x ← x − ½Δt v, v ← 0], v ← v + Δt F, mixing, x ← x + Δt v.
-            // |v + Δt F|² = Σv² + 2Δt P + Δt² |F|² from the sums of the last pass.
-            let vnorm2 = if uphill {
-                dt * dt * fnorm2
-            } else {
-                (vv + 2.0 * dt * power + dt * dt * fnorm2).max(0.0)
-            };
-            let mix = if fnorm2 > 0.0 {
-                alpha * (vnorm2 / fnorm2).sqrt()
-            } else {
-                0.0
-            };
-            let keep = 1.0 - alpha;
-            let back = if uphill { -0.5 * dt } else { 0.0 };
-            let vscale = if uphill { 0.0 } else { 1.0 };
-            let g = p.strain;
-            vv = 0.0;
-            {
-                let (vx, vy) = (&mut self.vx[..n], &mut self.vy[..n]);
-                let (fx, fy) = (&self.fx[..n], &self.fy[..n]);
-                let (sx, sy) = (&mut p.sx[..n], &mut p.sy[..n]);
-                for i in 0..n {
-                    let (ox, oy) = (vx[i], vy[i]);
-                    let nx = keep * (vscale * ox + dt * fx[i]) + mix * fx[i];
-                    let ny = keep * (vscale * oy + dt * fy[i]) + mix * fy[i];
-                    vx[i] = nx;
-                    vy[i] = ny;
-                    vv += nx * nx + ny * ny;
-                    let (dx, dy) = (back * ox + dt * nx, back * oy + dt * ny);
-                    sx[i] += dx - g * dy;
-                    sy[i] += dy;
-                }
-            }
-            if let Some((cx, cy)) = constraint {
-                // v ⊥ c holds analytically (v is built from projected forces); remove the
-                // rounding drift now and then.
-                if it % VELOCITY_REPROJECT_INTERVAL == 0 {
-                    let (vx, vy) = (&mut self.vx[..n], &mut self.vy[..n]);
-                    super::remove_pattern_component(vx, vy, Some((cx, cy)));
-                    vv = 0.0;
-                    for i in 0..n {
-                        vv += vx[i] * vx[i] + vy[i] * vy[i];
-                    }
-                }
-            }
-            ev = ff.compute(p, &mut self.fx, &mut self.fy);
-            (fc, fmax2, fnorm2, power) =
-                project(&mut self.fx, &mut self.fy, constraint, &self.vx, &self.vy);
-            if !ev.energy.is_finite() || !fmax2.is_finite() {
-                return stats(
-                    Termination::NonFinite,
-                    it,
-                    fmax2,
-                    ev,
-                    fc,
-                    hessian_products,
-                    extra_evaluations,
-                );
-            }
-            if fmax2 < ftol2 {
-                return stats(
-                    Termination::Converged,
-                    it,
-                    fmax2,
-                    ev,
-                    fc,
-                    hessian_products,
-                    extra_evaluations,
-                );
+            if let Some(t) = finished(&res, ftol2) {
+                return tally.stats(t, it, &res);
             }
             if prm.polish_below > 0.0
-                && fmax2 < polish_gate2
+                && res.fmax2 < polish_gate2
                 && polish_attempts < MAX_POLISH_ATTEMPTS
             {
                 polish_attempts += 1;
@@ -259,70 +180,198 @@ impl Fire {
                     p,
                     ff,
                     constraint,
-                    &mut self.fx,
-                    &mut self.fy,
-                    fmax2,
-                    ev,
-                    fc,
-                    prm.ftol,
-                    prm.polish_forcing,
-                    POLISH_CG_MAX_ITERATIONS,
-                    prm.polish_factor.then_some(&mut self.factor_cache),
+                    (&mut self.fx, &mut self.fy),
+                    res,
+                    super::newton::PolishRequest {
+                        ftol: prm.ftol,
+                        forcing: prm.polish_forcing,
+                        cg_max_iterations: POLISH_CG_MAX_ITERATIONS,
+                        cache: prm.polish_factor.then_some(&mut self.factor_cache),
+                    },
                 );
-                hessian_products += pol.hessian_products;
-                extra_evaluations += pol.evaluations;
-                (fmax2, ev, fc) = (pol.fmax2, pol.evaluation, pol.force_along_pattern);
+                tally.hessian_products += pol.hessian_products;
+                tally.extra_evaluations += pol.evaluations;
+                res = Residual {
+                    fmax2: pol.fmax2,
+                    evaluation: pol.evaluation,
+                    force_along_pattern: pol.force_along_pattern,
+                };
                 if pol.converged {
-                    return stats(
-                        Termination::Converged,
-                        it,
-                        fmax2,
-                        ev,
-                        fc,
-                        hessian_products,
-                        extra_evaluations,
-                    );
+                    return tally.stats(Termination::Converged, it, &res);
                 }
-                polish_gate2 = fmax2 * (POLISH_RETRY_FACTOR * POLISH_RETRY_FACTOR);
+                polish_gate2 = res.fmax2 * (POLISH_RETRY_FACTOR * POLISH_RETRY_FACTOR);
                 // FIRE goes on from the best point, afresh — or, if the polish moved nothing
                 // (no Newton step accepted: positions and forces are as they were), as if the
                 // attempt had not been made.
                 if pol.moved {
                     self.vx.fill(0.0);
                     self.vy.fill(0.0);
-                    (vv, power) = (0.0, 0.0);
-                    fnorm2 = self
+                    let fnorm2 = self
                         .fx
                         .iter()
                         .zip(&self.fy)
                         .map(|(a, b)| a * a + b * b)
                         .sum();
-                    dt = prm.dt0;
-                    alpha = prm.alpha0;
-                    n_pos = 0;
+                    state = FireState::at_rest(&prm, fnorm2);
                 }
             }
             if it % STOP_POLL_INTERVAL == 0 && stop.is_some_and(|s| s.load(Ordering::Relaxed)) {
-                return stats(
-                    Termination::Interrupted,
-                    it,
-                    fmax2,
-                    ev,
-                    fc,
-                    hessian_products,
-                    extra_evaluations,
-                );
+                return tally.stats(Termination::Interrupted, it, &res);
             }
         }
-        stats(
-            Termination::MaxIterations,
-            prm.max_iterations,
-            fmax2,
-            ev,
-            fc,
-            hessian_products,
-            extra_evaluations,
-        )
+        tally.stats(Termination::MaxIterations, prm.max_iterations, &res)
+    }
+
+    /// One FIRE iteration up to the next force evaluation (module doc): the adaptation of Δt and
+    /// α from P = F·v of `state`, then one pass over the particles — [uphill: x ← x − ½Δt v,
+    /// v ← 0], v ← v + Δt F, mixing, x ← x + Δt v — with the forces of the current positions in
+    /// `self.fx, self.fy`. Leaves Σv² of the new velocities in `state.vv`; the caller sets
+    /// `state.fnorm2` and `state.power` from the forces at the new positions.
+    pub fn advance(
+        &mut self,
+        state: &mut FireState,
+        it: u64,
+        p: &mut Packing,
+        constraint: Option<(&[f64], &[f64])>,
+    ) {
+        let n = p.n();
+        let uphill = state.adapt(&self.params, it);
+        let FireState {
+            dt,
+            alpha,
+            vv,
+            power,
+            fnorm2,
+            ..
+        } = *state;
+        // |v + Δt F|² = Σv² + 2Δt P + Δt² |F|² from the sums of the last pass.
+        let vnorm2 = if uphill {
+            dt * dt * fnorm2
+        } else {
+            (vv + 2.0 * dt * power + dt * dt * fnorm2).max(0.0)
+        };
+        let mix = if fnorm2 > 0.0 {
+            alpha * (vnorm2 / fnorm2).sqrt()
+        } else {
+            0.0
+        };
+        let keep = 1.0 - alpha;
+        let back = if uphill { -0.5 * dt } else { 0.0 };
+        let vscale = if uphill { 0.0 } else { 1.0 };
+        let g = p.strain;
+        let mut vv = 0.0;
+        {
+            let (vx, vy) = (&mut self.vx[..n], &mut self.vy[..n]);
+            let (fx, fy) = (&self.fx[..n], &self.fy[..n]);
+            let (sx, sy) = (&mut p.sx[..n], &mut p.sy[..n]);
+            for i in 0..n {
+                let (ox, oy) = (vx[i], vy[i]);
+                let nx = keep * (vscale * ox + dt * fx[i]) + mix * fx[i];
+                let ny = keep * (vscale * oy + dt * fy[i]) + mix * fy[i];
+                vx[i] = nx;
+                vy[i] = ny;
+                vv += nx * nx + ny * ny;
+                let (dx, dy) = (back * ox + dt * nx, back * oy + dt * ny);
+                sx[i] += dx - g * dy;
+                sy[i] += dy;
+            }
+        }
+        if let Some((cx, cy)) = constraint {
+            // v ⊥ c holds analytically (v is built from projected forces); remove the
+            // rounding drift now and then.
+            if it.is_multiple_of(VELOCITY_REPROJECT_INTERVAL) {
+                let (vx, vy) = (&mut self.vx[..n], &mut self.vy[..n]);
+                super::remove_pattern_component(vx, vy, Some((cx, cy)));
+                vv = 0.0;
+                for i in 0..n {
+                    vv += vx[i] * vx[i] + vy[i] * vy[i];
+                }
+            }
+        }
+        state.vv = vv;
+    }
+}
+
+/// FIRE's dynamical state between iterations (module doc): the time step Δt, the mixing α, the
+/// count of consecutive downhill steps, and the sums over the current velocities and forces
+/// that the next iteration needs (the velocities themselves are `Fire`'s buffers).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FireState {
+    pub dt: f64,
+    pub alpha: f64,
+    pub n_pos: u32,
+    /// Σ v².
+    pub vv: f64,
+    /// P = F·v.
+    pub power: f64,
+    /// |F|².
+    pub fnorm2: f64,
+}
+
+impl FireState {
+    /// At rest (v = 0), Δt₀ and α₀, with forces of squared norm `fnorm2`.
+    pub fn at_rest(prm: &FireParams, fnorm2: f64) -> FireState {
+        FireState {
+            dt: prm.dt0,
+            alpha: prm.alpha0,
+            n_pos: 0,
+            vv: 0.0,
+            power: 0.0,
+            fnorm2,
+        }
+    }
+
+    /// The adaptation of iteration `it` (module doc): downhill (P > 0), after N_delay such steps,
+    /// Δt grows and α shrinks; uphill, after the first N_delay iterations, Δt shrinks and α is
+    /// reset. Returns whether the state is uphill (P ≤ 0).
+    fn adapt(&mut self, prm: &FireParams, it: u64) -> bool {
+        let uphill = self.power <= 0.0;
+        if !uphill {
+            self.n_pos += 1;
+            if self.n_pos > prm.n_delay {
+                self.dt = (self.dt * prm.f_inc).min(prm.dt_max);
+                self.alpha *= prm.f_alpha;
+            }
+        } else {
+            self.n_pos = 0;
+            if it > prm.n_delay as u64 {
+                self.dt = (self.dt * prm.f_dec).max(prm.dt_min);
+                self.alpha = prm.alpha0;
+            }
+        }
+        uphill
+    }
+}
+
+/// Work of a minimization beyond FIRE's own iterations: the polish's Hessian products and force
+/// evaluations.
+#[derive(Debug, Default, Clone, Copy)]
+struct Tally {
+    hessian_products: u64,
+    extra_evaluations: u64,
+}
+
+impl Tally {
+    fn stats(&self, termination: Termination, iterations: u64, res: &Residual) -> FireStats {
+        FireStats {
+            termination,
+            iterations: iterations + self.extra_evaluations,
+            max_force: res.fmax2.sqrt(),
+            evaluation: res.evaluation,
+            force_along_pattern: res.force_along_pattern,
+            hessian_products: self.hessian_products,
+        }
+    }
+}
+
+/// The termination a residual means on its own: non-finite energy or force, or converged.
+fn finished(res: &Residual, ftol2: f64) -> Option<Termination> {
+    if !res.evaluation.energy.is_finite() || !res.fmax2.is_finite() {
+        Some(Termination::NonFinite)
+    } else if res.fmax2 < ftol2 {
+        Some(Termination::Converged)
+    } else {
+        None
     }
 }
 

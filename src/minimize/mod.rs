@@ -8,6 +8,16 @@ pub mod newton;
 
 pub use crate::error::Termination;
 
+/// The force state at the current positions, as every minimizer hands it on: max_i |F_i|² of the
+/// (projected) force, the evaluation (energy, virial, contacts) and ⟨F|c⟩ of the full force (0
+/// without a constraint).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Residual {
+    pub fmax2: f64,
+    pub evaluation: crate::model::Evaluation,
+    pub force_along_pattern: f64,
+}
+
 /// Removes the pattern's component from a vector field in place, v⊥ = v − ⟨v|c⟩c (§7; the AQRD
 /// constraint, c normalized), and returns ⟨v|c⟩ of the field as given; without a constraint the
 /// field is left alone and 0 returned. The one definition FIRE (forces and velocities), the polish

@@ -191,22 +191,35 @@ pub(crate) fn complete_step(
     }
 }
 
-/// Polishes `p` (forces at p in fx, fy, projected; their max² is `fmax2`) towards ftol.
-#[allow(clippy::too_many_arguments)]
+/// What a polish aims at and with what: the force tolerance, the inexact-Newton forcing η (0 =
+/// off), the CG budget of one Newton step and the lagged factor (`polish_factor`; `None`: plain
+/// CG).
+pub struct PolishRequest<'a> {
+    pub ftol: f64,
+    pub forcing: f64,
+    pub cg_max_iterations: usize,
+    pub cache: Option<&'a mut FactorCache>,
+}
+
+/// Polishes `p` towards `req.ftol`; `forces` hold the (projected) forces at p and `start` their
+/// residual.
 pub fn polish(
     p: &mut Packing,
     ff: &mut ForceField,
     constraint: Option<(&[f64], &[f64])>,
-    fx: &mut [f64],
-    fy: &mut [f64],
-    mut fmax2: f64,
-    mut evaluation: Evaluation,
-    mut fc: f64,
-    ftol: f64,
-    forcing: f64,
-    cg_max_iterations: usize,
-    mut cache: Option<&mut FactorCache>,
+    forces: (&mut [f64], &mut [f64]),
+    start: super::Residual,
+    req: PolishRequest,
 ) -> Polish {
+    let (fx, fy) = forces;
+    let PolishRequest {
+        ftol,
+        forcing,
+        cg_max_iterations,
+        mut cache,
+    } = req;
+    let (mut fmax2, mut evaluation, mut fc) =
+        (start.fmax2, start.evaluation, start.force_along_pattern);
     let n = p.n();
     let mut out = Polish {
         converged: false,
