@@ -1,4 +1,4 @@
-//! The sparse LDLᵀ preconditioner of the Newton polish (`model::factor`) against the
+//! The sparse LDLᵀ preconditioner of the Newton polish (`minimize::factor`) against the
 //! independent reference (tests/data/packing_N64.json, packing_N256.json, which has a rattler):
 //! μ_AQS and μ_AQRD through factor-preconditioned CG, the factor as an (approximate) inverse,
 //! the fill-reducing order, and a lagged factor at a strained state.
@@ -9,7 +9,7 @@ mod common;
 use common::*;
 use memsweep::measure::moduli::{affine_terms, Hessian};
 use memsweep::measure::structure::rattlers;
-use memsweep::model::factor::{nested_dissection, HessianFactor};
+use memsweep::minimize::factor::{nested_dissection, HessianFactor};
 use memsweep::model::sums::dot;
 use memsweep::model::{ForceField, Potential};
 use rand::{RngExt, SeedableRng};

@@ -1,7 +1,7 @@
 //! Soundness of a quasistatic step (docs/physics.md §12) and the continuation of an elastic branch.
 //!
 //! **Which states are minima.** [`BranchFactor`] is the sparse LDLᵀ factor of the Hessian of one
-//! configuration, M = H + δ d̄ I on the non-rattler dofs (`model::factor`; δ = 1e-8 lifts the
+//! configuration, M = H + δ d̄ I on the non-rattler dofs (`minimize::factor`; δ = 1e-8 lifts the
 //! translations). By Sylvester's law of inertia its negative pivots count the eigenvalues of H
 //! below −δ d̄ on the non-rattler, translation-free space. Without a constraint (AQS, and the
 //! initial state) the state is a local minimum iff there are none. With an AQRD constraint
@@ -30,8 +30,8 @@
 //! minimum as the branch of the previous step. Otherwise (the branch ended: a plastic event,
 //! or the factor is too old) the driver redoes the step with FIRE from the affine state.
 
+use super::factor::HessianFactor;
 use super::newton::{complete_step, rattler_blocks};
-use crate::model::factor::HessianFactor;
 use crate::model::hessian::Hessian;
 use crate::model::structure::rattlers;
 use crate::model::sums::dot;

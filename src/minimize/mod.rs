@@ -3,6 +3,7 @@
 //! branch continuation of elastic steps with the stability certificate of a state (§12).
 
 pub mod branch;
+pub mod factor;
 pub mod fire;
 pub mod newton;
 

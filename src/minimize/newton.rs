@@ -18,7 +18,7 @@
 //!   quadratic while the early steps, whose error is dominated by the quadratic part anyway,
 //!   stop CG decades earlier. 0 = off.
 //! * `polish_factor`: CG preconditioned by a sparse LDLᵀ factor of an earlier Hessian
-//!   ([`crate::model::factor`]) instead of block-Jacobi. The factor is kept between
+//!   ([`crate::minimize::factor`]) instead of block-Jacobi. The factor is kept between
 //!   minimizations (in the [`FactorCache`] of the minimizer) and rebuilt at the current state
 //!   when a solve needed more than [`REFACTOR_ABOVE`] iterations, or failed with it; where the
 //!   current Hessian has no factor (not positive definite: near an instability) the lagged one

@@ -10,26 +10,28 @@ use super::sums::{combine8, dot};
 use super::{Contact, Potential};
 use crate::error::SimError;
 
-/// The Hessian of a configuration restricted to its non-rattlers.
+/// The Hessian of a configuration restricted to its non-rattlers. The blocks are crate-visible
+/// for the one reader that needs them whole, the LDLᵀ factorization (`minimize::factor`); only
+/// this module writes them.
 #[derive(Debug, Clone)]
 pub struct Hessian {
     potential: Potential,
-    pub(super) n: usize,
+    pub(crate) n: usize,
     /// Contacts between two distinct non-rattlers, with their pair blocks.
-    pub(super) pi: Vec<u32>,
-    pub(super) pj: Vec<u32>,
-    pub(super) kxx: Vec<f64>,
-    pub(super) kxy: Vec<f64>,
-    pub(super) kyy: Vec<f64>,
+    pub(crate) pi: Vec<u32>,
+    pub(crate) pj: Vec<u32>,
+    pub(crate) kxx: Vec<f64>,
+    pub(crate) kxy: Vec<f64>,
+    pub(crate) kyy: Vec<f64>,
     /// Diagonal blocks that contacts with rattlers add to a non-rattler (deleting the rattler's
     /// rows and columns leaves exactly these): (particle, [K_xx, K_xy, K_yy]).
     edge: Vec<(u32, [f64; 3])>,
-    pub(super) active: Vec<bool>,
+    pub(crate) active: Vec<bool>,
     /// 1.0 for a non-rattler, 0.0 for a rattler (the weight of the mean in [`Hessian::project`]).
     weight: Vec<f64>,
-    pub(super) n_active: usize,
+    pub(crate) n_active: usize,
     /// The 2×2 diagonal blocks [K_xx, K_xy, K_yy] (zero for a rattler) ...
-    pub(super) diag: Vec<[f64; 3]>,
+    pub(crate) diag: Vec<[f64; 3]>,
     /// ... and their inverses (block-Jacobi preconditioner).
     dinv: Vec<[f64; 3]>,
     /// An extra unit direction removed by the projection (an AQRD constraint c, orthogonalized
@@ -342,7 +344,7 @@ impl Hessian {
     }
 
     /// Solves P H P x = P b by CG preconditioned with z = P M⁻¹ r, M⁻¹ given by `pc`
-    /// (a [`crate::model::factor::HessianFactor`] of an earlier Hessian): the textbook loop,
+    /// (a [`crate::minimize::factor::HessianFactor`] of an earlier Hessian): the textbook loop,
     /// with the fixed-order sums of [`dot`]. Returns (x, iterations, relative residual), the
     /// residual ∞ on a breakdown (⟨p, Hp⟩ ≤ 0: not positive definite on the subspace).
     pub fn solve_with(

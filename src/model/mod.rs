@@ -1,7 +1,6 @@
 //! The model (docs/physics.md §1–§3): particles in a Lees-Edwards box, the Hertzian pair law, the
 //! neighbor lists and the force/energy/virial evaluation built on them.
 
-pub mod factor;
 pub mod forces;
 pub mod hessian;
 pub mod neighbors;

@@ -21,8 +21,8 @@
 //! every CPU; checked against `sprs-ldl`'s scalar LDL in the unit tests), and L is kept in 2×2
 //! blocks for the solves ([`HessianFactor`]).
 
-use super::hessian::Hessian;
-use super::Packing;
+use crate::model::hessian::Hessian;
+use crate::model::Packing;
 
 /// Relative shift δ of the factored matrix (see the module doc).
 const SHIFT: f64 = 1e-8;
