@@ -83,12 +83,12 @@ pub fn status(path: &Path) -> Result<StatusReport, CommandError> {
         p.memsweep_version,
         p.git_commit
     );
+    // fold from +0.0: f64's `sum` of nothing is −0.0, printed "-0.00 core-hours".
     let done_wall: f64 = wall
         .iter()
         .zip(&st)
         .filter(|(_, s)| **s == Status::Done)
-        .map(|(w, _)| *w)
-        .sum();
+        .fold(0.0, |acc, (w, _)| acc + w);
     let _ = writeln!(
         s,
         "tasks: {} — done {}, failed {}, running {}, pending {} ({:.1}% finished; {:.2} core-hours in finished tasks)",
