@@ -148,8 +148,7 @@ fn full_report() -> &'static Path {
     DIR.get_or_init(|| {
         let out = shared_dir().join("report");
         run(&ReportArgs {
-            input: full_file().to_path_buf(),
-            more: Vec::new(),
+            inputs: vec![full_file().to_path_buf()],
             output_dir: out.clone(),
         })
         .expect("report");
@@ -474,8 +473,7 @@ fn the_report_is_reproducible_bit_for_bit() {
     let _serial = serial();
     let out = tempfile::tempdir().unwrap();
     run(&ReportArgs {
-        input: full_file().to_path_buf(),
-        more: Vec::new(),
+        inputs: vec![full_file().to_path_buf()],
         output_dir: out.path().to_path_buf(),
     })
     .unwrap();
@@ -645,8 +643,7 @@ fn a_file_without_curves_or_aqs_still_gets_every_figure() {
     make_sweep_with(&p, v, false, |_| true);
     let out = dir.path().join("rep");
     run(&ReportArgs {
-        input: p.clone(),
-        more: Vec::new(),
+        inputs: vec![p.clone()],
         output_dir: out.clone(),
     })
     .unwrap();

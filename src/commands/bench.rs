@@ -23,13 +23,35 @@ use std::path::Path;
 use std::time::Instant;
 
 /// Arguments of `memsweep bench`.
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, clap::Args)]
 pub struct BenchArgs {
+    /// Config of the standard state: a preset or a file (default: the paper preset, N = 2048).
+    #[arg(long)]
     pub config: Option<std::path::PathBuf>,
+    /// Force tolerance of the benchmark minimizations.
+    #[arg(long, default_value_t = 1e-13)]
     pub ftol: f64,
+    /// Quasistatic steps per protocol.
+    #[arg(long, default_value_t = 200)]
     pub steps: usize,
-    pub json: bool,
+    /// Trivial tasks for the scheduler throughput.
+    #[arg(long, default_value_t = 20000)]
     pub scheduler_tasks: usize,
+    /// One line of JSON.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// Arguments of the internal `memsweep bench-scheduler` (run under mpirun by `bench`).
+#[derive(Debug, Clone, clap::Args)]
+pub struct BenchSchedulerArgs {
+    #[arg(long, default_value_t = 20000)]
+    pub tasks: usize,
+}
+
+/// `memsweep bench`: measures and prints (text or one line of JSON).
+pub fn cli(args: &BenchArgs) -> Result<(), CommandError> {
+    bench(args).map(|r| print(&r, args.json))
 }
 
 /// The measured figures.

@@ -26,14 +26,29 @@ use std::fmt::Write as _;
 use std::path::PathBuf;
 
 /// Arguments of `memsweep export`.
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, clap::Args)]
 pub struct ExportArgs {
+    /// A sweep, shard, merged or run file.
     pub input: PathBuf,
-    /// Task ids ("0,3,5-7"); None: every done task.
+    /// Task ids to export, e.g. 0,3,5-7 (default: every done task).
+    #[arg(long)]
     pub tasks: Option<String>,
-    /// "csv" or "xyz".
+    /// csv (summary.csv and curves/task_ID.csv) or xyz (task_ID.xyz).
+    #[arg(long, default_value = "csv")]
     pub format: String,
+    /// Output directory (created if missing; only files in it are written).
+    #[arg(short, long = "output", default_value = "export")]
     pub output_dir: PathBuf,
+}
+
+/// `memsweep export`: writes the files and lists them (stdout), with a count (stderr).
+pub fn cli(args: &ExportArgs) -> Result<(), CommandError> {
+    let files = export(args)?;
+    for f in &files {
+        println!("{}", f.display());
+    }
+    eprintln!("memsweep export: {} file(s) written", files.len());
+    Ok(())
 }
 
 /// Parses "0,3,5-7" into ids.

@@ -3,6 +3,7 @@
 //! anything else.
 
 pub mod bench;
+pub mod config;
 pub mod export;
 pub mod merge;
 pub mod plan;
@@ -33,6 +34,9 @@ pub enum CommandError {
     Interrupted(String),
     #[error("{0}")]
     Other(String),
+    /// An error another process (rank 0 of the MPI job) reports: exit with this code, silently.
+    #[error("exit code {0} (reported by rank 0)")]
+    Reported(i32),
 }
 
 impl From<crate::store::lock::LockError> for CommandError {
@@ -66,6 +70,7 @@ impl CommandError {
             CommandError::Interrupted(_) | CommandError::Sim(SimError::Interrupted) => {
                 EXIT_INTERRUPTED
             }
+            CommandError::Reported(code) => *code,
             _ => 1,
         }
     }

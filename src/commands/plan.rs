@@ -49,6 +49,30 @@ pub struct PlanReport {
 
 /// Builds the plan; `cost` is the cost of one step at this job's N (measured), or None for the
 /// recorded one. Core-hours = Σ over tasks of (steps × cost per step of its protocol).
+/// Arguments of `memsweep plan`.
+#[derive(Debug, Clone, clap::Args)]
+pub struct PlanArgs {
+    /// Job file; default: the embedded quick job.
+    pub job: Option<std::path::PathBuf>,
+    /// Measure the cost per step on this machine (a short run at the job's N).
+    #[arg(long)]
+    pub measure: bool,
+}
+
+/// `memsweep plan`: loads the job, measures if asked, prints the plan.
+pub fn cli(args: &PlanArgs) -> Result<(), CommandError> {
+    let job = crate::commands::sweep::load_job(args.job.as_deref())?;
+    let (cost, source) = match args.measure {
+        true => {
+            let (m, s) = measure(&job)?;
+            (Some(m), s)
+        }
+        false => (None, String::new()),
+    };
+    print!("{}", plan(&job, cost, &source)?.text);
+    Ok(())
+}
+
 pub fn plan(
     job: &LoadedJob,
     cost: Option<StepCost>,

@@ -10,15 +10,16 @@ use std::fmt::Write as _;
 use std::io::Write as _;
 use std::path::PathBuf;
 
-/// Arguments of `memsweep report` (parsed by the binary).
-#[derive(Debug, Clone)]
+/// Arguments of `memsweep report`.
+#[derive(Debug, Clone, clap::Args)]
 pub struct ReportArgs {
-    /// The sweep (or run, shard, merged) HDF5 file.
-    pub input: PathBuf,
-    /// More files of the same config with disjoint tasks: the report covers all of them
-    /// (combined as `memsweep merge` would, into a temporary file in the output directory).
-    pub more: Vec<PathBuf>,
-    /// Output directory (created if missing).
+    /// The sweep HDF5 file(s): several files of one config with disjoint tasks are reported
+    /// together (combined as `memsweep merge` would, into a temporary file in the output
+    /// directory).
+    #[arg(required = true)]
+    pub inputs: Vec<PathBuf>,
+    /// Output directory (created if missing; only files in it are written).
+    #[arg(short, long = "output", default_value = "report")]
     pub output_dir: PathBuf,
 }
 
@@ -45,16 +46,20 @@ pub fn run(args: &ReportArgs) -> Result<(), CommandError> {
         )
         .into());
     }
+    let Some(first) = args.inputs.first() else {
+        return Err(InputError::new("command line", "FILE", "give at least one sweep file").into());
+    };
     // Several files: combined into a temporary file (removed afterwards), then reported.
-    let combined = if args.more.is_empty() {
+    let combined = if args.inputs.len() == 1 {
         None
     } else {
         std::fs::create_dir_all(dir)
             .map_err(|e| CommandError::Other(format!("{}: cannot create: {e}", dir.display())))?;
         let tmp = dir.join(format!(".combined-{}.h5", std::process::id()));
         let _ = std::fs::remove_file(&tmp);
-        let files: Vec<SweepFile> = std::iter::once(&args.input)
-            .chain(&args.more)
+        let files: Vec<SweepFile> = args
+            .inputs
+            .iter()
             .map(|p| SweepFile::open_read(p))
             .collect::<Result<_, _>>()?;
         if let Err(e) = crate::store::merge::combine(&files, &tmp, super::utc_now()) {
@@ -72,14 +77,14 @@ pub fn run(args: &ReportArgs) -> Result<(), CommandError> {
         }
     }
     let _cleanup = Remove(combined.clone());
-    let file = SweepFile::open_read(combined.as_deref().unwrap_or(&args.input))?;
+    let file = SweepFile::open_read(combined.as_deref().unwrap_or(first))?;
     let (report, written) = write_report(&file, dir)?;
     let mut out = String::new();
     let _ = writeln!(
         out,
         "memsweep report: {} ({} of {} rows done; pending {}, running {}, failed {})",
-        std::iter::once(&args.input)
-            .chain(&args.more)
+        args.inputs
+            .iter()
             .map(|p| p.display().to_string())
             .collect::<Vec<_>>()
             .join(" + "),

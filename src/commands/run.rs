@@ -16,24 +16,66 @@ use std::sync::atomic::AtomicBool;
 use std::sync::Arc;
 use std::time::Instant;
 
-/// Arguments of `memsweep run` (parsed by the binary).
-#[derive(Debug, Clone)]
+/// The protocol as the command line names it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum ProtocolArg {
+    Aqs,
+    Aqrd,
+}
+
+impl From<ProtocolArg> for Protocol {
+    fn from(p: ProtocolArg) -> Protocol {
+        match p {
+            ProtocolArg::Aqs => Protocol::Aqs,
+            ProtocolArg::Aqrd => Protocol::Aqrd,
+        }
+    }
+}
+
+/// Arguments of `memsweep run`.
+#[derive(Debug, Clone, clap::Args)]
 pub struct RunArgs {
+    /// A preset (paper: the study, N = 2048; small: N = 256) or a config file.
+    #[arg(long, default_value = "small")]
     pub config: PathBuf,
-    pub protocol: Protocol,
+    /// aqs (global shear) or aqrd (random displacement field).
+    #[arg(long, value_enum)]
+    pub protocol: ProtocolArg,
+    /// γmax (AQS) or ũmax/L (AQRD); a whole number of steps.
+    #[arg(long)]
     pub amplitude: f64,
+    /// Correlation length ξ (AQRD).
+    #[arg(long)]
     pub xi: Option<f64>,
+    /// Seed index (fixes the initial state and the field noise).
+    #[arg(long, default_value_t = 0)]
     pub seed: u64,
+    /// Base seed of the random streams (§10).
+    #[arg(long, default_value_t = 0)]
     pub job_seed: u64,
+    /// Number of cycles T (overrides [drive] cycles).
+    #[arg(long)]
     pub cycles: Option<usize>,
+    /// Start from this configuration: a memsweep .h5 file or the plain-text format.
+    #[arg(long)]
     pub initial: Option<PathBuf>,
-    /// For an .h5 initial file: "initial" or a snapshot index t.
+    /// With an .h5 --initial: "initial" (default) or a snapshot index t.
+    #[arg(long)]
     pub initial_snapshot: Option<String>,
-    /// For an .h5 initial file: which row (task) to take it from.
+    /// With an .h5 --initial: the row (task) to take it from (default 0).
+    #[arg(long)]
     pub initial_row: Option<usize>,
+    /// Output HDF5 file.
+    #[arg(short, long)]
     pub output: PathBuf,
+    /// Replace an existing output.
+    #[arg(long)]
     pub force: bool,
+    /// Print the summary as one JSON object on stdout.
+    #[arg(long)]
     pub json: bool,
+    /// No progress bar.
+    #[arg(long, short)]
     pub quiet: bool,
 }
 
@@ -53,8 +95,9 @@ pub fn load_config(path: &Path, cycles: Option<usize>) -> Result<(Config, String
 
 /// The task of a `run`, validated against the config.
 pub fn task_from_args(args: &RunArgs, config: &Config) -> Result<Task, InputError> {
-    let step = protocol_step(config, args.protocol);
-    let step_key = match args.protocol {
+    let protocol = Protocol::from(args.protocol);
+    let step = protocol_step(config, protocol);
+    let step_key = match protocol {
         Protocol::Aqs => "[drive] strain_step",
         Protocol::Aqrd => "[drive] displacement_step",
     };
@@ -68,7 +111,7 @@ pub fn task_from_args(args: &RunArgs, config: &Config) -> Result<Task, InputErro
             ),
         )
     })?;
-    match (args.protocol, args.xi) {
+    match (protocol, args.xi) {
         (Protocol::Aqrd, None) => {
             return Err(InputError::new(
                 CLI,
@@ -94,7 +137,7 @@ pub fn task_from_args(args: &RunArgs, config: &Config) -> Result<Task, InputErro
     }
     Ok(Task {
         id: 0,
-        protocol: args.protocol,
+        protocol,
         xi: args.xi,
         amplitude: args.amplitude,
         seed: args.seed,

@@ -43,6 +43,19 @@ pub struct StatusReport {
     pub text: String,
 }
 
+/// Arguments of `memsweep status`.
+#[derive(Debug, Clone, clap::Args)]
+pub struct StatusArgs {
+    /// A sweep, shard, merged or run file.
+    pub file: std::path::PathBuf,
+}
+
+/// `memsweep status`: prints the report.
+pub fn cli(args: &StatusArgs) -> Result<(), CommandError> {
+    print!("{}", status(&args.file)?.text);
+    Ok(())
+}
+
 pub fn status(path: &Path) -> Result<StatusReport, CommandError> {
     let f = SweepFile::open_read(path)?;
     let st = f.statuses()?;

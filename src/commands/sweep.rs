@@ -11,25 +11,36 @@ use crate::sweep::scheduler::{self, Compute, MasterOptions, Outcome, Plan, Repor
 use mpi::topology::Communicator;
 use mpi::traits::*;
 use std::path::{Path, PathBuf};
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::atomic::AtomicBool;
 use std::sync::Arc;
 use std::time::Duration;
 
 /// Arguments of `memsweep sweep`.
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, clap::Args)]
 pub struct SweepArgs {
-    /// Job file; `None` runs the embedded quick job.
+    /// Job file (jobs/*.toml); default: the embedded jobs/quick.toml.
     pub job: Option<PathBuf>,
+    /// Output HDF5 file (created, or resumed if it holds this job).
+    #[arg(short, long, default_value = "quick.h5")]
     pub output: PathBuf,
-    /// "i/K": run only tasks with id ≡ i (mod K).
+    /// Run only the tasks with id ≡ i (mod K), for job arrays: i/K.
+    #[arg(long)]
     pub shard: Option<String>,
+    /// If the output holds another job (or is unreadable): move it aside and start afresh.
+    #[arg(long)]
     pub force: bool,
+    /// Also rerun tasks that failed.
+    #[arg(long)]
     pub retry_failed: bool,
-    /// Seconds in-flight tasks may go on after SIGTERM/SIGINT before they are abandoned.
+    /// Seconds in-flight tasks may continue after SIGTERM/SIGINT before they are abandoned.
+    #[arg(long, default_value_t = 0.0)]
     pub grace: f64,
-    pub quiet: bool,
-    /// Rank 0 only schedules (no local worker thread).
+    /// Rank 0 only schedules (by default it also runs tasks on a thread).
+    #[arg(long)]
     pub dedicated_master: bool,
+    /// No progress output.
+    #[arg(long, short)]
+    pub quiet: bool,
 }
 
 /// What a finished (or stopped) sweep did.
@@ -41,9 +52,6 @@ pub struct SweepSummary {
     pub finished_before: usize,
     pub remaining: usize,
 }
-
-/// Set on ranks ≠ 0 so that only rank 0 prints errors.
-pub static SUPPRESS_ERRORS: AtomicBool = AtomicBool::new(false);
 
 const CLI: &str = "command line";
 
@@ -447,9 +455,20 @@ pub fn sweep(args: &SweepArgs) -> Result<SweepSummary, CommandError> {
         .ok_or_else(|| CommandError::Other("MPI was already initialized".into()))?;
     let world = universe.world();
     let rank = world.rank();
-    if rank != 0 {
-        SUPPRESS_ERRORS.store(true, Ordering::Relaxed);
-    }
+    // Only rank 0 reports an error; the others exit with its code, silently.
+    sweep_ranks(args, &world).map_err(|e| match rank {
+        0 => e,
+        _ => CommandError::Reported(e.exit_code()),
+    })
+}
+
+/// The sweep once MPI is up: rank 0 decides about the output and schedules, every rank runs
+/// tasks (module doc).
+fn sweep_ranks(
+    args: &SweepArgs,
+    world: &mpi::topology::SimpleCommunicator,
+) -> Result<SweepSummary, CommandError> {
+    let rank = world.rank();
     let root = world.process_at_rank(0);
 
     let term = Arc::new(AtomicBool::new(false));
@@ -667,7 +686,7 @@ pub fn sweep(args: &SweepArgs) -> Result<SweepSummary, CommandError> {
             }
         };
         let tally = scheduler::master(
-            &world,
+            world,
             plan,
             Arc::clone(&compute),
             &mut store,
@@ -700,7 +719,7 @@ pub fn sweep(args: &SweepArgs) -> Result<SweepSummary, CommandError> {
             run_result = Err(CommandError::Interrupted(msg));
         }
     } else {
-        scheduler::worker(&world, compute.as_ref(), &mut store, &term, grace);
+        scheduler::worker(world, compute.as_ref(), &mut store, &term, grace);
     }
     file.close()?;
     run_result?;
