@@ -1,0 +1,26 @@
+#!/usr/bin/env bash
+# The validation study of docs/validation.md, from nothing to its tables and figures:
+#   scripts/validation.sh [OUT.h5]          (default validation.h5; RANKS=2 by default)
+# 1. runs (or resumes: rerun the same command after a stop) jobs/validation.toml under
+#    `mpirun -n $RANKS` into OUT.h5 — about 3 core-hours at N = 2048 on one core of the
+#    development VM; stop it with SIGTERM at any time, finished tasks are kept;
+# 2. writes the report into docs/validation/ (CSV tables, summary.md, SVG and PNG figures);
+# 3. writes docs/validation/claims.md, the claim-by-claim numbers (scripts/validation_claims.py).
+# Never commit OUT.h5; docs/validation/ keeps the tables and the SVG figures (PNGs are ignored).
+set -euo pipefail
+cd "$(dirname "$0")/.."
+OUT=${1:-validation.h5}
+RANKS=${RANKS:-2}
+cargo build --release --quiet
+BIN=target/release/memsweep
+if [[ $(id -u) -eq 0 ]]; then
+  export OMPI_ALLOW_RUN_AS_ROOT=1 OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1
+fi
+export OMPI_MCA_rmaps_base_oversubscribe=1 HDF5_USE_FILE_LOCKING=FALSE
+if [[ ${SKIP_SWEEP:-0} != 1 ]]; then
+  mpirun -n "$RANKS" "$BIN" sweep jobs/validation.toml -o "$OUT"
+fi
+"$BIN" status "$OUT"
+"$BIN" report "$OUT" -o docs/validation
+python3 scripts/validation_claims.py "$OUT" docs/validation > docs/validation/claims.md
+echo "memsweep: docs/validation/ written from $OUT"
