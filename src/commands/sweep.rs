@@ -462,19 +462,66 @@ pub fn sweep(args: &SweepArgs) -> Result<SweepSummary, CommandError> {
     })
 }
 
-/// The sweep once MPI is up: rank 0 decides about the output and schedules, every rank runs
-/// tasks (module doc).
+/// The sweep once MPI is up: every rank loads the job, rank 0 negotiates the output (lock,
+/// create, resume or grow), then rank 0 schedules and runs tasks while the others work.
 fn sweep_ranks(
     args: &SweepArgs,
     world: &mpi::topology::SimpleCommunicator,
 ) -> Result<SweepSummary, CommandError> {
     let rank = world.rank();
-    let root = world.process_at_rank(0);
+    let term = stop_flag();
+    let Inputs { job, shard, layout } = load_inputs(args, rank)?;
+    let _lock = negotiate_output(args, world, &job, shard, &layout)?;
+    let file = SweepFile::open_rw(&args.output, Some(world.as_raw()))?;
+    let mut summary = SweepSummary {
+        rows: file.layout.rows(),
+        ..Default::default()
+    };
+    let run_result = if rank == 0 {
+        run_master(args, world, &job, &file, &term, &mut summary)
+    } else {
+        let compute = SweepCompute {
+            config: job.config.clone(),
+            tasks: file.layout.tasks.clone(),
+        };
+        let grace = Duration::from_secs_f64(args.grace);
+        scheduler::worker(
+            world,
+            &compute,
+            &mut SweepStore { file: &file },
+            &term,
+            grace,
+        );
+        Ok(())
+    };
+    file.close()?;
+    run_result?;
+    if rank == 0 && !args.quiet {
+        let failed = summary.failed_now;
+        eprintln!(
+            "memsweep sweep: finished: {} done, {} failed this run ({} finished before) → {}{}",
+            summary.done_now,
+            failed,
+            summary.finished_before,
+            args.output.display(),
+            if failed > 0 {
+                format!(
+                    "; see `memsweep status {}` for the errors",
+                    args.output.display()
+                )
+            } else {
+                String::new()
+            }
+        );
+    }
+    Ok(summary)
+}
 
+/// The stop request: set by SIGTERM, SIGINT or SIGUSR1 (the drain). A second Ctrl-C while
+/// stopping exits at once. SIGTERM may legitimately arrive twice (mpirun forwards it, then its
+/// daemon sends it again while tearing the job down), so it only ever requests the drain.
+fn stop_flag() -> Arc<AtomicBool> {
     let term = Arc::new(AtomicBool::new(false));
-    // A second Ctrl-C while stopping exits at once. SIGTERM may legitimately arrive twice
-    // (mpirun forwards it, then its daemon sends it again while tearing the job down), so it
-    // only ever requests the drain.
     let _ = signal_hook::flag::register_conditional_shutdown(
         signal_hook::consts::SIGINT,
         130,
@@ -487,8 +534,19 @@ fn sweep_ranks(
     ] {
         let _ = signal_hook::flag::register(sig, Arc::clone(&term));
     }
+    term
+}
 
-    // Every rank loads and validates the job (same files, same answer).
+/// What a sweep runs: the job, its shard (i, K) if any, and the file layout of those tasks.
+struct Inputs {
+    job: LoadedJob,
+    shard: Option<(u64, u64)>,
+    layout: Layout,
+}
+
+/// The job, the shard and the file layout, validated (every rank: same files, same answer);
+/// rank 0 prints the job's warnings.
+fn load_inputs(args: &SweepArgs, rank: i32) -> Result<Inputs, CommandError> {
     let shard = args.shard.as_deref().map(parse_shard).transpose()?;
     let job = load_job(args.job.as_deref())?;
     if rank == 0 {
@@ -517,12 +575,25 @@ fn sweep_ranks(
         )
         .into());
     }
+    Ok(Inputs { job, shard, layout })
+}
 
-    // Rank 0 takes the output's writer lock for the whole sweep (store::lock), then decides
-    // about the output; everyone follows.
+/// Rank 0 takes the output's writer lock for the whole sweep (store::lock) and decides about
+/// the output (`decide`); every rank follows: refuse, create (under a temporary name, moved into
+/// place once complete, so that a kill during the creation never leaves a half-written file
+/// that a resume would refuse), grow, or resume. Returns rank 0's lock (None elsewhere).
+fn negotiate_output(
+    args: &SweepArgs,
+    world: &mpi::topology::SimpleCommunicator,
+    job: &LoadedJob,
+    shard: Option<(u64, u64)>,
+    layout: &Layout,
+) -> Result<Option<crate::store::lock::WriterLock>, CommandError> {
+    let rank = world.rank();
+    let root = world.process_at_rank(0);
     let mut decision = [Action::Refuse as u8];
     let mut err: Option<CommandError> = None;
-    let mut _lock = None;
+    let mut lock = None;
     if rank == 0 {
         let what = match &args.shard {
             Some(s) => format!("memsweep sweep --shard {s}"),
@@ -531,10 +602,10 @@ fn sweep_ranks(
         match super::check_output_location(&args.output)
             .map_err(CommandError::from)
             .and_then(|_| super::lock_output(&args.output, &what))
-            .and_then(|l| decide(args, &job, shard, &layout).map(|a| (l, a)))
+            .and_then(|l| decide(args, job, shard, layout).map(|a| (l, a)))
         {
             Ok((l, a)) => {
-                _lock = Some(l);
+                lock = Some(l);
                 decision[0] = a as u8;
             }
             Err(e) => err = Some(e),
@@ -546,10 +617,7 @@ fn sweep_ranks(
             InputError::whole(args.output.display().to_string(), "refused by rank 0").into()
         }));
     }
-    let comm = Some(world.as_raw());
     if decision[0] == Action::Create as u8 {
-        // Created under a temporary name and moved into place once complete, so that a kill
-        // during the creation never leaves a half-written file that a resume would refuse.
         let mut created = if rank == 0 { utc_now() } else { String::new() };
         broadcast_string(&root, &mut created);
         let mut tmp = if rank == 0 {
@@ -564,184 +632,170 @@ fn sweep_ranks(
         SweepFile::create(
             &tmp,
             layout.clone(),
-            provenance_for(&job, shard, created),
-            comm,
+            provenance_for(job, shard, created),
+            Some(world.as_raw()),
             rank == 0,
         )?
         .close()?;
-        let mut placed = [1u8];
-        let mut place_err = None;
-        if rank == 0 {
-            if let Err(e) = place(&tmp, &args.output) {
-                placed[0] = 0;
-                place_err = Some(e);
-            }
-        }
-        root.broadcast_into(&mut placed[..]);
-        if placed[0] == 0 {
-            return Err(place_err.unwrap_or_else(|| {
-                CommandError::Other(format!(
-                    "{}: rank 0 could not move the new file into place",
-                    args.output.display()
-                ))
-            }));
-        }
+        on_rank0(
+            world,
+            "could not move the new file into place",
+            args,
+            || place(&tmp, &args.output),
+        )?;
     }
     if decision[0] == Action::Grow as u8 {
-        let mut ok = [1u8];
-        let mut grow_err = None;
-        if rank == 0 {
-            if let Err(e) = grow_output(args, &job, shard, &layout) {
-                ok[0] = 0;
-                grow_err = Some(e);
-            }
-        }
-        root.broadcast_into(&mut ok[..]);
-        if ok[0] == 0 {
-            return Err(grow_err.unwrap_or_else(|| {
-                CommandError::Other(format!(
-                    "{}: rank 0 could not grow the file",
-                    args.output.display()
-                ))
-            }));
+        on_rank0(world, "could not grow the file", args, || {
+            grow_output(args, job, shard, layout)
+        })?;
+    }
+    Ok(lock)
+}
+
+/// Runs `f` on rank 0 and tells every rank whether it worked; rank 0 returns its error, the
+/// others "rank 0 `what`".
+fn on_rank0(
+    world: &mpi::topology::SimpleCommunicator,
+    what: &str,
+    args: &SweepArgs,
+    f: impl FnOnce() -> Result<(), CommandError>,
+) -> Result<(), CommandError> {
+    let mut ok = [1u8];
+    let mut error = None;
+    if world.rank() == 0 {
+        if let Err(e) = f() {
+            ok[0] = 0;
+            error = Some(e);
         }
     }
-    let file = SweepFile::open_rw(&args.output, comm)?;
+    world.process_at_rank(0).broadcast_into(&mut ok[..]);
+    match ok[0] {
+        1 => Ok(()),
+        _ => Err(error.unwrap_or_else(|| {
+            CommandError::Other(format!("{}: rank 0 {what}", args.output.display()))
+        })),
+    }
+}
 
+/// The queue of rows to run: pending and running ones (and failed ones with --retry-failed),
+/// longest task first, ties by row; with each row's next attempt number. Also the count of
+/// rows finished before this run (retried failures not counted).
+fn plan_queue(file: &SweepFile, args: &SweepArgs) -> Result<(Plan, usize), CommandError> {
+    let statuses = file.statuses()?;
+    let attempts = file.attempts()?;
+    let mut queue: Vec<usize> = (0..statuses.len())
+        .filter(|&r| {
+            matches!(statuses[r], Status::Pending | Status::Running)
+                || (args.retry_failed && statuses[r] == Status::Failed)
+        })
+        .collect();
+    let cost = |r: usize| crate::drive::cycle::task_steps(file.layout.k[r], file.layout.cycles);
+    queue.sort_by(|&a, &b| cost(b).cmp(&cost(a)).then(a.cmp(&b)));
+    let finished = statuses
+        .iter()
+        .filter(|s| match s {
+            Status::Done => true,
+            Status::Failed => !args.retry_failed,
+            _ => false,
+        })
+        .count();
+    let plan = Plan {
+        queue,
+        attempt: attempts.iter().map(|a| a + 1).collect(),
+    };
+    Ok((plan, finished))
+}
+
+/// Rank 0's part: the queue, the progress output and the scheduler's master loop; fills in the
+/// summary and returns the run's own error (a fatal store error, or a stop request with tasks
+/// left: `Interrupted`, exit code 3).
+fn run_master(
+    args: &SweepArgs,
+    world: &mpi::topology::SimpleCommunicator,
+    job: &LoadedJob,
+    file: &SweepFile,
+    term: &AtomicBool,
+    summary: &mut SweepSummary,
+) -> Result<(), CommandError> {
     let compute = Arc::new(SweepCompute {
         config: job.config.clone(),
         tasks: file.layout.tasks.clone(),
     });
-    let mut store = SweepStore { file: &file };
-    let grace = Duration::from_secs_f64(args.grace);
-    let mut summary = SweepSummary {
-        rows: file.layout.rows(),
-        ..Default::default()
-    };
-    let mut run_result: Result<(), CommandError> = Ok(());
-    if rank == 0 {
-        let statuses = file.statuses()?;
-        let attempts = file.attempts()?;
-        let mut queue: Vec<usize> = (0..statuses.len())
-            .filter(|&r| {
-                matches!(statuses[r], Status::Pending | Status::Running)
-                    || (args.retry_failed && statuses[r] == Status::Failed)
-            })
-            .collect();
-        let cost = |r: usize| crate::drive::cycle::task_steps(file.layout.k[r], file.layout.cycles);
-        queue.sort_by(|&a, &b| cost(b).cmp(&cost(a)).then(a.cmp(&b)));
-        summary.finished_before = statuses
-            .iter()
-            .filter(|s| matches!(s, Status::Done | Status::Failed))
-            .count()
-            - if args.retry_failed {
-                statuses.iter().filter(|&&s| s == Status::Failed).count()
+    let (plan, finished_before) = plan_queue(file, args)?;
+    summary.finished_before = finished_before;
+    let mut progress = Progress::new(summary.rows, summary.finished_before, args.quiet);
+    if !args.quiet {
+        progress.note(&format!(
+            "memsweep sweep: job '{}' ({}), {} of {} tasks to run on {} rank(s){} → {}",
+            job.name,
+            job.source,
+            plan.queue.len(),
+            summary.rows,
+            world.size(),
+            if args.dedicated_master && world.size() > 1 {
+                " (rank 0 schedules only)"
             } else {
-                0
-            };
-        let mut progress = Progress::new(summary.rows, summary.finished_before, args.quiet);
-        if !args.quiet {
-            progress.note(&format!(
-                "memsweep sweep: job '{}' ({}), {} of {} tasks to run on {} rank(s){} → {}",
-                job.name,
-                job.source,
-                queue.len(),
-                summary.rows,
-                world.size(),
-                if args.dedicated_master && world.size() > 1 {
-                    " (rank 0 schedules only)"
-                } else {
-                    ""
-                },
-                args.output.display()
-            ));
-        }
-        let plan = Plan {
-            queue,
-            attempt: attempts.iter().map(|a| a + 1).collect(),
-        };
-        let tasks = file.layout.tasks.clone();
-        let quiet = args.quiet;
-        let mut on_report = |rep: &Report| {
-            let label = task_label(&tasks[rep.row]);
-            match &rep.outcome {
-                Outcome::Done => progress.finished(&label, true, rep.wall_seconds, None),
-                Outcome::Failed(m) => progress.finished(&label, false, rep.wall_seconds, Some(m)),
-                Outcome::Interrupted if !quiet => progress.note(&format!(
-                    "{label}: abandoned (stop request); it will run again on resume"
-                )),
-                Outcome::Interrupted | Outcome::NotStarted => {}
-                Outcome::Fatal(m) => {
-                    progress.note(&format!("{label}: cannot store the result: {m}"))
-                }
-            }
-        };
-        let grace_s = args.grace;
-        let resume = resume_command(args);
-        let mut on_drain = |busy: usize| {
-            // Said at once (even with --quiet): under mpirun a SIGTERM tears the job down a
-            // second later.
-            {
-                eprintln!("memsweep sweep: stop requested: handing out no more tasks, {busy} in flight (grace {grace_s} s); the file stays consistent. Resume with the same command: {resume}");
-            }
-        };
-        let tally = scheduler::master(
-            world,
-            plan,
-            Arc::clone(&compute),
-            &mut store,
-            MasterOptions {
-                master_computes: !args.dedicated_master,
-                term: &term,
-                grace,
-                on_report: &mut on_report,
-                on_drain: &mut on_drain,
+                ""
             },
-        );
-        progress.finish();
-        summary.done_now = tally.done;
-        summary.failed_now = tally.failed;
-        summary.remaining = tally.interrupted + tally.not_started;
-        if let Some(m) = tally.fatal {
-            run_result = Err(CommandError::Other(format!("stopped: {m}")));
-        } else if tally.stopped_by_request && summary.remaining > 0 {
-            let msg = format!(
-                "stopped on request: {} tasks finished now, {} left unfinished; {} is consistent. Resume with the same command: {}",
-                tally.done + tally.failed,
-                summary.remaining,
-                args.output.display(),
-                resume_command(args)
-            );
-            // Said now, before the collective close: under `mpirun`, a SIGTERM also makes mpirun
-            // tear the job down about a second later (the file is consistent either way, since
-            // every finished task's rows and status are already written).
-            eprintln!("memsweep sweep: {msg}");
-            run_result = Err(CommandError::Interrupted(msg));
+            args.output.display()
+        ));
+    }
+    let tasks = file.layout.tasks.clone();
+    let quiet = args.quiet;
+    let mut on_report = |rep: &Report| {
+        let label = task_label(&tasks[rep.row]);
+        match &rep.outcome {
+            Outcome::Done => progress.finished(&label, true, rep.wall_seconds, None),
+            Outcome::Failed(m) => progress.finished(&label, false, rep.wall_seconds, Some(m)),
+            Outcome::Interrupted if !quiet => progress.note(&format!(
+                "{label}: abandoned (stop request); it will run again on resume"
+            )),
+            Outcome::Interrupted | Outcome::NotStarted => {}
+            Outcome::Fatal(m) => progress.note(&format!("{label}: cannot store the result: {m}")),
         }
-    } else {
-        scheduler::worker(world, compute.as_ref(), &mut store, &term, grace);
+    };
+    let grace_s = args.grace;
+    let resume = resume_command(args);
+    let mut on_drain = |busy: usize| {
+        // Said at once (even with --quiet): under mpirun a SIGTERM tears the job down a
+        // second later.
+        eprintln!("memsweep sweep: stop requested: handing out no more tasks, {busy} in flight (grace {grace_s} s); the file stays consistent. Resume with the same command: {resume}");
+    };
+    let tally = scheduler::master(
+        world,
+        plan,
+        compute,
+        &mut SweepStore { file },
+        MasterOptions {
+            master_computes: !args.dedicated_master,
+            term,
+            grace: Duration::from_secs_f64(args.grace),
+            on_report: &mut on_report,
+            on_drain: &mut on_drain,
+        },
+    );
+    progress.finish();
+    summary.done_now = tally.done;
+    summary.failed_now = tally.failed;
+    summary.remaining = tally.interrupted + tally.not_started;
+    if let Some(m) = tally.fatal {
+        return Err(CommandError::Other(format!("stopped: {m}")));
     }
-    file.close()?;
-    run_result?;
-    if rank == 0 && !args.quiet {
-        let failed_total = summary.failed_now;
-        eprintln!(
-            "memsweep sweep: finished: {} done, {} failed this run ({} finished before) → {}{}",
-            summary.done_now,
-            failed_total,
-            summary.finished_before,
+    if tally.stopped_by_request && summary.remaining > 0 {
+        let msg = format!(
+            "stopped on request: {} tasks finished now, {} left unfinished; {} is consistent. Resume with the same command: {}",
+            tally.done + tally.failed,
+            summary.remaining,
             args.output.display(),
-            if failed_total > 0 {
-                format!(
-                    "; see `memsweep status {}` for the errors",
-                    args.output.display()
-                )
-            } else {
-                String::new()
-            }
+            resume_command(args)
         );
+        // Said now, before the collective close: under `mpirun`, a SIGTERM also makes mpirun
+        // tear the job down about a second later (the file is consistent either way, since
+        // every finished task's rows and status are already written).
+        eprintln!("memsweep sweep: {msg}");
+        return Err(CommandError::Interrupted(msg));
     }
-    Ok(summary)
+    Ok(())
 }
 
 /// The command line that resumes this sweep.
