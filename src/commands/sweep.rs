@@ -723,7 +723,14 @@ fn run_master(
     });
     let (plan, finished_before) = plan_queue(file, args)?;
     summary.finished_before = finished_before;
-    let mut progress = Progress::new(summary.rows, summary.finished_before, args.quiet);
+    let steps = |r: usize| crate::drive::cycle::task_steps(file.layout.k[r], file.layout.cycles);
+    let to_run: u128 = plan.queue.iter().map(|&r| steps(r)).sum();
+    let mut progress = Progress::new(
+        summary.rows,
+        summary.finished_before,
+        to_run as u64,
+        args.quiet,
+    );
     if !args.quiet {
         progress.note(&format!(
             "memsweep sweep: job '{}' ({}), {} of {} tasks to run on {} rank(s){} → {}",
@@ -745,8 +752,12 @@ fn run_master(
     let mut on_report = |rep: &Report| {
         let label = task_label(&tasks[rep.row]);
         match &rep.outcome {
-            Outcome::Done => progress.finished(&label, true, rep.wall_seconds, None),
-            Outcome::Failed(m) => progress.finished(&label, false, rep.wall_seconds, Some(m)),
+            Outcome::Done => {
+                progress.finished(&label, steps(rep.row) as u64, rep.wall_seconds, None)
+            }
+            Outcome::Failed(m) => {
+                progress.finished(&label, steps(rep.row) as u64, rep.wall_seconds, Some(m))
+            }
             Outcome::Interrupted if !quiet => progress.note(&format!(
                 "{label}: abandoned (stop request); it will run again on resume"
             )),

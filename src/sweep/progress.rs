@@ -1,5 +1,10 @@
 //! Progress of a sweep on rank 0: an indicatif bar (done/failed/total, throughput, ETA) on a
 //! terminal, plain log lines otherwise (SLURM logs), nothing with `--quiet`.
+//!
+//! The ETA is weighted by work, not by task count: tasks differ in length by the number of
+//! quasistatic steps (100× between the smallest and the largest amplitude of a study) and run
+//! longest first, so a count-based estimate starts far too pessimistic. ETA = (steps left) ×
+//! (wall time so far) / (steps finished in this run); the ranks' parallelism is in the wall time.
 
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use std::io::IsTerminal;
@@ -13,17 +18,21 @@ pub struct Progress {
     failed: usize,
     start: Instant,
     already: usize,
+    /// Quasistatic steps of the tasks to run in this run, and of those finished so far.
+    steps_to_run: u64,
+    steps_finished: u64,
 }
 
 impl Progress {
-    /// `total` = tasks of this file, `already` = finished before this run (resume).
-    pub fn new(total: usize, already: usize, quiet: bool) -> Progress {
+    /// `total` = tasks of this file, `already` = finished before this run (resume),
+    /// `steps_to_run` = quasistatic steps of the tasks this run will run.
+    pub fn new(total: usize, already: usize, steps_to_run: u64, quiet: bool) -> Progress {
         let tty = std::io::stderr().is_terminal();
         let bar = if !quiet && tty {
             let b = ProgressBar::with_draw_target(Some(total as u64), ProgressDrawTarget::stderr());
             b.set_style(
                 ProgressStyle::with_template(
-                    "{spinner} [{elapsed_precise}] [{bar:30}] {pos}/{len} tasks {msg} ETA {eta}",
+                    "{spinner} [{elapsed_precise}] [{bar:30}] {pos}/{len} tasks {msg}",
                 )
                 .expect("valid template")
                 .progress_chars("=> "),
@@ -42,6 +51,8 @@ impl Progress {
             failed: 0,
             start: Instant::now(),
             already,
+            steps_to_run,
+            steps_finished: 0,
         }
     }
 
@@ -50,27 +61,39 @@ impl Progress {
         n as f64 / self.start.elapsed().as_secs_f64().max(1e-9)
     }
 
-    /// One finished task (`label` describes it; `error` for a failure).
-    pub fn finished(&mut self, label: &str, ok: bool, wall: f64, error: Option<&str>) {
-        if ok {
+    /// Seconds left by the work-weighted estimate (module doc); NaN before any step finished.
+    pub fn eta(&self) -> f64 {
+        self.eta_after(self.start.elapsed().as_secs_f64())
+    }
+
+    /// The estimate after `elapsed` seconds of this run.
+    fn eta_after(&self, elapsed: f64) -> f64 {
+        if self.steps_finished == 0 {
+            return f64::NAN;
+        }
+        let left = self.steps_to_run.saturating_sub(self.steps_finished) as f64;
+        left * elapsed / self.steps_finished as f64
+    }
+
+    /// One finished task of `steps` quasistatic steps (`label` describes it; `error` for a
+    /// failure).
+    pub fn finished(&mut self, label: &str, steps: u64, wall: f64, error: Option<&str>) {
+        if error.is_none() {
             self.done += 1;
         } else {
             self.failed += 1;
         }
+        self.steps_finished += steps;
         let rate = self.rate();
-        let left = self.total.saturating_sub(self.done + self.failed);
-        let eta = if rate > 0.0 {
-            left as f64 / rate
-        } else {
-            f64::NAN
-        };
+        let eta = self.eta();
         if let Some(b) = &self.bar {
             b.set_position((self.done + self.failed) as u64);
             b.set_message(format!(
-                "({} done, {} failed, {:.2}/min)",
+                "({} done, {} failed, {:.2}/min) ETA {}",
                 self.done,
                 self.failed,
-                rate * 60.0
+                rate * 60.0,
+                fmt_secs(eta)
             ));
             if let Some(e) = error {
                 b.println(format!("failed: {label}: {e}"));
@@ -113,4 +136,23 @@ pub fn fmt_secs(s: f64) -> String {
         return "?".into();
     }
     indicatif::HumanDuration(std::time::Duration::from_secs_f64(s)).to_string()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Work-weighted: one long task of 3 000 steps done out of 4 000 after 600 s leaves 200 s,
+    /// whatever the task count (a count-based estimate would say 3 × 600 s for 3 of 4 tasks
+    /// left); nothing finished: no estimate.
+    #[test]
+    fn eta_is_weighted_by_steps() {
+        let mut p = Progress::new(4, 0, 4000, true);
+        assert!(p.eta_after(10.0).is_nan());
+        p.finished("long", 3000, 600.0, None);
+        assert_eq!(p.eta_after(600.0), 200.0);
+        p.finished("short", 400, 60.0, Some("failed"));
+        assert_eq!((p.done, p.failed), (1, 1));
+        assert_eq!(p.eta_after(680.0), 600.0 * 680.0 / 3400.0);
+    }
 }
