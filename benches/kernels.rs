@@ -8,7 +8,7 @@ use memsweep::drive::step::Mode;
 use memsweep::drive::Driver;
 use memsweep::measure::moduli::Hessian;
 use memsweep::measure::structure::rattlers;
-use memsweep::model::{ForceField, Packing, Potential};
+use memsweep::model::{Packing, Potential};
 use memsweep::simulate::{initial_state, task_pattern, Protocol, Task};
 use memsweep::Config;
 use std::hint::black_box;
@@ -26,16 +26,16 @@ fn kernels(cr: &mut Criterion) {
     let mut g = cr.benchmark_group("N2048");
     g.sample_size(20);
     g.bench_function("neighbor_build", |b| {
-        let mut ff = ForceField::new(potential, c.neighbors.skin);
+        let mut ff = c.force_field();
         b.iter(|| ff.list.build(black_box(&p)))
     });
     g.bench_function("force_evaluation", |b| {
-        let mut ff = ForceField::new(potential, c.neighbors.skin);
+        let mut ff = c.force_field();
         let (mut fx, mut fy) = (vec![0.0; p.n()], vec![0.0; p.n()]);
         b.iter(|| black_box(ff.compute(black_box(&p), &mut fx, &mut fy)))
     });
     g.bench_function("hessian_vector_product", |b| {
-        let mut ff = ForceField::new(potential, c.neighbors.skin);
+        let mut ff = c.force_field();
         let contacts = ff.contacts(&p);
         let h = Hessian::new(potential, p.n(), &contacts, &rattlers(p.n(), &contacts));
         let v: Vec<f64> = (0..2 * p.n()).map(|k| (k as f64 * 0.37).sin()).collect();
@@ -70,12 +70,7 @@ fn kernels(cr: &mut Criterion) {
         seed: 0,
         job_seed: 0,
     };
-    let pattern = task_pattern(
-        &c,
-        &task,
-        &p,
-        &mut ForceField::new(potential, c.neighbors.skin),
-    );
+    let pattern = task_pattern(&c, &task, &p, &mut c.force_field());
     g.bench_function("aqrd_step_ftol_1e-12", |b| {
         b.iter_batched(
             || {

@@ -593,6 +593,15 @@ impl Config {
         crate::model::box_length(self.system.n, self.system.phi)
     }
 
+    /// The force field a config describes: the pair law of `[system] alpha` (§2) with the
+    /// neighbor list's `[neighbors] skin`. The one constructor every command uses.
+    pub fn force_field(&self) -> crate::model::ForceField {
+        crate::model::ForceField::new(
+            crate::model::Potential::from_alpha(self.system.alpha),
+            self.neighbors.skin,
+        )
+    }
+
     /// The field grid size M actually used (§7).
     pub fn field_grid(&self) -> usize {
         crate::drive::field::grid_size(self.drive.field_grid, self.box_length())

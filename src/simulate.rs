@@ -11,9 +11,9 @@ use crate::measure::drops::{stress_drops, StressDrop};
 use crate::measure::loops::{measure_cycle, LoopMeasures};
 use crate::measure::memory::{lock, msd_per_cycle, msd_two_cycles, Lock};
 use crate::measure::moduli::{linear_response, LinearResponse, SolveOptions};
-use crate::minimize::{BranchFactor, Fire, FireParams};
+use crate::minimize::{BranchFactor, Fire};
 use crate::model::structure::rattlers;
-use crate::model::{ForceField, Packing, Potential};
+use crate::model::{ForceField, Packing};
 use crate::rng::{stream, Stream};
 use serde::{Deserialize, Serialize};
 use std::sync::atomic::AtomicBool;
@@ -215,17 +215,6 @@ pub fn protocol_step(config: &Config, protocol: Protocol) -> f64 {
     }
 }
 
-fn fire_for(config: &Config) -> Fire {
-    Fire::new(FireParams::from_config(&config.minimizer))
-}
-
-fn force_field(config: &Config) -> ForceField {
-    ForceField::new(
-        Potential::from_alpha(config.system.alpha),
-        config.neighbors.skin,
-    )
-}
-
 /// The inherent state of a seed (§4): uniform random positions from the packing stream, then
 /// FIRE at fixed box to ftol. Returns the state and the quench's iterations.
 pub fn initial_state(
@@ -238,7 +227,7 @@ pub fn initial_state(
         let mut rng = stream(job_seed, seed, Stream::Packing);
         Packing::random(config.system.n, config.system.phi, &mut rng)
     };
-    let mut ff = force_field(config);
+    let mut ff = config.force_field();
     quench(
         config,
         start,
@@ -258,7 +247,7 @@ fn quench(
     stop: Option<&AtomicBool>,
     stage: &str,
 ) -> Result<(Packing, u64), SimError> {
-    let mut fire = fire_for(config);
+    let mut fire = Fire::from_config(&config.minimizer);
     fire.params.max_iterations = config.quench.max_iterations;
     let mut p = start.clone();
     let stats = fire.minimize(&mut p, ff, None, stop);
@@ -385,7 +374,7 @@ pub fn simulate_with(
     let ftol = config.minimizer.ftol;
 
     // §4: the initial state (seeded quench, or a given configuration minimized if needed).
-    let mut ff = force_field(config);
+    let mut ff = config.force_field();
     let (initial, quench_iterations) = match opts.initial {
         Some(p) => quench(
             config,
@@ -466,7 +455,7 @@ pub fn simulate_with(
     let msd2 = msd_two_cycles(&snapshots);
     let lock = lock(&msd, &msd2);
     let last = snapshots.last().expect("at least one cycle").clone();
-    let mut ff_end = force_field(config);
+    let mut ff_end = config.force_field();
     let end = summarize_state(&last, &mut ff_end);
     let response_end = response(config, &last, &mut ff_end, pattern.as_ref());
 

@@ -16,7 +16,7 @@ use crate::config::Config;
 use crate::drive::step::{step_error, Mode};
 use crate::drive::Driver;
 use crate::measure::moduli::{linear_response, SolveOptions};
-use crate::model::{ForceField, Potential};
+use crate::model::Potential;
 use crate::simulate::{initial_state, task_pattern, Protocol, Task};
 use serde_json::json;
 use std::path::Path;
@@ -121,7 +121,7 @@ pub fn bench(args: &BenchArgs) -> Result<BenchReport, CommandError> {
     let n = p0.n();
 
     // Static force evaluation on the inherent state.
-    let mut ff = ForceField::new(potential, c.neighbors.skin);
+    let mut ff = c.force_field();
     let (mut fx, mut fy) = (vec![0.0; n], vec![0.0; n]);
     ff.compute(&p0, &mut fx, &mut fy);
     let reps = (20_000_000 / n).max(10);
@@ -186,7 +186,7 @@ pub fn bench(args: &BenchArgs) -> Result<BenchReport, CommandError> {
         seed: 0,
         job_seed: 0,
     };
-    let mut ff2 = ForceField::new(potential, c.neighbors.skin);
+    let mut ff2 = c.force_field();
     let pattern = task_pattern(&c, &task, &p0, &mut ff2);
     let mut d2 = Driver::from_config(
         &c,
@@ -211,7 +211,7 @@ pub fn bench(args: &BenchArgs) -> Result<BenchReport, CommandError> {
 
     // Exact moduli.
     say("exact moduli ...");
-    let mut ff3 = ForceField::new(potential, c.neighbors.skin);
+    let mut ff3 = c.force_field();
     let contacts = ff3.contacts(&p0);
     let t = Instant::now();
     let lr = linear_response(

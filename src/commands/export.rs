@@ -14,11 +14,8 @@
 
 use super::CommandError;
 use crate::config::Config;
-use crate::drive::field::{Pattern, WhiteNoise};
 use crate::error::InputError;
-use crate::model::structure::rattlers;
-use crate::model::{ForceField, Packing, Potential};
-use crate::rng::{stream, Stream};
+use crate::model::Packing;
 use crate::simulate::Protocol;
 use crate::store::schema::{FLOAT_FIELDS, INT_FIELDS};
 use crate::store::{Status, SweepFile};
@@ -262,28 +259,12 @@ fn task_xyz(f: &SweepFile, r: usize, config: &Config) -> Result<String, CommandE
     };
     let initial = packing(&ini, 0.0);
     let pattern = match (task.protocol, task.xi) {
-        (Protocol::Aqrd, Some(xi)) => {
-            let m = if config.drive.field_grid == 0 {
-                (box_l.round() as usize).max(4)
-            } else {
-                config.drive.field_grid
-            };
-            let mut rng = stream(task.job_seed, task.seed, Stream::FieldNoise);
-            let noise = WhiteNoise::draw(m, &mut rng);
-            let mut ff = ForceField::new(
-                Potential::from_alpha(config.system.alpha),
-                config.neighbors.skin,
-            );
-            let contacts = ff.contacts(&initial);
-            let rattler = rattlers(n, &contacts);
-            Some(Pattern::generate(
-                &noise,
-                box_l,
-                xi,
-                &initial.real_positions_wrapped(),
-                &rattler,
-            ))
-        }
+        (Protocol::Aqrd, Some(_)) => Some(crate::simulate::task_pattern(
+            config,
+            task,
+            &initial,
+            &mut config.force_field(),
+        )),
         _ => None,
     };
     let pat = pattern.as_ref().map(|p| (&p.cx[..], &p.cy[..]));

@@ -162,14 +162,14 @@ pub fn plan(
 /// minimizer options. Returns (cost, description).
 pub fn measure(job: &LoadedJob) -> Result<(StepCost, String), CommandError> {
     use crate::drive::step::Mode;
-    use crate::model::{ForceField, Potential};
+
     let c = &job.config;
     eprintln!(
         "memsweep plan: measuring the cost per step at N = {} (quench, then 60 AQS and 60 AQRD steps) ...",
         c.system.n
     );
     let (p, _) = crate::simulate::initial_state(c, job.job.job_seed, 0, None)?;
-    let ff = || ForceField::new(Potential::from_alpha(c.system.alpha), c.neighbors.skin);
+    let ff = || c.force_field();
     let (aqs_ms, aqs_it) = time_steps(
         job,
         &p,

@@ -41,8 +41,8 @@ use crate::minimize::branch::{
     DISPLACEMENT_FACTOR,
 };
 use crate::minimize::newton::FactorCache;
-use crate::minimize::{Fire, FireParams, FireStats};
-use crate::model::{ForceField, Packing, Potential};
+use crate::minimize::{Fire, FireStats};
+use crate::model::{ForceField, Packing};
 use std::sync::atomic::AtomicBool;
 
 /// Relative rounding allowance of the energy balance (module doc).
@@ -176,14 +176,10 @@ impl Driver {
 
     /// The driver a config describes: its potential, neighbor skin, minimizer and options.
     pub fn from_config(config: &Config, packing: Packing, mode: Mode) -> Driver {
-        let ff = ForceField::new(
-            Potential::from_alpha(config.system.alpha),
-            config.neighbors.skin,
-        );
         let mut d = Driver::new(
             packing,
-            ff,
-            Fire::new(FireParams::from_config(&config.minimizer)),
+            config.force_field(),
+            Fire::from_config(&config.minimizer),
             mode,
         );
         d.options = DriverOptions {

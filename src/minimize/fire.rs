@@ -108,6 +108,11 @@ const POLISH_CG_MAX_ITERATIONS: usize = 20_000;
 const VELOCITY_REPROJECT_INTERVAL: u64 = 64;
 
 impl Fire {
+    /// FIRE with the configured parameters (`[minimizer]`).
+    pub fn from_config(m: &MinimizerConfig) -> Fire {
+        Fire::new(FireParams::from_config(m))
+    }
+
     pub fn new(params: FireParams) -> Fire {
         Fire {
             params,
