@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Are two memsweep binaries bit-identical in their results? For refactors that must not change a
-# number (CONTRIBUTING.md): runs an AQS and an AQRD task of the small preset above yielding, a run
+# number (README, Development): runs an AQS and an AQRD task of the small preset above yielding, a run
 # from the AQS file's last snapshot (--initial), and the embedded quick sweep with each binary, and
 # compares every dataset and attribute exactly (h5diff -d 0), except the wall times and the
 # provenance attributes that name the time and commit (created, git_commit).
