@@ -29,7 +29,7 @@ fn sha(path: &Path) -> Vec<u8> {
 fn a_second_writer_is_refused_while_the_first_runs() {
     let _g = mpi_lock();
     let d = scratch("contested");
-    // Long enough (a few seconds) to be running when the second sweep starts.
+    // Long enough (a few seconds) to be still running when the test holds it.
     let job = d.join("long.toml");
     std::fs::write(
         &job,
@@ -42,7 +42,8 @@ fn a_second_writer_is_refused_while_the_first_runs() {
     let out = d.join("twice.h5");
     let mut first = mpirun(2);
     first.arg("sweep").arg(&job).arg("-o").arg(&out);
-    let mut child = spawn_tagged(first, &format!("contested-{}", std::process::id()));
+    let tag = format!("contested-{}", std::process::id());
+    let mut child = spawn_tagged(first, &tag);
     let lock = d.join("twice.h5.lock");
     let t0 = Instant::now();
     while !(lock.exists() && out.exists()) {
@@ -52,6 +53,22 @@ fn a_second_writer_is_refused_while_the_first_runs() {
         );
         std::thread::sleep(Duration::from_millis(20));
     }
+    // The first sweep is held (SIGSTOP to mpirun and its ranks: a stopped writer is alive and
+    // keeps its lock) while the second tries, so that the outcome does not depend on how fast
+    // the machine runs the first one; then it goes on.
+    let signal_all = |sig| {
+        for p in tagged_processes(&tag) {
+            // SAFETY: a plain signal to a process this test started.
+            unsafe {
+                libc::kill(p, sig);
+            }
+        }
+    };
+    signal_all(libc::SIGSTOP);
+    assert!(
+        lock.exists(),
+        "the first sweep finished before it could be held; lengthen the job"
+    );
     let second = memsweep()
         .arg("sweep")
         .arg(&job)
@@ -59,6 +76,7 @@ fn a_second_writer_is_refused_while_the_first_runs() {
         .arg(&out)
         .output()
         .unwrap();
+    signal_all(libc::SIGCONT);
     let err = String::from_utf8_lossy(&second.stderr);
     let first_status = child.wait().unwrap();
     assert!(first_status.success(), "the first sweep fails");
