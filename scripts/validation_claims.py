@@ -89,6 +89,29 @@ def pm(m, h, d=3):
     return f"{fmt(m, d)} ± {fmt(h, 2)}"
 
 
+def loglog_interp(e, table):
+    """The AQS value at effective strain e: linear interpolation of ln y on ln e between the
+    two AQS amplitudes around e (NaN outside the AQS range or where a value is not positive)."""
+    pts = sorted((k, v) for k, v in table.items() if math.isfinite(v))
+    for (e0, y0), (e1, y1) in zip(pts, pts[1:]):
+        if e0 <= e <= e1:
+            if y0 <= 0 or y1 <= 0:
+                return math.nan
+            w = math.log(e / e0) / math.log(e1 / e0)
+            return math.exp((1 - w) * math.log(y0) + w * math.log(y1))
+    if pts and any(abs(e / k - 1) < 1e-9 for k, _ in pts):
+        return dict(pts)[min(pts, key=lambda kv: abs(kv[0] - e))[0]]
+    return math.nan
+
+
+def nearest_log(e, keys):
+    """The key nearest to e on a log scale, if within a factor 1.5 (else None)."""
+    if not keys:
+        return None
+    k = min(keys, key=lambda k: abs(math.log(k / e)))
+    return k if abs(math.log(k / e)) < math.log(1.5) else None
+
+
 def ks_2samp(a, b):
     """Two-sample Kolmogorov–Smirnov statistic D and its asymptotic p-value
     (Q_KS(λ) = 2 Σ (−1)^{k−1} exp(−2k²λ²), λ = (√m + 0.12 + 0.11/√m)·D, m = n₁n₂/(n₁+n₂);
@@ -211,11 +234,12 @@ def fit_power(sw, mask, values, scale, emax):
 
 def claim3(sw):
     print("## 3. √κ₀·γ̃₀ and Ĩ collapse onto AQS; γ₀ ∝ e², I ∝ e³ at small amplitude\n")
-    print("Seed means with their t intervals, and the ratio of the AQRD mean to the AQS mean at "
-          "the same effective strain (within 10 %; 1 = collapse).\n")
+    print("Seed means with their t intervals, and the ratio of the AQRD mean to the AQS curve at "
+          "the same effective strain (the AQS seed means interpolated log-log between the two "
+          "AQS amplitudes around e; 1 = collapse).\n")
     print("| protocol | e | √κ₀·γ̃₀ | ratio to AQS | Ĩ | ratio to AQS | locked seeds |\n"
           "|---|---|---|---|---|---|---|")
-    aqs = {}
+    aqs_g, aqs_i = {}, {}
     for label, mask in sw.groups():
         for a in sw.amplitudes(mask):
             m = mask & (sw.amplitude == a)
@@ -223,10 +247,11 @@ def claim3(sw):
             g = mean_ci(sw.g0[m])
             i = mean_ci(sw.i[m])
             if label == "AQS":
-                aqs[e] = (g[0], i[0])
-            near = [k for k in aqs if abs(k / e - 1) < 0.1]
-            rg = g[0] / aqs[near[0]][0] if near and label != "AQS" else math.nan
-            ri = i[0] / aqs[near[0]][1] if near and label != "AQS" else math.nan
+                aqs_g[e], aqs_i[e] = g[0], i[0]
+                rg = ri = math.nan
+            else:
+                rg = g[0] / loglog_interp(e, aqs_g)
+                ri = i[0] / loglog_interp(e, aqs_i)
             locked = int(np.sum(sw.lock_period[m] > 0))
             print(f"| {label} | {fmt(e)} | {pm(g[0], g[1])} | {fmt(rg)} | "
                   f"{pm(i[0], i[1])} | {fmt(ri)} | {locked}/{int(np.sum(m))} |")
@@ -289,10 +314,10 @@ def claim5(sw):
 def claim6(sw):
     print("## 6. Last-cycle stress-drop sizes collapse under the same rescaling\n")
     print("Drops of the last cycle pooled over seeds: AQS |Δσ|, AQRD |Δσ̃|/√κ₀; quartiles, and "
-          "the two-sample Kolmogorov–Smirnov test of each AQRD distribution against AQS at the "
-          "same effective strain (within 10 %).\n")
-    print("| protocol | e | drops | q1 | median | q3 | KS D vs AQS | p |\n"
-          "|---|---|---|---|---|---|---|---|")
+          "the two-sample Kolmogorov–Smirnov test of each AQRD distribution against the AQS one at "
+          "the nearest effective strain (on a log scale, within a factor 1.5; its e is given).\n")
+    print("| protocol | e | drops | q1 | median | q3 | AQS e compared | KS D | p |\n"
+          "|---|---|---|---|---|---|---|---|---|")
     aqs = {}
     for label, mask in sw.groups():
         for a in sw.amplitudes(mask):
@@ -301,14 +326,14 @@ def claim6(sw):
             e = float(np.mean(sw.e[rows]))
             if label == "AQS":
                 aqs[e] = pooled
-            d, p = math.nan, math.nan
+            d, p, near = math.nan, math.nan, None
             if label != "AQS" and len(pooled):
-                near = [k for k in aqs if abs(k / e - 1) < 0.1]
-                if near:
-                    d, p = ks_2samp(pooled, aqs[near[0]])
+                near = nearest_log(e, [k for k in aqs if len(aqs[k])])
+                if near is not None:
+                    d, p = ks_2samp(pooled, aqs[near])
             q = np.percentile(pooled, [25, 50, 75]) if len(pooled) else [math.nan] * 3
             print(f"| {label} | {fmt(e)} | {len(pooled)} | {fmt(q[0])} | {fmt(q[1])} | "
-                  f"{fmt(q[2])} | {fmt(d)} | {fmt(p, 2)} |")
+                  f"{fmt(q[2])} | {fmt(near)} | {fmt(d)} | {fmt(p, 2)} |")
     print()
 
 
