@@ -144,7 +144,8 @@ class Sweep:
         self.amplitude = g("tasks/amplitude")
         self.seed = g("tasks/seed")
         for k in ["sigma_max", "gamma_0", "loop_area", "kappa0", "kappa_end",
-                  "pattern_variance_end", "pattern_variance0_aqs", "lock_cycle",
+                  "pattern_variance_end", "pattern_variance0", "pattern_variance0_aqs",
+                  "lock_cycle",
                   "lock_period", "stress_drops_last_cycle"]:
             setattr(self, k, g("summary/" + k))
         self.msd = f["msd"][:][done]
@@ -297,17 +298,19 @@ def claim4(sw):
 
 def claim5(sw):
     print("## 5. 𝔉/𝔉₀^AQS and κ at the end of the run: constant below e ≈ 0.04, changing above\n")
-    print("Per task 𝔉(end)/𝔉₀^AQS and κ(end)/κ₀ (AQRD), mean ± t interval over seeds.\n")
-    print("| protocol | e | 𝔉(end)/𝔉₀^AQS | κ(end)/κ₀ |\n|---|---|---|---|")
+    print("Per task 𝔉(end)/𝔉₀^AQS, the change of 𝔉 over the run 𝔉(end)/𝔉₀, and κ(end)/κ₀ "
+          "(AQRD), mean ± t interval over seeds.\n")
+    print("| protocol | e | 𝔉(end)/𝔉₀^AQS | 𝔉(end)/𝔉₀ | κ(end)/κ₀ |\n|---|---|---|---|---|")
     for label, mask in sw.groups():
         if label == "AQS":
             continue
         for a in sw.amplitudes(mask):
             m = mask & (sw.amplitude == a)
             f = mean_ci(sw.pattern_variance_end[m] / sw.pattern_variance0_aqs[m])
+            f0 = mean_ci(sw.pattern_variance_end[m] / sw.pattern_variance0[m])
             k = mean_ci(sw.kappa_end[m] / sw.kappa0[m])
             print(f"| {label} | {fmt(float(np.mean(sw.e[m])))} | {pm(f[0], f[1])} | "
-                  f"{pm(k[0], k[1])} |")
+                  f"{pm(f0[0], f0[1])} | {pm(k[0], k[1])} |")
     print()
 
 
