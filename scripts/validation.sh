@@ -22,5 +22,14 @@ if [[ ${SKIP_SWEEP:-0} != 1 ]]; then
 fi
 "$BIN" status "$OUT"
 "$BIN" report "$OUT" -o docs/validation
-python3 scripts/validation_claims.py "$OUT" docs/validation > docs/validation/claims.md
+# A Python with h5py and numpy (scripts/bootstrap.sh installs python3-h5py): $PYTHON, else the
+# first of python3 and /usr/bin/python3 that has them.
+PY=${PYTHON:-}
+if [[ -z $PY ]]; then
+  for p in python3 /usr/bin/python3; do
+    if "$p" -c 'import h5py, numpy' 2>/dev/null; then PY=$p; break; fi
+  done
+fi
+[[ -n $PY ]] || { echo "memsweep: no python3 with h5py and numpy (apt-get install python3-h5py)" >&2; exit 1; }
+"$PY" scripts/validation_claims.py "$OUT" docs/validation > docs/validation/claims.md
 echo "memsweep: docs/validation/ written from $OUT"

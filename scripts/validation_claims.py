@@ -247,12 +247,16 @@ def claim3(sw):
             e = float(np.mean(sw.e[m]))
             g = mean_ci(sw.g0[m])
             i = mean_ci(sw.i[m])
+            # Means at round-off (a reversible loop in every seed) are not compared.
+            g_ok = g[0] > RESOLVED * e
+            i_ok = i[0] > RESOLVED * e * float(np.mean(sw.s[m]))
             if label == "AQS":
-                aqs_g[e], aqs_i[e] = g[0], i[0]
+                aqs_g[e] = g[0] if g_ok else math.nan
+                aqs_i[e] = i[0] if i_ok else math.nan
                 rg = ri = math.nan
             else:
-                rg = g[0] / loglog_interp(e, aqs_g)
-                ri = i[0] / loglog_interp(e, aqs_i)
+                rg = g[0] / loglog_interp(e, aqs_g) if g_ok else math.nan
+                ri = i[0] / loglog_interp(e, aqs_i) if i_ok else math.nan
             locked = int(np.sum(sw.lock_period[m] > 0))
             print(f"| {label} | {fmt(e)} | {pm(g[0], g[1])} | {fmt(rg)} | "
                   f"{pm(i[0], i[1])} | {fmt(ri)} | {locked}/{int(np.sum(m))} |")
