@@ -689,7 +689,7 @@ fn plan_queue(file: &SweepFile, args: &SweepArgs) -> Result<(Plan, usize), Comma
                 || (args.retry_failed && statuses[r] == Status::Failed)
         })
         .collect();
-    let cost = |r: usize| crate::drive::cycle::task_steps(file.layout.k[r], file.layout.cycles);
+    let cost = |r: usize| file.layout.steps(r);
     queue.sort_by(|&a, &b| cost(b).cmp(&cost(a)).then(a.cmp(&b)));
     let finished = statuses
         .iter()
@@ -723,7 +723,7 @@ fn run_master(
     });
     let (plan, finished_before) = plan_queue(file, args)?;
     summary.finished_before = finished_before;
-    let steps = |r: usize| crate::drive::cycle::task_steps(file.layout.k[r], file.layout.cycles);
+    let steps = |r: usize| file.layout.steps(r);
     let to_run: u128 = plan.queue.iter().map(|&r| steps(r)).sum();
     let mut progress = Progress::new(
         summary.rows,

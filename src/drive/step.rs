@@ -450,9 +450,9 @@ impl Driver {
                     stats: FireStats {
                         termination: Termination::Converged,
                         iterations: evaluations - 1,
-                        max_force: ch.fmax2.sqrt(),
-                        evaluation: ch.evaluation,
-                        force_along_pattern: ch.force_along_pattern,
+                        max_force: ch.residual.fmax2.sqrt(),
+                        evaluation: ch.residual.evaluation,
+                        force_along_pattern: ch.residual.force_along_pattern,
                         hessian_products: 0,
                     },
                     method: if evaluations == 1 {

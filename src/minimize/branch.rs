@@ -35,7 +35,7 @@ use super::newton::{complete_step, rattler_blocks};
 use crate::model::hessian::Hessian;
 use crate::model::structure::rattlers;
 use crate::model::sums::dot;
-use crate::model::{Evaluation, ForceField, Packing};
+use crate::model::{ForceField, Packing};
 
 /// An iteration that multiplies max|F| by more than this diverges: not the branch's basin.
 pub const CHORD_FAIL_RATIO: f64 = 2.0;
@@ -169,10 +169,8 @@ pub struct Chord {
     pub worst_ratio: f64,
     /// Iterations (search directions) made.
     pub iterations: usize,
-    /// Max |F_i|² (projected) at the final positions, with their evaluation and ⟨F|c⟩.
-    pub fmax2: f64,
-    pub evaluation: Evaluation,
-    pub force_along_pattern: f64,
+    /// The forces at the final positions.
+    pub residual: super::Residual,
 }
 
 /// Projects F ⊥ c in place (if constrained); returns (max_i |F_i|², ⟨F|c⟩ of the full force).
@@ -234,9 +232,7 @@ pub fn chord(
         evaluations: 0,
         worst_ratio: 0.0,
         iterations: 0,
-        fmax2,
-        evaluation,
-        force_along_pattern: fc,
+        residual: start,
     };
     let mut b = vec![0.0; 2 * n];
     let rattler: Vec<bool> = (0..n).map(|i| !bf.h.is_active(i)).collect();
@@ -363,8 +359,10 @@ pub fn chord(
     if out.converged {
         out.stop = ChordStop::Converged;
     }
-    out.fmax2 = fmax2;
-    out.evaluation = evaluation;
-    out.force_along_pattern = fc;
+    out.residual = super::Residual {
+        fmax2,
+        evaluation,
+        force_along_pattern: fc,
+    };
     out
 }

@@ -196,11 +196,7 @@ impl Fire {
                 );
                 tally.hessian_products += pol.hessian_products;
                 tally.extra_evaluations += pol.evaluations;
-                res = Residual {
-                    fmax2: pol.fmax2,
-                    evaluation: pol.evaluation,
-                    force_along_pattern: pol.force_along_pattern,
-                };
+                res = pol.residual;
                 if pol.converged {
                     return tally.stats(Termination::Converged, it, &res);
                 }

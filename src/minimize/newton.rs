@@ -27,7 +27,7 @@
 use super::branch::{project_force as project, BranchFactor};
 use crate::model::hessian::Hessian;
 use crate::model::structure::rattlers;
-use crate::model::{Evaluation, ForceField, Packing};
+use crate::model::{ForceField, Packing};
 
 /// Newton steps per polish attempt (damped steps near an instability need more than the
 /// two or three of the quadratic regime).
@@ -89,11 +89,8 @@ pub struct Polish {
     pub evaluations: u64,
     /// Hessian-vector products (CG iterations) made.
     pub hessian_products: u64,
-    /// Max |F_i|² (projected) at the final positions.
-    pub fmax2: f64,
-    pub evaluation: Evaluation,
-    /// ⟨F|c⟩ at the final positions.
-    pub force_along_pattern: f64,
+    /// The forces at the final positions.
+    pub residual: super::Residual,
 }
 
 /// The blocks Kᵢ⁺ of the rattlers' Newton steps, which the Hessian leaves out (their forces
@@ -226,9 +223,7 @@ pub fn polish(
         moved: false,
         evaluations: 0,
         hessian_products: 0,
-        fmax2,
-        evaluation,
-        force_along_pattern: fc,
+        residual: start,
     };
     let (mut x0, mut y0) = (vec![0.0; n], vec![0.0; n]);
     for _ in 0..MAX_NEWTON_STEPS {
@@ -321,16 +316,20 @@ pub fn polish(
             project(fx, fy, constraint);
             break;
         }
-        out.fmax2 = fmax2;
-        out.evaluation = evaluation;
-        out.force_along_pattern = fc;
+        out.residual = super::Residual {
+            fmax2,
+            evaluation,
+            force_along_pattern: fc,
+        };
         if fmax2 < ftol * ftol {
             out.converged = true;
             return out;
         }
     }
-    out.fmax2 = fmax2;
-    out.evaluation = evaluation;
-    out.force_along_pattern = fc;
+    out.residual = super::Residual {
+        fmax2,
+        evaluation,
+        force_along_pattern: fc,
+    };
     out
 }

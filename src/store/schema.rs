@@ -333,6 +333,11 @@ impl Layout {
         self.tasks.len()
     }
 
+    /// Quasistatic steps of row r's task (`drive::cycle::task_steps`).
+    pub fn steps(&self, r: usize) -> u128 {
+        crate::drive::cycle::task_steps(self.k[r], self.cycles)
+    }
+
     pub fn curve_total(&self) -> u64 {
         self.curve_offset
             .last()
