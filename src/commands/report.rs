@@ -4,7 +4,7 @@
 
 use super::CommandError;
 use crate::error::InputError;
-use crate::report::{write_report, ReportError};
+use crate::report::{write_report, Report, ReportError, Written};
 use crate::store::SweepFile;
 use std::fmt::Write as _;
 use std::io::Write as _;
@@ -49,36 +49,52 @@ pub fn run(args: &ReportArgs) -> Result<(), CommandError> {
     let Some(first) = args.inputs.first() else {
         return Err(InputError::new("command line", "FILE", "give at least one sweep file").into());
     };
-    // Several files: combined into a temporary file (removed afterwards), then reported.
-    let combined = if args.inputs.len() == 1 {
-        None
-    } else {
-        std::fs::create_dir_all(dir)
-            .map_err(|e| CommandError::Other(format!("{}: cannot create: {e}", dir.display())))?;
-        let tmp = dir.join(format!(".combined-{}.h5", std::process::id()));
-        let _ = std::fs::remove_file(&tmp);
-        let files: Vec<SweepFile> = args
-            .inputs
-            .iter()
-            .map(|p| SweepFile::open_read(p))
-            .collect::<Result<_, _>>()?;
-        if let Err(e) = crate::store::merge::combine(&files, &tmp, super::utc_now()) {
-            let _ = std::fs::remove_file(&tmp);
-            return Err(e.into());
-        }
-        Some(tmp)
-    };
-    struct Remove(Option<PathBuf>);
-    impl Drop for Remove {
-        fn drop(&mut self) {
-            if let Some(p) = &self.0 {
-                let _ = std::fs::remove_file(p);
-            }
-        }
-    }
+    let combined = combine_inputs(args)?;
     let _cleanup = Remove(combined.clone());
     let file = SweepFile::open_read(combined.as_deref().unwrap_or(first))?;
     let (report, written) = write_report(&file, dir)?;
+    // A closed pipe (`| head`) is not an error of the report: everything is written already.
+    let _ = std::io::stdout().write_all(console_summary(args, &report, &written).as_bytes());
+    Ok(())
+}
+
+/// Removes the temporary combined file (if any) when dropped.
+struct Remove(Option<PathBuf>);
+
+impl Drop for Remove {
+    fn drop(&mut self) {
+        if let Some(p) = &self.0 {
+            let _ = std::fs::remove_file(p);
+        }
+    }
+}
+
+/// Several input files are combined (as `memsweep merge` would) into a temporary file in the
+/// output directory, which is returned; one input is reported as it is (None).
+fn combine_inputs(args: &ReportArgs) -> Result<Option<PathBuf>, CommandError> {
+    if args.inputs.len() == 1 {
+        return Ok(None);
+    }
+    let dir = &args.output_dir;
+    std::fs::create_dir_all(dir)
+        .map_err(|e| CommandError::Other(format!("{}: cannot create: {e}", dir.display())))?;
+    let tmp = dir.join(format!(".combined-{}.h5", std::process::id()));
+    let _ = std::fs::remove_file(&tmp);
+    let files: Vec<SweepFile> = args
+        .inputs
+        .iter()
+        .map(|p| SweepFile::open_read(p))
+        .collect::<Result<_, _>>()?;
+    if let Err(e) = crate::store::merge::combine(&files, &tmp, super::utc_now()) {
+        let _ = std::fs::remove_file(&tmp);
+        return Err(e.into());
+    }
+    Ok(Some(tmp))
+}
+
+/// What `memsweep report` prints: the rows used, the seeds per group, warnings, panels
+/// without data and the files written.
+fn console_summary(args: &ReportArgs, report: &Report, written: &Written) -> String {
     let mut out = String::new();
     let _ = writeln!(
         out,
@@ -88,11 +104,11 @@ pub fn run(args: &ReportArgs) -> Result<(), CommandError> {
             .map(|p| p.display().to_string())
             .collect::<Vec<_>>()
             .join(" + "),
-        report.rows_done,
-        report.rows_total,
-        report.rows_pending,
-        report.rows_running,
-        report.rows_failed
+        report.rows.done,
+        report.rows.total,
+        report.rows.pending,
+        report.rows.running,
+        report.rows.failed
     );
     let _ = writeln!(out, "seeds used per group (done / rows):");
     for g in &report.groups {
@@ -100,15 +116,15 @@ pub fn run(args: &ReportArgs) -> Result<(), CommandError> {
             "ok" => String::new(),
             f => format!("  [{f}]"),
         };
-        if g.failed > 0 {
-            flag += &format!("  ({} failed)", g.failed);
+        if g.status.failed > 0 {
+            flag += &format!("  ({} failed)", g.status.failed);
         }
         let _ = writeln!(
             out,
             "  {:<44} {:>4} / {:<4}{flag}",
             g.key.label(),
-            g.done,
-            g.total
+            g.status.done,
+            g.status.total
         );
     }
     for n in &report.notes {
@@ -121,7 +137,5 @@ pub fn run(args: &ReportArgs) -> Result<(), CommandError> {
     for f in &written.files {
         let _ = writeln!(out, "  {}", f.display());
     }
-    // A closed pipe (`| head`) is not an error of the report: everything is written already.
-    let _ = std::io::stdout().write_all(out.as_bytes());
-    Ok(())
+    out
 }

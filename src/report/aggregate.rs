@@ -36,8 +36,9 @@
 
 use super::ReportError;
 use crate::drive::Schedule;
-use crate::simulate::Protocol;
-use crate::store::{Provenance, Status, SweepFile};
+use crate::simulate::{Curve, Protocol};
+use crate::store::schema::{FLOAT_FIELDS, INT_FIELDS};
+use crate::store::{Layout, Provenance, Status, SweepFile};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha20Rng;
 use statrs::distribution::{ContinuousCDF, StudentsT};
@@ -344,11 +345,7 @@ pub struct Group {
     /// Seeds of `rows`.
     pub seeds: Vec<u64>,
     /// Rows of the group in the file, by status.
-    pub total: usize,
-    pub done: usize,
-    pub failed: usize,
-    pub running: usize,
-    pub pending: usize,
+    pub status: RowCounts,
     /// Σ `summary/steps_redone` over the done rows: steps whose first result broke an
     /// invariant (§12) and were redone by plain FIRE.
     pub steps_redone: u64,
@@ -374,6 +371,37 @@ pub struct Group {
     /// data): MSD spans decades between seeds, so the median and quartiles describe it where a
     /// mean's t interval would cross zero on a log axis.
     pub msd_quartiles: Vec<(f64, f64, f64)>,
+    /// The seed-averaged last cycle (None without curves in the file or done rows).
+    pub last_cycle: Option<LoopAverage>,
+    /// All cycles of the lowest done seed (None without curves).
+    pub first_seed: Option<SeedCycles>,
+    /// Last-cycle stress-drop sizes |Δσ| (|Δσ̃| for AQRD) of the done rows, pooled (finite,
+    /// positive).
+    pub drop_sizes: Vec<f64>,
+}
+
+/// Rows by status.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct RowCounts {
+    pub total: usize,
+    pub pending: usize,
+    pub running: usize,
+    pub done: usize,
+    pub failed: usize,
+}
+
+impl RowCounts {
+    /// The counts of `status`.
+    pub fn of(status: &[Status]) -> RowCounts {
+        let count = |s: Status| status.iter().filter(|&&x| x == s).count();
+        RowCounts {
+            total: status.len(),
+            pending: count(Status::Pending),
+            running: count(Status::Running),
+            done: count(Status::Done),
+            failed: count(Status::Failed),
+        }
+    }
 }
 
 /// The decay rate λ of MSD(t, t−1) ≈ A e^(−λt) of one task: least squares of ln MSD on t over the
@@ -406,7 +434,7 @@ impl Group {
 
     /// "ok" (≥ 2 seeds), "single_seed" (1: no interval) or "no_data" (no done row).
     pub fn flag(&self) -> &'static str {
-        match self.done {
+        match self.status.done {
             0 => "no_data",
             1 => "single_seed",
             _ => "ok",
@@ -455,12 +483,8 @@ pub struct Report {
     pub n: usize,
     pub cycles: usize,
     pub record_curve: bool,
-    /// Rows by status: pending, running, done, failed.
-    pub rows_total: usize,
-    pub rows_pending: usize,
-    pub rows_running: usize,
-    pub rows_done: usize,
-    pub rows_failed: usize,
+    /// Rows of the file by status.
+    pub rows: RowCounts,
     pub groups: Vec<Group>,
     pub xis: Vec<XiSummary>,
     pub kappa0_fit: Option<PowerLaw>,
@@ -481,7 +505,7 @@ impl Report {
             .iter()
             .filter(|g| {
                 g.key.protocol == protocol
-                    && g.done > 0
+                    && g.status.done > 0
                     && (protocol == Protocol::Aqs
                         || g.key.xi.map(f64::to_bits) == xi.map(f64::to_bits))
             })
@@ -718,76 +742,119 @@ fn power_law(pairs: &PairsByXi, table: BootstrapTable) -> Option<PowerLaw> {
     })
 }
 
-/// The summary columns the report uses, read once.
+/// The summary columns the report reads, each once and by its name in the store's own field
+/// list ([`FLOAT_FIELDS`], [`INT_FIELDS`]), as typed vectors indexed by row.
 struct Columns {
-    cols: BTreeMap<&'static str, Vec<f64>>,
-    drops: Vec<u64>,
-    redone: Vec<u64>,
+    box_l: Vec<f64>,
+    strain_amplitude: Vec<f64>,
+    sigma_max: Vec<f64>,
+    sigma_center: Vec<f64>,
+    gamma_0: Vec<f64>,
+    loop_area: Vec<f64>,
+    mu0: Vec<f64>,
+    mu0_aqs: Vec<f64>,
+    kappa0: Vec<f64>,
+    pattern_variance0: Vec<f64>,
+    pattern_variance0_aqs: Vec<f64>,
+    mu_end: Vec<f64>,
+    kappa_end: Vec<f64>,
+    pattern_variance_end: Vec<f64>,
+    lock_cycle: Vec<f64>,
+    stress_drops: Vec<u64>,
+    steps_redone: Vec<u64>,
     lock_period: Vec<u64>,
+    /// MSD(t, t−1), rows × T, row-major.
+    msd: Vec<f64>,
     /// Per row, [`msd_decay_rate`].
     msd_decay: Vec<f64>,
 }
 
-const COLUMNS: &[&str] = &[
-    "box_l",
-    "strain_amplitude",
-    "sigma_max",
-    "gamma_0",
-    "loop_area",
-    "mu0",
-    "mu0_aqs",
-    "kappa0",
-    "pattern_variance0",
-    "pattern_variance0_aqs",
-    "mu_end",
-    "kappa_end",
-    "pattern_variance_end",
-    "lock_cycle",
-];
+/// A float summary column, named as in [`FLOAT_FIELDS`] (a name outside that list is an error,
+/// so the report cannot drift from the store).
+fn float_field(file: &SweepFile, name: &'static str) -> Result<Vec<f64>, ReportError> {
+    if !FLOAT_FIELDS.iter().any(|f| f.name == name) {
+        return Err(not_in_schema(file, name));
+    }
+    Ok(file.float_column(name)?)
+}
+
+/// An integer summary column, named as in [`INT_FIELDS`].
+fn int_field(file: &SweepFile, name: &'static str) -> Result<Vec<u64>, ReportError> {
+    if !INT_FIELDS.iter().any(|f| f.name == name) {
+        return Err(not_in_schema(file, name));
+    }
+    Ok(file.int_column(name)?)
+}
+
+fn not_in_schema(file: &SweepFile, name: &str) -> ReportError {
+    ReportError::Input {
+        path: file.path.display().to_string(),
+        message: format!(
+            "the report asks for summary/{name}, which the store's schema does not define"
+        ),
+    }
+}
 
 impl Columns {
     fn read(file: &SweepFile) -> Result<Columns, ReportError> {
-        let mut cols = BTreeMap::new();
-        for &c in COLUMNS {
-            cols.insert(c, file.float_column(c)?);
-        }
+        let msd = file.msd()?;
+        let t = file.layout.cycles.max(1);
         Ok(Columns {
-            cols,
-            drops: file.int_column("stress_drops_last_cycle")?,
-            redone: file.int_column("steps_redone")?,
-            lock_period: file.int_column("lock_period")?,
-            msd_decay: {
-                let t = file.layout.cycles.max(1);
-                file.msd()?.chunks(t).map(msd_decay_rate).collect()
-            },
+            box_l: float_field(file, "box_l")?,
+            strain_amplitude: float_field(file, "strain_amplitude")?,
+            sigma_max: float_field(file, "sigma_max")?,
+            sigma_center: float_field(file, "sigma_center")?,
+            gamma_0: float_field(file, "gamma_0")?,
+            loop_area: float_field(file, "loop_area")?,
+            mu0: float_field(file, "mu0")?,
+            mu0_aqs: float_field(file, "mu0_aqs")?,
+            kappa0: float_field(file, "kappa0")?,
+            pattern_variance0: float_field(file, "pattern_variance0")?,
+            pattern_variance0_aqs: float_field(file, "pattern_variance0_aqs")?,
+            mu_end: float_field(file, "mu_end")?,
+            kappa_end: float_field(file, "kappa_end")?,
+            pattern_variance_end: float_field(file, "pattern_variance_end")?,
+            lock_cycle: float_field(file, "lock_cycle")?,
+            stress_drops: int_field(file, "stress_drops_last_cycle")?,
+            steps_redone: int_field(file, "steps_redone")?,
+            lock_period: int_field(file, "lock_period")?,
+            msd_decay: msd.chunks(t).map(msd_decay_rate).collect(),
+            msd,
         })
     }
 
-    fn f(&self, name: &str, row: usize) -> f64 {
-        self.cols[name][row]
-    }
-
+    /// The value of `q` in `row`.
     fn quantity(&self, q: Quantity, row: usize) -> f64 {
         match q {
-            Quantity::SigmaMax => self.f("sigma_max", row),
-            Quantity::Gamma0 => self.f("gamma_0", row),
-            Quantity::LoopArea => self.f("loop_area", row),
-            Quantity::Mu0 => self.f("mu0", row),
-            Quantity::Mu0Aqs => self.f("mu0_aqs", row),
-            Quantity::Kappa0 => self.f("kappa0", row),
-            Quantity::PatternVariance0 => self.f("pattern_variance0", row),
-            Quantity::PatternVariance0Aqs => self.f("pattern_variance0_aqs", row),
-            Quantity::MuEnd => self.f("mu_end", row),
-            Quantity::KappaEnd => self.f("kappa_end", row),
-            Quantity::PatternVarianceEnd => self.f("pattern_variance_end", row),
+            Quantity::SigmaMax => self.sigma_max[row],
+            Quantity::Gamma0 => self.gamma_0[row],
+            Quantity::LoopArea => self.loop_area[row],
+            Quantity::Mu0 => self.mu0[row],
+            Quantity::Mu0Aqs => self.mu0_aqs[row],
+            Quantity::Kappa0 => self.kappa0[row],
+            Quantity::PatternVariance0 => self.pattern_variance0[row],
+            Quantity::PatternVariance0Aqs => self.pattern_variance0_aqs[row],
+            Quantity::MuEnd => self.mu_end[row],
+            Quantity::KappaEnd => self.kappa_end[row],
+            Quantity::PatternVarianceEnd => self.pattern_variance_end[row],
             Quantity::PatternRatioEnd => {
-                self.f("pattern_variance_end", row) / self.f("pattern_variance0_aqs", row)
+                self.pattern_variance_end[row] / self.pattern_variance0_aqs[row]
             }
-            Quantity::StressDrops => self.drops[row] as f64,
+            Quantity::StressDrops => self.stress_drops[row] as f64,
             Quantity::Locked => f64::from(u8::from(self.lock_period[row] > 0)),
-            Quantity::LockCycle => self.f("lock_cycle", row),
+            Quantity::LockCycle => self.lock_cycle[row],
             Quantity::MsdDecay => self.msd_decay[row],
         }
+    }
+
+    /// The four initial-state values every row of one (ξ, seed) shares: μ₀, μ₀_AQS, 𝔉₀, 𝔉₀^AQS.
+    fn initial_state(&self, row: usize) -> [f64; 4] {
+        [
+            self.mu0[row],
+            self.mu0_aqs[row],
+            self.pattern_variance0[row],
+            self.pattern_variance0_aqs[row],
+        ]
     }
 }
 
@@ -799,38 +866,68 @@ fn rel_diff(a: f64, b: f64) -> f64 {
     }
 }
 
-/// Reads `file` and computes the whole report. Errors if the file has no done row.
+/// What the groups are built from: the file (for curves and drops), its statuses and columns.
+struct Rows<'a> {
+    file: &'a SweepFile,
+    status: Vec<Status>,
+    cols: Columns,
+    /// Mean box side L over all done rows (the L of a group without done rows).
+    file_l: f64,
+}
+
+/// Reads `file` and computes the whole report, figures' data included: the report is a
+/// complete value, and the tables and figures are functions of it. Errors if the file has no
+/// done row.
 pub fn build(file: &SweepFile) -> Result<Report, ReportError> {
-    let path = file.path.display().to_string();
-    let layout = &file.layout;
     let status = file.statuses()?;
-    let count = |s: Status| status.iter().filter(|&&x| x == s).count();
-    let (pending, running, done, failed) = (
-        count(Status::Pending),
-        count(Status::Running),
-        count(Status::Done),
-        count(Status::Failed),
-    );
-    if done == 0 {
+    let counts = RowCounts::of(&status);
+    if counts.done == 0 {
         return Err(ReportError::Input {
-            path,
+            path: file.path.display().to_string(),
             message: format!(
-                "has no finished (done) rows yet ({} rows: {pending} pending, {running} running, {failed} failed); nothing to report",
-                status.len()
+                "has no finished (done) rows yet ({} rows: {} pending, {} running, {} failed); nothing to report",
+                counts.total, counts.pending, counts.running, counts.failed
             ),
         });
     }
-    let cols = Columns::read(file)?;
-    let msd = file.msd()?;
-    let t_cycles = layout.cycles;
-    let n = layout.n;
     let mut notes = Vec::new();
+    let cols = Columns::read(file)?;
+    let file_l = mean_box_side(&cols, &status, &mut notes);
+    let rows = Rows {
+        file,
+        status,
+        cols,
+        file_l,
+    };
+    let mut groups = sorted_groups(&file.layout)
+        .into_iter()
+        .map(|(key, all)| rows.group(key, &all, &mut notes))
+        .collect::<Result<Vec<_>, _>>()?;
+    let (xis, kappa_pairs, pattern_pairs) = xi_tables(&groups, &rows.cols, &mut notes);
+    rescale(&mut groups, &xis);
+    let conversion = conversion_table(&groups, &xis);
+    Ok(Report {
+        path: file.path.clone(),
+        provenance: file.provenance.clone(),
+        n: file.layout.n,
+        cycles: file.layout.cycles,
+        record_curve: file.layout.record_curve,
+        rows: counts,
+        kappa0_fit: power_law(&kappa_pairs, BootstrapTable::Kappa0Fit),
+        pattern0_fit: power_law(&pattern_pairs, BootstrapTable::Pattern0Fit),
+        groups,
+        xis,
+        conversion,
+        notes,
+    })
+}
 
+/// The mean box side L of the done rows; a note if it differs between them.
+fn mean_box_side(cols: &Columns, status: &[Status], notes: &mut Vec<String>) -> f64 {
     let done_l: Vec<f64> = (0..status.len())
         .filter(|&r| status[r] == Status::Done)
-        .map(|r| cols.f("box_l", r))
+        .map(|r| cols.box_l[r])
         .collect();
-    let file_l = done_l.iter().sum::<f64>() / done_l.len() as f64;
     if done_l
         .iter()
         .any(|&l| rel_diff(l, done_l[0]) > SAME_STATE_RTOL)
@@ -840,9 +937,12 @@ pub fn build(file: &SweepFile) -> Result<Report, ReportError> {
                 .into(),
         );
     }
+    done_l.iter().sum::<f64>() / done_l.len() as f64
+}
 
-    // Groups: sort rows by (key, seed) and cut where the key changes.
-    let mut order: Vec<usize> = (0..layout.rows()).collect();
+/// Every row of the layout, grouped: rows sorted by (key, seed, row) and cut where the key
+/// changes, in [`GroupKey::order`].
+fn sorted_groups(layout: &Layout) -> Vec<(GroupKey, Vec<usize>)> {
     let key_of = |r: usize| {
         let t = &layout.tasks[r];
         GroupKey {
@@ -851,172 +951,269 @@ pub fn build(file: &SweepFile) -> Result<Report, ReportError> {
             amplitude: t.amplitude,
         }
     };
+    let mut order: Vec<usize> = (0..layout.rows()).collect();
     order.sort_by(|&a, &b| {
         key_of(a)
             .order(&key_of(b))
             .then(layout.tasks[a].seed.cmp(&layout.tasks[b].seed))
             .then(a.cmp(&b))
     });
-    let mut groups: Vec<Group> = Vec::new();
-    let mut start = 0;
-    while start < order.len() {
-        let key = key_of(order[start]);
-        let mut end = start;
-        while end < order.len() && key_of(order[end]).same(&key) {
-            end += 1;
+    let mut out: Vec<(GroupKey, Vec<usize>)> = Vec::new();
+    for r in order {
+        match out.last_mut() {
+            Some((key, rows)) if key_of(r).same(key) => rows.push(r),
+            _ => out.push((key_of(r), vec![r])),
         }
-        let all = &order[start..end];
+    }
+    out
+}
+
+impl Rows<'_> {
+    /// One group from all its rows (any status): seed estimates, MSD, curves and drops of the
+    /// done rows. The ξ-dependent fields (κ₀ rescaling) are filled in by [`rescale`].
+    fn group(
+        &self,
+        key: GroupKey,
+        all: &[usize],
+        notes: &mut Vec<String>,
+    ) -> Result<Group, ReportError> {
+        let layout = &self.file.layout;
         let rows: Vec<usize> = all
             .iter()
             .copied()
-            .filter(|&r| status[r] == Status::Done)
-            .collect();
-        let st = |s: Status| all.iter().filter(|&&r| status[r] == s).count();
-        let values: Vec<Estimate> = Quantity::ALL
-            .iter()
-            .map(|&q| {
-                Estimate::of(
-                    &rows
-                        .iter()
-                        .map(|&r| cols.quantity(q, r))
-                        .collect::<Vec<_>>(),
-                )
-            })
-            .collect();
-        let msd_at =
-            |t: usize| -> Vec<f64> { rows.iter().map(|&r| msd[r * t_cycles + t]).collect() };
-        let msd_t: Vec<Estimate> = (0..t_cycles).map(|t| Estimate::of(&msd_at(t))).collect();
-        let msd_quartiles = (0..t_cycles)
-            .map(|t| {
-                let v = msd_at(t);
-                let mut v: Vec<f64> = v.into_iter().filter(|x| x.is_finite()).collect();
-                v.sort_by(f64::total_cmp);
-                (quantile(&v, 0.25), quantile(&v, 0.5), quantile(&v, 0.75))
-            })
+            .filter(|&r| self.status[r] == Status::Done)
             .collect();
         let box_l = if rows.is_empty() {
-            file_l
+            self.file_l
         } else {
-            rows.iter().map(|&r| cols.f("box_l", r)).sum::<f64>() / rows.len() as f64
+            rows.iter().map(|&r| self.cols.box_l[r]).sum::<f64>() / rows.len() as f64
         };
         let strain_amplitude = match key.protocol {
             Protocol::Aqs => key.amplitude,
-            Protocol::Aqrd => key.amplitude / (n as f64 / 3.0).sqrt(),
+            Protocol::Aqrd => key.amplitude / (layout.n as f64 / 3.0).sqrt(),
         };
         if rows
             .iter()
-            .any(|&r| rel_diff(cols.f("strain_amplitude", r), strain_amplitude) > SAME_STATE_RTOL)
+            .any(|&r| rel_diff(self.cols.strain_amplitude[r], strain_amplitude) > SAME_STATE_RTOL)
         {
             notes.push(format!(
                 "{}: the stored strain_amplitude differs from the formula (§7) by more than 1e-9",
                 key.label()
             ));
         }
-        let steps_redone = rows.iter().map(|&r| cols.redone[r]).sum();
-        groups.push(Group {
+        let k = layout.k[all[0]];
+        let (msd, msd_quartiles) = self.msd(&rows);
+        let (last_cycle, first_seed) = self.curves(&rows, k)?;
+        Ok(Group {
             key,
             seeds: rows.iter().map(|&r| layout.tasks[r].seed).collect(),
-            rows,
-            total: all.len(),
-            done: st(Status::Done),
-            failed: st(Status::Failed),
-            running: st(Status::Running),
-            pending: st(Status::Pending),
-            steps_redone,
-            k: layout.k[all[0]],
+            status: RowCounts::of(&all.iter().map(|&r| self.status[r]).collect::<Vec<_>>()),
+            steps_redone: rows.iter().map(|&r| self.cols.steps_redone[r]).sum(),
+            k,
             box_l,
             strain_amplitude,
             effective_strain: Interval::NAN,
             sqrt_kappa0: f64::NAN,
-            values,
+            values: Quantity::ALL
+                .iter()
+                .map(|&q| {
+                    Estimate::of(
+                        &rows
+                            .iter()
+                            .map(|&r| self.cols.quantity(q, r))
+                            .collect::<Vec<_>>(),
+                    )
+                })
+                .collect(),
             sigma_max_rescaled: Estimate::EMPTY,
             gamma_0_rescaled: Estimate::EMPTY,
-            msd: msd_t,
+            msd,
             msd_quartiles,
-        });
-        start = end;
+            last_cycle,
+            first_seed,
+            drop_sizes: self.drop_sizes(&rows)?,
+            rows,
+        })
     }
 
-    // ξ tables: one (μ₀_AQRD, μ₀_AQS) and one (𝔉₀, 𝔉₀^AQS) pair per (ξ, seed).
-    let mut xi_values: Vec<f64> = groups.iter().filter_map(|g| g.key.xi).collect();
-    xi_values.sort_by(f64::total_cmp);
-    xi_values.dedup_by(|a, b| a.to_bits() == b.to_bits());
-    let mut xis = Vec::new();
-    let mut kappa_pairs: PairsByXi = Vec::new();
-    let mut pattern_pairs: PairsByXi = Vec::new();
-    for &xi in &xi_values {
-        // Groups are ordered by amplitude, so the first row met per seed has the smallest.
-        let mut first: BTreeMap<u64, usize> = BTreeMap::new();
-        let mut inconsistent = 0;
-        for g in groups
-            .iter()
-            .filter(|g| g.key.xi.map(f64::to_bits) == Some(xi.to_bits()))
-        {
-            for (&r, &s) in g.rows.iter().zip(&g.seeds) {
-                match first.get(&s) {
-                    None => {
-                        first.insert(s, r);
-                    }
-                    Some(&r0) => {
-                        let differs = [
-                            "mu0",
-                            "mu0_aqs",
-                            "pattern_variance0",
-                            "pattern_variance0_aqs",
-                        ]
+    /// MSD(t, t−1) over the done `rows` for t = 1..T: the t estimates and the quartiles.
+    fn msd(&self, rows: &[usize]) -> (Vec<Estimate>, Vec<(f64, f64, f64)>) {
+        let t_cycles = self.file.layout.cycles;
+        let msd_at = |t: usize| -> Vec<f64> {
+            rows.iter()
+                .map(|&r| self.cols.msd[r * t_cycles + t])
+                .collect()
+        };
+        let estimates = (0..t_cycles).map(|t| Estimate::of(&msd_at(t))).collect();
+        let quartiles = (0..t_cycles)
+            .map(|t| {
+                let mut v: Vec<f64> = msd_at(t).into_iter().filter(|x| x.is_finite()).collect();
+                v.sort_by(f64::total_cmp);
+                (quantile(&v, 0.25), quantile(&v, 0.5), quantile(&v, 0.75))
+            })
+            .collect();
+        (estimates, quartiles)
+    }
+
+    /// The seed-averaged last cycle ([`LoopAverage`]) and the first seed's cycles
+    /// ([`SeedCycles`]) of the done `rows`, reading each row's curve once. Both None without
+    /// curves in the file ([record] curve = false) or without done rows.
+    ///
+    /// Each seed's loop is centred on its own loop centre σ_c = ½[σ(+A) + σ(−A)]
+    /// (`summary/sigma_center`, §9) before the point-by-point mean: residual shear stresses
+    /// differ between seeds by more than a small loop's σmax, so an uncentred mean would show
+    /// their spread rather than the loop. Rows of one group share K, hence the strain grid.
+    fn curves(
+        &self,
+        rows: &[usize],
+        k: usize,
+    ) -> Result<(Option<LoopAverage>, Option<SeedCycles>), ReportError> {
+        let cycles = self.file.layout.cycles;
+        if !self.file.layout.record_curve || rows.is_empty() {
+            return Ok((None, None));
+        }
+        let sched = Schedule::new(k, cycles);
+        let (a, b) = sched.cycle_points(cycles);
+        let mut strain: Vec<f64> = Vec::new();
+        let mut stresses: Vec<Vec<f64>> = Vec::new();
+        let mut first_seed = None;
+        for (i, &r) in rows.iter().enumerate() {
+            let c = self.file.curve(r)?;
+            if i == 0 {
+                first_seed = SeedCycles::of(self.file.layout.tasks[r].seed, &c, &sched, cycles);
+            }
+            let centre = self.cols.sigma_center[r];
+            if c.strain.len() <= b || !centre.is_finite() {
+                continue;
+            }
+            if strain.is_empty() {
+                strain = c.strain[a..=b].to_vec();
+            }
+            stresses.push(c.stress[a..=b].iter().map(|s| s - centre).collect());
+        }
+        if stresses.is_empty() {
+            return Ok((None, first_seed));
+        }
+        let stress = (0..strain.len())
+            .map(|i| Estimate::of(&stresses.iter().map(|s| s[i]).collect::<Vec<_>>()))
+            .collect();
+        let average = LoopAverage {
+            strain,
+            stress,
+            seeds: stresses.len(),
+            half: 2 * k,
+        };
+        Ok((Some(average), first_seed))
+    }
+
+    /// The last-cycle stress-drop sizes |Δσ| (|Δσ̃| for AQRD) of the done `rows`, pooled; only
+    /// finite positive sizes.
+    fn drop_sizes(&self, rows: &[usize]) -> Result<Vec<f64>, ReportError> {
+        let mut out = Vec::new();
+        for &r in rows {
+            let (_, _, sizes) = self.file.drops(r, self.cols.stress_drops[r] as usize)?;
+            out.extend(sizes.into_iter().filter(|s| s.is_finite() && *s > 0.0));
+        }
+        Ok(out)
+    }
+}
+
+/// The AQRD pairs of one ξ: per seed, the row of smallest amplitude (groups are ordered by
+/// amplitude, so the first row met per seed), and the number of later rows whose initial-state
+/// values (μ₀, μ₀_AQS, 𝔉₀, 𝔉₀^AQS) differ from it by more than [`SAME_STATE_RTOL`].
+fn first_row_per_seed(xi: f64, groups: &[Group], cols: &Columns) -> (BTreeMap<u64, usize>, usize) {
+    let mut first: BTreeMap<u64, usize> = BTreeMap::new();
+    let mut inconsistent = 0;
+    for g in groups
+        .iter()
+        .filter(|g| g.key.xi.map(f64::to_bits) == Some(xi.to_bits()))
+    {
+        for (&r, &s) in g.rows.iter().zip(&g.seeds) {
+            match first.get(&s) {
+                None => {
+                    first.insert(s, r);
+                }
+                Some(&r0) => {
+                    let (now, then) = (cols.initial_state(r), cols.initial_state(r0));
+                    if now
                         .iter()
-                        .any(|c| rel_diff(cols.f(c, r), cols.f(c, r0)) > SAME_STATE_RTOL);
-                        if differs {
-                            inconsistent += 1;
-                        }
+                        .zip(&then)
+                        .any(|(&x, &y)| rel_diff(x, y) > SAME_STATE_RTOL)
+                    {
+                        inconsistent += 1;
                     }
                 }
             }
         }
+    }
+    (first, inconsistent)
+}
+
+/// Per seed, the finite pair (numerator, denominator ≠ 0) of two columns at its first row.
+fn seed_pairs(first: &BTreeMap<u64, usize>, num: &[f64], den: &[f64]) -> BTreeMap<u64, (f64, f64)> {
+    first
+        .iter()
+        .map(|(&s, &r)| (s, (num[r], den[r])))
+        .filter(|(_, (x, y))| x.is_finite() && y.is_finite() && *y != 0.0)
+        .collect()
+}
+
+/// ⟨numerator⟩/⟨denominator⟩ over the seeds of `pairs`, with its bootstrap.
+fn ratio_of_pairs(pairs: &BTreeMap<u64, (f64, f64)>, boot: Bootstrap) -> RatioEstimate {
+    let num: Vec<f64> = pairs.values().map(|p| p.0).collect();
+    let den: Vec<f64> = pairs.values().map(|p| p.1).collect();
+    ratio_of_means(&num, &den, boot)
+}
+
+/// The ξ tables: per ξ with AQRD groups its [`XiSummary`] and the (μ₀_AQRD, μ₀_AQS) and
+/// (𝔉₀, 𝔉₀^AQS) pairs per seed, for the power-law fits.
+fn xi_tables(
+    groups: &[Group],
+    cols: &Columns,
+    notes: &mut Vec<String>,
+) -> (Vec<XiSummary>, PairsByXi, PairsByXi) {
+    let mut xi_values: Vec<f64> = groups.iter().filter_map(|g| g.key.xi).collect();
+    xi_values.sort_by(f64::total_cmp);
+    xi_values.dedup_by(|a, b| a.to_bits() == b.to_bits());
+    let mut xis = Vec::new();
+    let (mut kappa_pairs, mut pattern_pairs): (PairsByXi, PairsByXi) = (Vec::new(), Vec::new());
+    for xi in xi_values {
+        let (first, inconsistent) = first_row_per_seed(xi, groups, cols);
         if inconsistent > 0 {
             notes.push(format!("ξ = {xi}: {inconsistent} row(s) disagree with the first row of the same seed on μ₀ or 𝔉₀ (they should share the initial state); the first row (smallest amplitude) is used"));
         }
-        let pairs = |a: &str, b: &str| -> BTreeMap<u64, (f64, f64)> {
-            first
-                .iter()
-                .map(|(&s, &r)| (s, (cols.f(a, r), cols.f(b, r))))
-                .filter(|(_, (x, y))| x.is_finite() && y.is_finite() && *y != 0.0)
-                .collect()
-        };
-        let kp = pairs("mu0", "mu0_aqs");
-        let pp = pairs("pattern_variance0", "pattern_variance0_aqs");
-        let split = |m: &BTreeMap<u64, (f64, f64)>| -> (Vec<f64>, Vec<f64>) {
-            (
-                m.values().map(|p| p.0).collect(),
-                m.values().map(|p| p.1).collect(),
-            )
-        };
-        let (kn, kd) = split(&kp);
-        let (pn, pd) = split(&pp);
+        let kp = seed_pairs(&first, &cols.mu0, &cols.mu0_aqs);
+        let pp = seed_pairs(&first, &cols.pattern_variance0, &cols.pattern_variance0_aqs);
         xis.push(XiSummary {
             xi,
             seeds: first.keys().copied().collect(),
-            kappa0: ratio_of_means(&kn, &kd, Bootstrap::new(BootstrapTable::Kappa0, xi)),
-            pattern0: ratio_of_means(&pn, &pd, Bootstrap::new(BootstrapTable::Pattern0, xi)),
+            kappa0: ratio_of_pairs(&kp, Bootstrap::new(BootstrapTable::Kappa0, xi)),
+            pattern0: ratio_of_pairs(&pp, Bootstrap::new(BootstrapTable::Pattern0, xi)),
             inconsistent_rows: inconsistent,
         });
         kappa_pairs.push((xi, kp));
         pattern_pairs.push((xi, pp));
     }
-    let kappa0_fit = power_law(&kappa_pairs, BootstrapTable::Kappa0Fit);
-    let pattern0_fit = power_law(&pattern_pairs, BootstrapTable::Pattern0Fit);
+    (xis, kappa_pairs, pattern_pairs)
+}
 
-    // Effective strains and rescaled loop measures.
-    for g in &mut groups {
+/// κ₀(ξ) of the summary of `xi` (every AQRD group's ξ has one).
+fn kappa0_at(xis: &[XiSummary], xi: f64) -> Interval {
+    xis.iter()
+        .find(|x| x.xi.to_bits() == xi.to_bits())
+        .expect("every ξ has a summary")
+        .kappa0
+        .ratio
+}
+
+/// Effective strains √κ₀·γ̃max and the rescaled loop measures σ̃max/√κ₀, √κ₀·γ̃₀ of every
+/// group (κ₀ ≡ 1 for AQS; §11).
+fn rescale(groups: &mut [Group], xis: &[XiSummary]) {
+    for g in groups {
         let (sk, eff) = match g.key.xi {
             None => (1.0, Interval::exact(g.strain_amplitude)),
             Some(xi) => {
-                let k = xis
-                    .iter()
-                    .find(|x| x.xi.to_bits() == xi.to_bits())
-                    .expect("every ξ has a summary")
-                    .kappa0
-                    .ratio;
+                let k = kappa0_at(xis, xi);
                 let s = |v: f64| if v >= 0.0 { v.sqrt() } else { f64::NAN };
                 (
                     s(k.value),
@@ -1033,8 +1230,11 @@ pub fn build(file: &SweepFile) -> Result<Report, ReportError> {
         g.sigma_max_rescaled = g.get(Quantity::SigmaMax).scaled(1.0 / sk);
         g.gamma_0_rescaled = g.get(Quantity::Gamma0).scaled(sk);
     }
+}
 
-    let conversion = groups
+/// The conversion table ũmax/L → ũmax → γ̃max → √κ₀·γ̃max, one row per AQRD group (§11).
+fn conversion_table(groups: &[Group], xis: &[XiSummary]) -> Vec<ConversionRow> {
+    groups
         .iter()
         .filter(|g| g.key.protocol == Protocol::Aqrd)
         .map(|g| {
@@ -1045,39 +1245,16 @@ pub fn build(file: &SweepFile) -> Result<Report, ReportError> {
                 u_max: g.key.amplitude * g.box_l,
                 box_l: g.box_l,
                 gamma_tilde_max: g.strain_amplitude,
-                kappa0: xis
-                    .iter()
-                    .find(|x| x.xi.to_bits() == xi.to_bits())
-                    .expect("summary")
-                    .kappa0
-                    .ratio,
+                kappa0: kappa0_at(xis, xi),
                 effective_strain: g.effective_strain,
-                done: g.done,
+                done: g.status.done,
             }
         })
-        .collect();
-
-    Ok(Report {
-        path: file.path.clone(),
-        provenance: file.provenance.clone(),
-        n,
-        cycles: t_cycles,
-        record_curve: layout.record_curve,
-        rows_total: status.len(),
-        rows_pending: pending,
-        rows_running: running,
-        rows_done: done,
-        rows_failed: failed,
-        groups,
-        xis,
-        kappa0_fit,
-        pattern0_fit,
-        conversion,
-        notes,
-    })
+        .collect()
 }
 
-/// The seed-averaged last cycle of a group: the 4K + 1 path points +A → −A → +A.
+/// The seed-averaged last cycle of a group: the 4K + 1 path points +A → −A → +A, each seed
+/// centred on its loop centre σ_c (see [`Rows::curves`]).
 #[derive(Debug, Clone)]
 pub struct LoopAverage {
     /// The common strain grid (γ or γ̃).
@@ -1090,92 +1267,27 @@ pub struct LoopAverage {
     pub half: usize,
 }
 
-/// Averages the last-cycle curves of a group's done rows point by point (the rows of one group
-/// share the strain grid, since they share K). Each seed's loop is first centred on its own
-/// loop centre σ_c = ½[σ(+A) + σ(−A)] (`summary/sigma_center`, §9): the residual shear stress
-/// of a packing differs from seed to seed by more than a small loop's σmax, so an uncentred
-/// mean would show the spread of residual stresses rather than the loop. None if the file holds
-/// no curves or the group has no done row.
-pub fn mean_last_cycle(
-    file: &SweepFile,
-    report: &Report,
-    group: &Group,
-) -> Result<Option<LoopAverage>, ReportError> {
-    if !report.record_curve || group.rows.is_empty() {
-        return Ok(None);
-    }
-    let (a, b) = Schedule::new(group.k, report.cycles).cycle_points(report.cycles);
-    let centre = file.float_column("sigma_center")?;
-    let mut strain: Vec<f64> = Vec::new();
-    let mut stresses: Vec<Vec<f64>> = Vec::new();
-    for &r in &group.rows {
-        let c = file.curve(r)?;
-        if c.strain.len() <= b || !centre[r].is_finite() {
-            continue;
-        }
-        if strain.is_empty() {
-            strain = c.strain[a..=b].to_vec();
-        }
-        stresses.push(c.stress[a..=b].iter().map(|s| s - centre[r]).collect());
-    }
-    if stresses.is_empty() {
-        return Ok(None);
-    }
-    let stress = (0..strain.len())
-        .map(|i| Estimate::of(&stresses.iter().map(|s| s[i]).collect::<Vec<_>>()))
-        .collect();
-    Ok(Some(LoopAverage {
-        strain,
-        stress,
-        seeds: stresses.len(),
-        half: 2 * group.k,
-    }))
+/// All cycles 1..T of one seed (a group's lowest), raw stress.
+#[derive(Debug, Clone)]
+pub struct SeedCycles {
+    pub seed: u64,
+    /// Per cycle t = 1..T, the path (strain, stress).
+    pub paths: Vec<(Vec<f64>, Vec<f64>)>,
 }
 
-/// The path (strain, stress) of each cycle 1..T.
-pub type CyclePaths = Vec<(Vec<f64>, Vec<f64>)>;
-
-/// All cycles 1..T of one seed (the group's lowest): (seed, paths).
-pub fn seed_cycles(
-    file: &SweepFile,
-    report: &Report,
-    group: &Group,
-) -> Result<Option<(u64, CyclePaths)>, ReportError> {
-    if !report.record_curve || group.rows.is_empty() {
-        return Ok(None);
-    }
-    let c = file.curve(group.rows[0])?;
-    let sched = Schedule::new(group.k, report.cycles);
-    let mut out = Vec::new();
-    for t in 1..=report.cycles {
-        let (a, b) = sched.cycle_points(t);
-        if c.strain.len() <= b {
-            return Ok(None);
+impl SeedCycles {
+    /// The cycles of one curve; None if the curve is shorter than T cycles.
+    fn of(seed: u64, c: &Curve, sched: &Schedule, cycles: usize) -> Option<SeedCycles> {
+        let mut paths = Vec::new();
+        for t in 1..=cycles {
+            let (a, b) = sched.cycle_points(t);
+            if c.strain.len() <= b {
+                return None;
+            }
+            paths.push((c.strain[a..=b].to_vec(), c.stress[a..=b].to_vec()));
         }
-        out.push((c.strain[a..=b].to_vec(), c.stress[a..=b].to_vec()));
+        Some(SeedCycles { seed, paths })
     }
-    Ok(Some((group.seeds[0], out)))
-}
-
-/// The last-cycle stress-drop sizes of all done rows of a group, pooled and multiplied by
-/// `scale` (1/√κ₀ for AQRD, so that |Δσ̃|/√κ₀ compares with |Δσ|).
-pub fn pooled_drop_sizes(
-    file: &SweepFile,
-    group: &Group,
-    scale: f64,
-) -> Result<Vec<f64>, ReportError> {
-    let counts = file.int_column("stress_drops_last_cycle")?;
-    let mut out = Vec::new();
-    for &r in &group.rows {
-        let (_, _, sizes) = file.drops(r, counts[r] as usize)?;
-        out.extend(
-            sizes
-                .iter()
-                .map(|s| s * scale)
-                .filter(|s| s.is_finite() && *s > 0.0),
-        );
-    }
-    Ok(out)
 }
 
 /// A histogram on logarithmic bins shared by several samples: `edges` (bins + 1, geometric) and

@@ -4,12 +4,14 @@
 //! written or was left partial, and says how many seeds each group used.
 //!
 //! Who owns what:
-//! - [`aggregate`]: reading the file and every number of the report — groups
+//! - [`aggregate`]: reading the file and every number of the report, as one complete value
+//!   ([`Report`]; the curves, cycles and drop sizes the figures draw included) — groups
 //!   (protocol, ξ, amplitude), Student-t intervals over seeds, the ratio-of-seed-means estimates
 //!   κ₀(ξ) and 𝔉₀(ξ)/𝔉₀^AQS with their paired bootstrap, the power-law fits, effective strains
 //!   √κ₀·γ̃max, averaged loops and pooled stress drops (docs/physics.md §7–§9, §11).
 //! - [`table`]: writing those numbers as CSV files (one per table) and the Markdown summary.
-//! - [`plots`]: the four PNG figures (plotters, embedded DejaVu Sans font).
+//! - [`plots`]: the four figures as PNG and SVG (plotters, embedded DejaVu Sans font), a pure
+//!   function of the [`Report`].
 //!
 //! [`write_report`] runs the three in order and returns what it wrote.
 
@@ -54,7 +56,7 @@ pub fn write_report(file: &SweepFile, output_dir: &Path) -> Result<(Report, Writ
         message: e.to_string(),
     })?;
     let mut files = table::write_tables(&report, output_dir)?;
-    let figures = plots::write_figures(&report, file, output_dir)?;
+    let figures = plots::write_figures(&report, output_dir)?;
     files.extend(figures.files.iter().cloned());
     let summary = table::write_summary(&report, &figures, output_dir)?;
     files.push(summary);

@@ -25,14 +25,17 @@
 //! says how many); MSD values below [`MSD_FLOOR`] are drawn at the floor (the panel says so),
 //! and an interval reaching below zero is drawn to the bottom edge.
 //!
-//! Log axes are drawn as linear axes of log₁₀ of the value, labelled with the values at the
-//! decades (every k-th of many; 1, 2, 5 × 10ᵏ within less than two decades); linear axes at
-//! multiples of 1, 2 or 5 × 10ᵏ (`key_points`). Every figure is written as PNG and as SVG.
+//! The figures are a pure function of the [`Report`] (it holds the loops, cycles and drop sizes
+//! they draw); nothing here reads the sweep file. Axes map values with plotters' own linear
+//! and logarithmic coordinates (`log_scale()`), error bars are plotters' `ErrorBar`; only the
+//! ticks are chosen here: log axes at the decades (every k-th of many; 1, 2, 5 × 10ᵏ within less
+//! than two decades), linear axes at multiples of 1, 2 or 5 × 10ᵏ (`key_points`). Every figure
+//! is written as PNG and as SVG.
 
 use super::aggregate::{self, Estimate, Group, Quantity, Report};
 use super::ReportError;
 use crate::simulate::Protocol;
-use crate::store::SweepFile;
+use plotters::coord::cartesian::Cartesian2d;
 use plotters::coord::Shift;
 use plotters::prelude::*;
 use std::path::{Path, PathBuf};
@@ -48,6 +51,9 @@ pub const SIZE: (u32, u32) = (1800, 1200);
 pub const MSD_FLOOR: f64 = 1e-30;
 /// Amplitudes shown in the loop panels.
 const LOOP_AMPLITUDES: usize = 4;
+/// Width in pixels of the caps of plotters' error bars (its centre circle, of half this
+/// radius, sits under the series' markers of radius 5).
+const ERROR_CAP: u32 = 10;
 /// Log bins of the stress-drop histogram.
 const DROP_BINS: usize = 12;
 
@@ -317,50 +323,74 @@ fn key_points(lo: f64, hi: f64, log: bool, integer: bool) -> Vec<f64> {
     (first..=last).map(|k| k as f64 * step).collect()
 }
 
-/// A linear f64 axis with the ticks of [`key_points`] (plotters' `RangedCoordf64` maps, these
-/// ticks label and grid).
-struct TickAxis {
-    inner: plotters::coord::types::RangedCoordf64,
+/// How an axis maps values: plotters' linear `RangedCoordf64` or its logarithmic `LogCoord`
+/// (`(lo..hi).log_scale()`).
+enum Scale {
+    Linear(plotters::coord::types::RangedCoordf64),
+    Log(plotters::coord::combinators::LogCoord<f64>),
+}
+
+/// A linear or logarithmic f64 axis in data units, labelled and gridded at the ticks of
+/// [`key_points`] (plotters maps the values; these ticks replace its own key points).
+struct Axis {
+    scale: Scale,
+    /// Tick positions in data units.
     ticks: Vec<f64>,
 }
 
-impl TickAxis {
-    fn new(lo: f64, hi: f64, log: bool, integer: bool) -> TickAxis {
-        TickAxis {
-            inner: (lo..hi).into(),
-            ticks: key_points(lo, hi, log, integer),
+impl Axis {
+    /// The axis from `lo` to `hi` (data units, both > 0 on a log axis).
+    fn new(lo: f64, hi: f64, log: bool, integer: bool) -> Axis {
+        if log {
+            Axis {
+                scale: Scale::Log((lo..hi).log_scale().into()),
+                ticks: key_points(lo.log10(), hi.log10(), true, integer)
+                    .into_iter()
+                    .map(|d| 10f64.powf(d))
+                    .collect(),
+            }
+        } else {
+            Axis {
+                scale: Scale::Linear((lo..hi).into()),
+                ticks: key_points(lo, hi, false, integer),
+            }
         }
     }
 }
 
-impl plotters::coord::ranged1d::Ranged for TickAxis {
+impl plotters::coord::ranged1d::Ranged for Axis {
     type FormatOption = plotters::coord::ranged1d::NoDefaultFormatting;
     type ValueType = f64;
     fn map(&self, value: &f64, limit: (i32, i32)) -> i32 {
-        self.inner.map(value, limit)
+        match &self.scale {
+            Scale::Linear(s) => s.map(value, limit),
+            Scale::Log(s) => s.map(value, limit),
+        }
     }
     fn key_points<H: plotters::coord::ranged1d::KeyPointHint>(&self, _hint: H) -> Vec<f64> {
         self.ticks.clone()
     }
     fn range(&self) -> std::ops::Range<f64> {
-        self.inner.range()
+        match &self.scale {
+            Scale::Linear(s) => s.range(),
+            Scale::Log(s) => s.range(),
+        }
     }
 }
 
-impl plotters::coord::ranged1d::ValueFormatter<f64> for TickAxis {
+impl plotters::coord::ranged1d::ValueFormatter<f64> for Axis {
     fn format(value: &f64) -> String {
         tick(*value)
     }
 }
 
-/// A tick label of a log axis (the axis value is log₁₀ of the data): the value, rounded to two
-/// significant digits.
-fn log_tick(v: f64) -> String {
-    let x = 10f64.powf(v);
+/// A tick label of a log axis: the value, rounded to two significant digits (a decade exactly).
+fn log_tick(x: f64) -> String {
+    let v = x.log10();
     if (v - v.round()).abs() < 1e-6 {
         return tick(10f64.powi(v.round() as i32));
     }
-    let p = 10f64.powi(x.log10().floor() as i32 - 1);
+    let p = 10f64.powi(v.floor() as i32 - 1);
     tick((x / p).round() * p)
 }
 
@@ -392,10 +422,11 @@ thread_local! {
     static VECTOR_TEXT: std::cell::Cell<bool> = const { std::cell::Cell::new(false) };
 }
 
-/// A point in axis coordinates: (x, y, interval low, interval high).
+/// A point as drawn, in data units: (x, y, interval low, interval high). A bound of −∞ is
+/// drawn to the bottom edge; a NaN x marks a break in the line.
 type AxisPoint = (f64, f64, Option<f64>, Option<f64>);
 
-/// What a panel draws, in axis coordinates (log₁₀ on log axes).
+/// What a panel draws, after [`Mapper`].
 struct Prepared {
     series: Vec<(Series, Vec<AxisPoint>)>,
     bands: Vec<(RGBColor, Vec<(f64, f64)>)>,
@@ -405,98 +436,124 @@ struct Prepared {
     edged: usize,
 }
 
-fn prepare(p: &Panel) -> Prepared {
-    let tx = |v: f64| -> Option<f64> {
+/// Puts a panel's values on its axes: a log axis cannot show non-finite or non-positive
+/// values (left out and counted), values below the panel's floor are drawn at it (counted),
+/// and an interval bound at or below zero on a log axis goes to the bottom edge (counted).
+struct Mapper<'a> {
+    panel: &'a Panel,
+    skipped: usize,
+    floored: usize,
+    edged: usize,
+}
+
+impl Mapper<'_> {
+    fn x(&self, v: f64) -> Option<f64> {
         if !v.is_finite() {
             None
-        } else if p.x_log {
-            (v > 0.0).then(|| v.log10())
+        } else if self.panel.x_log {
+            (v > 0.0).then_some(v)
         } else {
             Some(v)
         }
-    };
-    let floor = p.y_floor.map(f64::log10);
-    let mut floored = 0usize;
-    let mut ty = |v: f64| -> Option<f64> {
+    }
+
+    fn y(&mut self, v: f64) -> Option<f64> {
         if !v.is_finite() {
             return None;
         }
-        if !p.y_log {
+        if !self.panel.y_log {
             return Some(v);
         }
-        match p.y_floor {
+        match self.panel.y_floor {
             Some(f) if v < f => {
-                floored += 1;
-                floor
+                self.floored += 1;
+                Some(f)
             }
-            _ => (v > 0.0).then(|| v.log10()),
+            _ => (v > 0.0).then_some(v),
         }
-    };
-    // An interval bound: on a log axis one at or below zero is drawn to the bottom edge
-    // (−∞ here, left out of the range), one below the floor at the floor.
-    let mut edged = 0usize;
-    let mut tb = |v: f64| -> Option<f64> {
+    }
+
+    /// An interval bound: −∞ (the bottom edge) at or below zero on a log axis.
+    fn bound(&mut self, v: f64) -> Option<f64> {
         if !v.is_finite() {
             None
-        } else if !p.y_log {
+        } else if !self.panel.y_log {
             Some(v)
         } else if v <= 0.0 {
-            edged += 1;
+            self.edged += 1;
             Some(f64::NEG_INFINITY)
         } else {
-            match p.y_floor {
-                Some(f) if v < f => floor,
-                _ => Some(v.log10()),
+            match self.panel.y_floor {
+                Some(f) if v < f => Some(f),
+                _ => Some(v),
             }
         }
-    };
-    let mut skipped = 0usize;
-    let mut series = Vec::new();
-    for s in &p.series {
+    }
+
+    fn points(&mut self, s: &Series) -> Vec<AxisPoint> {
         let mut pts = Vec::new();
         for q in &s.points {
-            match (tx(q.x), ty(q.y)) {
-                (Some(x), Some(y)) => pts.push((x, y, tb(q.lo), tb(q.hi))),
+            match (self.x(q.x), self.y(q.y)) {
+                (Some(x), Some(y)) => pts.push((x, y, self.bound(q.lo), self.bound(q.hi))),
                 _ => {
                     if q.x.is_finite() && q.y.is_finite() {
-                        skipped += 1;
+                        self.skipped += 1;
                     }
-                    // A break in the line: marked by a NaN entry.
                     pts.push((f64::NAN, f64::NAN, None, None));
                 }
             }
         }
-        series.push((s.clone(), pts));
+        pts
     }
-    let mut bands = Vec::new();
-    for b in &p.bands {
+
+    /// The band's polygon (upper edge forward, lower edge back); None below three corners.
+    fn band(&mut self, b: &Band) -> Option<(RGBColor, Vec<(f64, f64)>)> {
         let mut poly = Vec::new();
         for i in 0..b.x.len() {
-            if let (Some(x), Some(y)) = (tx(b.x[i]), tb(b.hi[i]).filter(|y| y.is_finite())) {
+            if let (Some(x), Some(y)) = (
+                self.x(b.x[i]),
+                self.bound(b.hi[i]).filter(|y| y.is_finite()),
+            ) {
                 poly.push((x, y));
             }
         }
         for i in (0..b.x.len()).rev() {
-            if let (Some(x), Some(y)) = (tx(b.x[i]), tb(b.lo[i]).filter(|y| y.is_finite())) {
+            if let (Some(x), Some(y)) = (
+                self.x(b.x[i]),
+                self.bound(b.lo[i]).filter(|y| y.is_finite()),
+            ) {
                 poly.push((x, y));
             }
         }
-        if poly.len() >= 3 {
-            bands.push((b.color, poly));
-        }
-    }
-    Prepared {
-        series,
-        bands,
-        skipped,
-        floored,
-        edged,
+        (poly.len() >= 3).then_some((b.color, poly))
     }
 }
 
+fn prepare(p: &Panel) -> Prepared {
+    let mut m = Mapper {
+        panel: p,
+        skipped: 0,
+        floored: 0,
+        edged: 0,
+    };
+    let series = p.series.iter().map(|s| (s.clone(), m.points(s))).collect();
+    let bands = p.bands.iter().filter_map(|b| m.band(b)).collect();
+    Prepared {
+        series,
+        bands,
+        skipped: m.skipped,
+        floored: m.floored,
+        edged: m.edged,
+    }
+}
+
+/// The drawn range of finite values with a margin (5 % below, 6 % above; on a log axis in
+/// decades); a (nearly) flat range is widened to a fifth of a decade (log) or ±10 % of the value
+/// (linear) so that its ticks do not all print alike.
 fn range(vals: impl Iterator<Item = f64>, log: bool) -> Option<(f64, f64)> {
     let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
     for v in vals.filter(|v| v.is_finite()) {
+        let v = if log { v.log10() } else { v };
         lo = lo.min(v);
         hi = hi.max(v);
     }
@@ -504,14 +561,12 @@ fn range(vals: impl Iterator<Item = f64>, log: bool) -> Option<(f64, f64)> {
         return None;
     }
     let span = hi - lo;
-    // A (nearly) flat range would get ticks that all print alike: widen it to a fifth of a
-    // decade (log) or ±10 % of the value (linear).
     let flat = if log {
         span < 0.2
     } else {
         span <= 1e-6 * lo.abs().max(hi.abs())
     };
-    if flat {
+    let (lo, hi) = if flat {
         let c = 0.5 * (lo + hi);
         let d = if log {
             0.5
@@ -520,12 +575,21 @@ fn range(vals: impl Iterator<Item = f64>, log: bool) -> Option<(f64, f64)> {
         } else {
             0.1 * c.abs()
         };
-        return Some((c - d, c + d));
-    }
-    Some((lo - 0.05 * span, hi + 0.06 * span))
+        (c - d, c + d)
+    } else {
+        (lo - 0.05 * span, hi + 0.06 * span)
+    };
+    Some(if log {
+        (10f64.powf(lo), 10f64.powf(hi))
+    } else {
+        (lo, hi)
+    })
 }
 
 type DrawResult<T> = Result<T, String>;
+
+/// A panel's chart: plotters' Cartesian coordinates over two [`Axis`].
+type Chart<'a, DB> = ChartContext<'a, DB, Cartesian2d<Axis, Axis>>;
 
 fn text_style(size: u32) -> TextStyle<'static> {
     TextStyle::from((FONT, size).into_font()).color(&BLACK)
@@ -593,29 +657,8 @@ fn draw_shared_legend<DB: DrawingBackend>(
     Ok(())
 }
 
-/// Draws one panel; returns whether it had anything to draw.
-fn draw_panel<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, p: &Panel) -> DrawResult<bool> {
-    let prep = prepare(p);
-    let xs = prep
-        .series
-        .iter()
-        .flat_map(|(_, v)| v.iter().map(|q| q.0))
-        .chain(prep.bands.iter().flat_map(|(_, b)| b.iter().map(|q| q.0)));
-    let ys = prep
-        .series
-        .iter()
-        .flat_map(|(_, v)| {
-            v.iter()
-                .filter(|q| q.0.is_finite())
-                .flat_map(|q| [Some(q.1), q.2, q.3])
-                .flatten()
-        })
-        .chain(prep.bands.iter().flat_map(|(_, b)| b.iter().map(|q| q.1)));
-    let (xr, yr) = (range(xs, p.x_log), range(ys, p.y_log));
-    let has_data = xr.is_some() && yr.is_some();
-    let (x0, x1) = xr.unwrap_or((0.0, 1.0));
-    let (y0, y1) = yr.unwrap_or((0.0, 1.0));
-
+/// The notes under a panel: its own (when it has data), then what [`Mapper`] counted.
+fn panel_notes(p: &Panel, prep: &Prepared, has_data: bool) -> Vec<String> {
     let mut notes = if has_data {
         p.notes.clone()
     } else {
@@ -638,19 +681,45 @@ fn draw_panel<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, p: &Panel) -> D
     if prep.edged > 0 {
         notes.push("bars reaching the bottom edge: the interval includes zero".into());
     }
-    let (_, h) = area.dim_in_pixel();
-    let strip = NOTE_LINE * notes.len() as i32 + 8;
-    let (chart_area, note_area) = area.split_vertically(h as i32 - strip);
+    notes
+}
 
-    let mut chart = ChartBuilder::on(&chart_area)
+/// The x and y ranges of everything a panel draws (None: nothing to draw).
+fn panel_ranges(p: &Panel, prep: &Prepared) -> Option<((f64, f64), (f64, f64))> {
+    let xs = prep
+        .series
+        .iter()
+        .flat_map(|(_, v)| v.iter().map(|q| q.0))
+        .chain(prep.bands.iter().flat_map(|(_, b)| b.iter().map(|q| q.0)));
+    let ys = prep
+        .series
+        .iter()
+        .flat_map(|(_, v)| {
+            v.iter()
+                .filter(|q| q.0.is_finite())
+                .flat_map(|q| [Some(q.1), q.2, q.3])
+                .flatten()
+        })
+        .chain(prep.bands.iter().flat_map(|(_, b)| b.iter().map(|q| q.1)));
+    Some((range(xs, p.x_log)?, range(ys, p.y_log)?))
+}
+
+/// The chart of a panel with its mesh, tick labels and axis descriptions.
+fn panel_chart<'a, DB: DrawingBackend>(
+    area: &'a DrawingArea<DB, Shift>,
+    p: &Panel,
+    (x0, x1): (f64, f64),
+    (y0, y1): (f64, f64),
+) -> DrawResult<Chart<'a, DB>> {
+    let mut chart = ChartBuilder::on(area)
         .caption(txt(&p.title), (FONT, 27))
         .margin(12)
         .margin_right(24)
         .x_label_area_size(70)
         .y_label_area_size(118)
         .build_cartesian_2d(
-            TickAxis::new(x0, x1, p.x_log, p.x_integer),
-            TickAxis::new(y0, y1, p.y_log, false),
+            Axis::new(x0, x1, p.x_log, p.x_integer),
+            Axis::new(y0, y1, p.y_log, false),
         )
         .map_err(|e| e.to_string())?;
     let (xs_span, ys_span) = (x1 - x0, y1 - y0);
@@ -683,18 +752,127 @@ fn draw_panel<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, p: &Panel) -> D
         .bold_line_style(RGBColor(215, 215, 215))
         .draw()
         .map_err(|e| e.to_string())?;
+    Ok(chart)
+}
+
+/// The panel's "nothing to draw" text, centred.
+fn draw_empty<DB: DrawingBackend>(chart: &Chart<'_, DB>, p: &Panel) -> DrawResult<()> {
+    let pa = chart.plotting_area().strip_coord_spec();
+    let (w, h) = pa.dim_in_pixel();
+    let style = text_style(30);
+    let text = txt(&p.empty);
+    let tw = pa
+        .estimate_text_size(&text, &style)
+        .map(|d| d.0)
+        .unwrap_or(300) as i32;
+    pa.draw_text(&text, &style, (w as i32 / 2 - tw / 2, h as i32 / 2 - 15))
+        .map_err(|e| e.to_string())
+}
+
+/// One series: plotters' error bars first (a bound at −∞ drawn to the bottom edge `y0`), then
+/// the line (broken at NaN entries, dashed or solid), then the markers on top.
+fn draw_series<'a, DB: DrawingBackend + 'a>(
+    chart: &mut Chart<'a, DB>,
+    s: &Series,
+    pts: &[AxisPoint],
+    y0: f64,
+) -> DrawResult<()> {
+    let bar_style = ShapeStyle::from(&s.color).stroke_width(2);
+    let bars: Vec<ErrorBar<f64, f64, _>> = pts
+        .iter()
+        .filter(|q| q.0.is_finite() && (q.2.is_some() || q.3.is_some()))
+        .map(|&(x, y, lo, hi)| {
+            let edge = |b: Option<f64>| b.map_or(y, |v| if v.is_finite() { v } else { y0 });
+            ErrorBar::new_vertical(x, edge(lo), y, edge(hi), bar_style, ERROR_CAP)
+        })
+        .collect();
+    chart.draw_series(bars).map_err(|e| e.to_string())?;
+    let style = ShapeStyle::from(&s.color).stroke_width(s.width);
+    if s.line {
+        for seg in pts
+            .split(|q| !q.0.is_finite())
+            .filter(|seg| !seg.is_empty())
+        {
+            let line: Vec<(f64, f64)> = seg.iter().map(|q| (q.0, q.1)).collect();
+            if s.dashed {
+                chart
+                    .draw_series(DashedLineSeries::new(line, 12, 8, style))
+                    .map_err(|e| e.to_string())?;
+            } else {
+                chart
+                    .draw_series(LineSeries::new(line, style))
+                    .map_err(|e| e.to_string())?;
+            }
+        }
+    }
+    if s.markers {
+        let marks: Vec<Circle<(f64, f64), i32>> = pts
+            .iter()
+            .filter(|q| q.0.is_finite())
+            .map(|q| Circle::new((q.0, q.1), 5, s.color.filled()))
+            .collect();
+        chart.draw_series(marks).map_err(|e| e.to_string())?;
+    }
+    Ok(())
+}
+
+/// The legend entry of a series: an empty series that only carries the label, drawn as its
+/// line and/or marker (transparent parts keep one element type for every kind of series).
+fn add_legend_entry<'a, DB: DrawingBackend + 'a>(
+    chart: &mut Chart<'a, DB>,
+    s: &Series,
+    label: &str,
+) -> DrawResult<()> {
+    let (c, w, line, markers) = (s.color, s.width, s.line, s.markers);
+    let a = chart
+        .draw_series(std::iter::empty::<Circle<(f64, f64), i32>>())
+        .map_err(|e| e.to_string())?;
+    a.label(txt(label)).legend(move |(x, y)| {
+        let lc = if line { c.to_rgba() } else { c.mix(0.0) };
+        let mc = if markers { c.to_rgba() } else { c.mix(0.0) };
+        EmptyElement::at((x, y))
+            + PathElement::new(vec![(-2, 0), (26, 0)], lc.stroke_width(w.max(2)))
+            + Circle::new((12, 0), 5, mc.filled())
+    });
+    Ok(())
+}
+
+/// The panel's own legend box in `corner`.
+fn draw_legend<'a, DB: DrawingBackend + 'a>(
+    chart: &mut Chart<'a, DB>,
+    corner: Corner,
+) -> DrawResult<()> {
+    let pos = match corner {
+        Corner::TopLeft => SeriesLabelPosition::UpperLeft,
+        Corner::TopRight => SeriesLabelPosition::UpperRight,
+    };
+    chart
+        .configure_series_labels()
+        .position(pos)
+        .margin(10)
+        .legend_area_size(34)
+        .label_font((FONT, 19))
+        .background_style(WHITE.mix(0.85))
+        .border_style(RGBColor(160, 160, 160))
+        .draw()
+        .map_err(|e| e.to_string())
+}
+
+/// Draws one panel; returns whether it had anything to draw.
+fn draw_panel<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, p: &Panel) -> DrawResult<bool> {
+    let prep = prepare(p);
+    let ranges = panel_ranges(p, &prep);
+    let notes = panel_notes(p, &prep, ranges.is_some());
+    let (_, h) = area.dim_in_pixel();
+    let strip = NOTE_LINE * notes.len() as i32 + 8;
+    let (chart_area, note_area) = area.split_vertically(h as i32 - strip);
+    // An empty panel still gets axes: [0, 1] linear, [1, 10] logarithmic.
+    let unit = |log: bool| if log { (1.0, 10.0) } else { (0.0, 1.0) };
+    let (xr, yr) = ranges.unwrap_or((unit(p.x_log), unit(p.y_log)));
+    let mut chart = panel_chart(&chart_area, p, xr, yr)?;
     draw_notes(&note_area, &notes)?;
-    if !has_data {
-        let pa = chart.plotting_area().strip_coord_spec();
-        let (w, h) = pa.dim_in_pixel();
-        let style = text_style(30);
-        let text = txt(&p.empty);
-        let tw = pa
-            .estimate_text_size(&text, &style)
-            .map(|d| d.0)
-            .unwrap_or(300) as i32;
-        pa.draw_text(&text, &style, (w as i32 / 2 - tw / 2, h as i32 / 2 - 15))
-            .map_err(|e| e.to_string())?;
+    if ranges.is_none() {
+        draw_empty(&chart, p)?;
         return Ok(false);
     }
     for (c, poly) in &prep.bands {
@@ -705,84 +883,17 @@ fn draw_panel<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, p: &Panel) -> D
             )))
             .map_err(|e| e.to_string())?;
     }
-    let cap = 0.007 * (x1 - x0);
     let mut labelled = false;
     for (s, pts) in &prep.series {
-        let style = ShapeStyle::from(&s.color).stroke_width(s.width);
-        // Error bars first, so markers sit on top; a bound below a log axis goes to its edge.
-        let bars: Vec<PathElement<(f64, f64)>> = pts
-            .iter()
-            .filter(|q| q.0.is_finite() && (q.2.is_some() || q.3.is_some()))
-            .flat_map(|&(x, y, lo, hi)| {
-                let lo = lo.map_or(y, |v| if v.is_finite() { v } else { y0 });
-                let hi = hi.map_or(y, |v| if v.is_finite() { v } else { y0 });
-                let st = ShapeStyle::from(&s.color).stroke_width(2);
-                vec![
-                    PathElement::new(vec![(x, lo), (x, hi)], st),
-                    PathElement::new(vec![(x - cap, lo), (x + cap, lo)], st),
-                    PathElement::new(vec![(x - cap, hi), (x + cap, hi)], st),
-                ]
-            })
-            .collect();
-        chart.draw_series(bars).map_err(|e| e.to_string())?;
-        if s.line {
-            for seg in pts
-                .split(|q| !q.0.is_finite())
-                .filter(|seg| !seg.is_empty())
-            {
-                let line: Vec<(f64, f64)> = seg.iter().map(|q| (q.0, q.1)).collect();
-                if s.dashed {
-                    chart
-                        .draw_series(DashedLineSeries::new(line, 12, 8, style))
-                        .map_err(|e| e.to_string())?;
-                } else {
-                    chart
-                        .draw_series(LineSeries::new(line, style))
-                        .map_err(|e| e.to_string())?;
-                }
-            }
-        }
-        if s.markers {
-            let marks: Vec<Circle<(f64, f64), i32>> = pts
-                .iter()
-                .filter(|q| q.0.is_finite())
-                .map(|q| Circle::new((q.0, q.1), 5, s.color.filled()))
-                .collect();
-            chart.draw_series(marks).map_err(|e| e.to_string())?;
-        }
+        draw_series(&mut chart, s, pts, yr.0)?;
         let visible = pts.iter().any(|q| q.0.is_finite());
         if let (Some(label), true, Some(_)) = (&s.label, visible, p.legend) {
-            let (c, w, line, markers) = (s.color, s.width, s.line, s.markers);
-            // The legend entry: an empty series that only carries the label.
-            let a = chart
-                .draw_series(std::iter::empty::<Circle<(f64, f64), i32>>())
-                .map_err(|e| e.to_string())?;
-            a.label(txt(label)).legend(move |(x, y)| {
-                // Transparent parts keep one element type for every kind of series.
-                let lc = if line { c.to_rgba() } else { c.mix(0.0) };
-                let mc = if markers { c.to_rgba() } else { c.mix(0.0) };
-                EmptyElement::at((x, y))
-                    + PathElement::new(vec![(-2, 0), (26, 0)], lc.stroke_width(w.max(2)))
-                    + Circle::new((12, 0), 5, mc.filled())
-            });
+            add_legend_entry(&mut chart, s, label)?;
             labelled = true;
         }
     }
     if let (true, Some(corner)) = (labelled, p.legend) {
-        let pos = match corner {
-            Corner::TopLeft => SeriesLabelPosition::UpperLeft,
-            Corner::TopRight => SeriesLabelPosition::UpperRight,
-        };
-        chart
-            .configure_series_labels()
-            .position(pos)
-            .margin(10)
-            .legend_area_size(34)
-            .label_font((FONT, 19))
-            .background_style(WHITE.mix(0.85))
-            .border_style(RGBColor(160, 160, 160))
-            .draw()
-            .map_err(|e| e.to_string())?;
+        draw_legend(&mut chart, corner)?;
     }
     Ok(true)
 }
@@ -909,127 +1020,134 @@ fn amp_text(g: &Group) -> String {
     }
 }
 
-/// Figure 1: loops.
-fn loops_figure(r: &Report, file: &SweepFile, path: &Path) -> Result<Vec<String>, ReportError> {
-    let xi = r.reference_xi();
+/// Figure 1 (a, b): the seed-averaged last cycles of up to [`LOOP_AMPLITUDES`] amplitudes of a
+/// protocol, each seed centred on its loop centre, with the 95 % t band per branch.
+fn mean_loops_panel(r: &Report, proto: Protocol, xi: Option<f64>) -> Panel {
     let xi_text = xi.map_or("–".into(), |x| x.to_string());
-    let mut panels = Vec::new();
-    let sides: [(Protocol, Option<f64>); 2] = [(Protocol::Aqs, None), (Protocol::Aqrd, xi)];
-    let no_data = |proto: Protocol, has: bool| {
-        if !has {
-            format!("no {} data", proto.name().to_uppercase())
-        } else {
-            "no curves in this file ([record] curve = false)".to_string()
-        }
+    let (gl, sl) = if proto == Protocol::Aqs {
+        ("γ", "σ − σ_c")
+    } else {
+        ("γ̃", "σ̃ − σ̃_c")
     };
-    // (a), (b): seed-averaged last cycles, each seed centred on its loop centre.
-    for (proto, xi) in sides {
-        let (gl, sl) = if proto == Protocol::Aqs {
-            ("γ", "σ − σ_c")
-        } else {
-            ("γ̃", "σ̃ − σ̃_c")
-        };
-        let title = match proto {
-            Protocol::Aqs => "(a) AQS: last cycle, mean over seeds".to_string(),
-            Protocol::Aqrd => format!("(b) AQRD ξ = {xi_text}: last cycle, mean over seeds"),
-        };
-        let mut p = Panel::new(title, gl, sl);
-        p.legend = Some(Corner::TopLeft);
-        let groups = r.groups_of(proto, xi);
-        p.empty = no_data(proto, !groups.is_empty());
-        let pick = spread(groups.len(), LOOP_AMPLITUDES);
-        // Largest amplitude first: its wide loop and band at the bottom, the small loops on top.
-        for (j, &i) in pick.iter().enumerate().rev() {
-            let g = groups[i];
-            if let Some(avg) = aggregate::mean_last_cycle(file, r, g)? {
-                let c = sequential(j, pick.len());
-                let pts: Vec<Pt> = avg
-                    .strain
-                    .iter()
-                    .zip(&avg.stress)
-                    .map(|(&x, e)| Pt::new(x, e.mean))
-                    .collect();
-                p.series.push(Series::line(
-                    Some(format!("{} ({})", amp_text(g), seeds_text(avg.seeds))),
-                    c,
-                    2,
-                    pts,
-                ));
-                if avg.seeds > 1 {
-                    for (a, b) in [(0, avg.half), (avg.half, avg.strain.len() - 1)] {
-                        p.bands.push(Band {
-                            color: c,
-                            x: avg.strain[a..=b].to_vec(),
-                            lo: avg.stress[a..=b].iter().map(Estimate::low).collect(),
-                            hi: avg.stress[a..=b].iter().map(Estimate::high).collect(),
-                        });
-                    }
-                }
+    let title = match proto {
+        Protocol::Aqs => "(a) AQS: last cycle, mean over seeds".to_string(),
+        Protocol::Aqrd => format!("(b) AQRD ξ = {xi_text}: last cycle, mean over seeds"),
+    };
+    let mut p = Panel::new(title, gl, sl);
+    p.legend = Some(Corner::TopLeft);
+    let groups = r.groups_of(proto, xi);
+    p.empty = no_loops_text(proto, !groups.is_empty());
+    let pick = spread(groups.len(), LOOP_AMPLITUDES);
+    // Largest amplitude first: its wide loop and band at the bottom, the small loops on top.
+    for (j, &i) in pick.iter().enumerate().rev() {
+        let g = groups[i];
+        let Some(avg) = &g.last_cycle else { continue };
+        let c = sequential(j, pick.len());
+        let pts: Vec<Pt> = avg
+            .strain
+            .iter()
+            .zip(&avg.stress)
+            .map(|(&x, e)| Pt::new(x, e.mean))
+            .collect();
+        p.series.push(Series::line(
+            Some(format!("{} ({})", amp_text(g), seeds_text(avg.seeds))),
+            c,
+            2,
+            pts,
+        ));
+        if avg.seeds > 1 {
+            for (a, b) in [(0, avg.half), (avg.half, avg.strain.len() - 1)] {
+                p.bands.push(Band {
+                    color: c,
+                    x: avg.strain[a..=b].to_vec(),
+                    lo: avg.stress[a..=b].iter().map(Estimate::low).collect(),
+                    hi: avg.stress[a..=b].iter().map(Estimate::high).collect(),
+                });
             }
         }
-        p.notes.push("each seed centred on its loop centre σ_c = ½[σ(+A) + σ(−A)]; band: 95 % t interval over seeds".into());
-        panels.push(p);
     }
-    // (c), (d): one seed, all cycles, at the largest amplitude.
-    for (proto, xi) in sides {
-        let (gl, sl) = if proto == Protocol::Aqs {
-            ("γ", "σ")
+    p.notes.push("each seed centred on its loop centre σ_c = ½[σ(+A) + σ(−A)]; band: 95 % t interval over seeds".into());
+    p
+}
+
+/// Why a loop panel is empty: no rows of the protocol, or no curves in the file.
+fn no_loops_text(proto: Protocol, has_rows: bool) -> String {
+    if !has_rows {
+        format!("no {} data", proto.name().to_uppercase())
+    } else {
+        "no curves in this file ([record] curve = false)".to_string()
+    }
+}
+
+/// Figure 1 (c, d): the lowest seed's cycles 1..T at the largest amplitude of a protocol, raw
+/// stress, shaded light to dark, the last in red.
+fn seed_cycles_panel(r: &Report, proto: Protocol, xi: Option<f64>) -> Panel {
+    let xi_text = xi.map_or("–".into(), |x| x.to_string());
+    let (gl, sl) = if proto == Protocol::Aqs {
+        ("γ", "σ")
+    } else {
+        ("γ̃", "σ̃")
+    };
+    let groups = r.groups_of(proto, xi);
+    let g = groups.last();
+    let title = match (proto, g) {
+        (Protocol::Aqs, Some(g)) => format!(
+            "(c) AQS γmax = {}, seed {}: cycles 1..{}",
+            g.key.amplitude, g.seeds[0], r.cycles
+        ),
+        (Protocol::Aqrd, Some(g)) => format!(
+            "(d) AQRD ξ = {xi_text}, ũmax/L = {}, seed {}: cycles 1..{}",
+            g.key.amplitude, g.seeds[0], r.cycles
+        ),
+        (Protocol::Aqs, None) => "(c) AQS: one seed, all cycles".into(),
+        (Protocol::Aqrd, None) => "(d) AQRD: one seed, all cycles".into(),
+    };
+    let mut p = Panel::new(title, gl, sl);
+    p.legend = Some(Corner::TopLeft);
+    p.empty = no_loops_text(proto, g.is_some());
+    let Some(cycles) = g.and_then(|g| g.first_seed.as_ref()) else {
+        return p;
+    };
+    let t = cycles.paths.len();
+    for (i, (x, y)) in cycles.paths.iter().enumerate() {
+        let last = i + 1 == t;
+        let shade = if t > 2 {
+            i as f64 / (t - 2) as f64
         } else {
-            ("γ̃", "σ̃")
+            0.0
         };
-        let groups = r.groups_of(proto, xi);
-        let g = groups.last();
-        let title = match (proto, g) {
-            (Protocol::Aqs, Some(g)) => format!(
-                "(c) AQS γmax = {}, seed {}: cycles 1..{}",
-                g.key.amplitude, g.seeds[0], r.cycles
-            ),
-            (Protocol::Aqrd, Some(g)) => format!(
-                "(d) AQRD ξ = {xi_text}, ũmax/L = {}, seed {}: cycles 1..{}",
-                g.key.amplitude, g.seeds[0], r.cycles
-            ),
-            (Protocol::Aqs, None) => "(c) AQS: one seed, all cycles".into(),
-            (Protocol::Aqrd, None) => "(d) AQRD: one seed, all cycles".into(),
+        let color = if last {
+            RGBColor(214, 39, 40)
+        } else {
+            lerp_color((190, 190, 190), (40, 60, 130), shade)
         };
-        let mut p = Panel::new(title, gl, sl);
-        p.legend = Some(Corner::TopLeft);
-        p.empty = no_data(proto, g.is_some());
-        if let Some(g) = g {
-            if let Some((_, cycles)) = aggregate::seed_cycles(file, r, g)? {
-                let t = cycles.len();
-                for (i, (x, y)) in cycles.iter().enumerate() {
-                    let last = i + 1 == t;
-                    let shade = if t > 2 {
-                        i as f64 / (t - 2) as f64
-                    } else {
-                        0.0
-                    };
-                    let color = if last {
-                        RGBColor(214, 39, 40)
-                    } else {
-                        lerp_color((190, 190, 190), (40, 60, 130), shade)
-                    };
-                    let label = if last {
-                        Some(format!("cycle {t} (last)"))
-                    } else if i == 0 {
-                        Some("cycle 1".to_string())
-                    } else if i + 2 == t {
-                        Some(format!("cycle {}", i + 1))
-                    } else {
-                        None
-                    };
-                    let pts = x.iter().zip(y).map(|(&a, &b)| Pt::new(a, b)).collect();
-                    p.series
-                        .push(Series::line(label, color, if last { 3 } else { 2 }, pts));
-                }
-                p.notes.push(
-                    "raw stress (not centred); earlier cycles light, later dark, the last in red"
-                        .into(),
-                );
-            }
-        }
-        panels.push(p);
+        let label = if last {
+            Some(format!("cycle {t} (last)"))
+        } else if i == 0 {
+            Some("cycle 1".to_string())
+        } else if i + 2 == t {
+            Some(format!("cycle {}", i + 1))
+        } else {
+            None
+        };
+        let pts = x.iter().zip(y).map(|(&a, &b)| Pt::new(a, b)).collect();
+        p.series
+            .push(Series::line(label, color, if last { 3 } else { 2 }, pts));
     }
+    p.notes
+        .push("raw stress (not centred); earlier cycles light, later dark, the last in red".into());
+    p
+}
+
+/// Figure 1: loops.
+fn loops_figure(r: &Report, path: &Path) -> Result<Vec<String>, ReportError> {
+    let xi = r.reference_xi();
+    let panels = [
+        mean_loops_panel(r, Protocol::Aqs, None),
+        mean_loops_panel(r, Protocol::Aqrd, xi),
+        seed_cycles_panel(r, Protocol::Aqs, None),
+        seed_cycles_panel(r, Protocol::Aqrd, xi),
+    ];
     draw_figure(path, "Figure 1: stress–strain loops", (2, 2), &panels, &[])
 }
 
@@ -1088,9 +1206,8 @@ fn protocol_entries(r: &Report) -> Vec<Entry> {
     v
 }
 
-/// Figure 2: pattern variance and κ at the end; κ₀(ξ), 𝔉₀(ξ).
-fn pattern_figure(r: &Report, path: &Path) -> Result<Vec<String>, ReportError> {
-    let xis = r.xis_with_data();
+/// Figure 2 (a): 𝔉(end)/𝔉₀^AQS versus the effective strain, one curve per protocol and ξ.
+fn pattern_end_panel(r: &Report) -> Panel {
     let mut a =
         Panel::new("(a) 𝔉/𝔉₀^AQS at the last snapshot", EFF, "𝔉(end) / 𝔉₀^AQS").log(true, false);
     a.legend = None;
@@ -1100,7 +1217,12 @@ fn pattern_figure(r: &Report, path: &Path) -> Result<Vec<String>, ReportError> {
             .into(),
     );
     a.empty = "no pattern variances in this file (moduli disabled?)".into();
+    a
+}
 
+/// Figure 2 (b): κ(end) versus the effective strain per ξ, with κ₀(ξ) dashed.
+fn kappa_end_panel(r: &Report) -> Panel {
+    let xis = r.xis_with_data();
     let mut b =
         Panel::new("(b) κ = μ_AQRD/μ_AQS at the last snapshot", EFF, "κ(end)").log(true, false);
     b.legend = None;
@@ -1130,79 +1252,95 @@ fn pattern_figure(r: &Report, path: &Path) -> Result<Vec<String>, ReportError> {
     } else {
         "no κ values in this file (moduli disabled?)".into()
     };
+    b
+}
 
-    let mut panels = vec![a, b];
-    type Get = fn(&aggregate::XiSummary) -> aggregate::RatioEstimate;
-    let specs: [(&str, &str, &Option<aggregate::PowerLaw>, Get); 2] = [
-        (
-            "(c) κ₀(ξ) = ⟨μ₀_AQRD⟩/⟨μ₀_AQS⟩",
-            "κ₀",
+/// Figure 2 (c, d): a ratio of seed means versus ξ on log-log axes with its bootstrap bars and
+/// the fitted power law A·ξ^β.
+fn xi_ratio_panel(
+    r: &Report,
+    (title, ylab): (&str, &str),
+    fit: &Option<aggregate::PowerLaw>,
+    get: fn(&aggregate::XiSummary) -> aggregate::RatioEstimate,
+) -> Panel {
+    let xis = r.xis_with_data();
+    let mut p = Panel::new(title, "ξ", ylab).log(true, true);
+    p.legend = Some(Corner::TopRight);
+    let pts: Vec<Pt> = r
+        .xis
+        .iter()
+        .filter(|x| !x.seeds.is_empty())
+        .map(|x| {
+            let e = get(x);
+            Pt {
+                x: x.xi,
+                y: e.ratio.value,
+                lo: e.ratio.low,
+                hi: e.ratio.high,
+            }
+        })
+        .collect();
+    if pts.iter().any(|q| q.y.is_finite()) {
+        let mut s = Series::new(
+            Some("ratio of seed means".into()),
+            RGBColor(31, 119, 180),
+            pts,
+        );
+        s.line = false;
+        p.series.push(s);
+    }
+    if let Some(f) = fit {
+        let (lo, hi) = (xis[0], xis[xis.len() - 1]);
+        let grid: Vec<Pt> = (0..=40)
+            .map(|i| {
+                let x = lo * (hi / lo).powf(i as f64 / 40.0);
+                Pt::new(x, f.at(x))
+            })
+            .collect();
+        let ci = if f.beta.low.is_nan() {
+            "(no CI)".into()
+        } else {
+            format!("[{}, {}]", tick(f.beta.low), tick(f.beta.high))
+        };
+        p.series.push(Series::line(
+            Some(format!("fit A·ξ^β, β = {} {ci}", tick(f.beta.value))),
+            RGBColor(214, 39, 40),
+            2,
+            grid,
+        ));
+        p.notes.push("bars: 95 % paired bootstrap over seeds; fit: least squares in log-log, β with bootstrap 95 % CI".into());
+    } else {
+        p.notes.push(
+            "bars: 95 % paired bootstrap over seeds; no fit (needs two or more ξ with an estimate)"
+                .into(),
+        );
+    }
+    p.empty = if xis.is_empty() {
+        "no AQRD data".into()
+    } else {
+        "no moduli in this file (moduli disabled?)".into()
+    };
+    p
+}
+
+/// Figure 2: pattern variance and κ at the end; κ₀(ξ), 𝔉₀(ξ).
+fn pattern_figure(r: &Report, path: &Path) -> Result<Vec<String>, ReportError> {
+    let panels = [
+        pattern_end_panel(r),
+        kappa_end_panel(r),
+        xi_ratio_panel(
+            r,
+            ("(c) κ₀(ξ) = ⟨μ₀_AQRD⟩/⟨μ₀_AQS⟩", "κ₀"),
             &r.kappa0_fit,
             |x| x.kappa0,
         ),
-        (
-            "(d) 𝔉₀(ξ)/𝔉₀^AQS = ⟨𝔉₀⟩/⟨𝔉₀^AQS⟩",
-            "𝔉₀ / 𝔉₀^AQS",
+        xi_ratio_panel(
+            r,
+            ("(d) 𝔉₀(ξ)/𝔉₀^AQS = ⟨𝔉₀⟩/⟨𝔉₀^AQS⟩", "𝔉₀ / 𝔉₀^AQS"),
             &r.pattern0_fit,
             |x| x.pattern0,
         ),
     ];
-    for (title, ylab, fit, get) in specs {
-        let mut p = Panel::new(title, "ξ", ylab).log(true, true);
-        p.legend = Some(Corner::TopRight);
-        let pts: Vec<Pt> = r
-            .xis
-            .iter()
-            .filter(|x| !x.seeds.is_empty())
-            .map(|x| {
-                let e = get(x);
-                Pt {
-                    x: x.xi,
-                    y: e.ratio.value,
-                    lo: e.ratio.low,
-                    hi: e.ratio.high,
-                }
-            })
-            .collect();
-        if pts.iter().any(|q| q.y.is_finite()) {
-            let mut s = Series::new(
-                Some("ratio of seed means".into()),
-                RGBColor(31, 119, 180),
-                pts,
-            );
-            s.line = false;
-            p.series.push(s);
-        }
-        if let Some(f) = fit {
-            let (lo, hi) = (xis[0], xis[xis.len() - 1]);
-            let grid: Vec<Pt> = (0..=40)
-                .map(|i| {
-                    let x = lo * (hi / lo).powf(i as f64 / 40.0);
-                    Pt::new(x, f.at(x))
-                })
-                .collect();
-            let ci = if f.beta.low.is_nan() {
-                "(no CI)".into()
-            } else {
-                format!("[{}, {}]", tick(f.beta.low), tick(f.beta.high))
-            };
-            p.series.push(Series::line(
-                Some(format!("fit A·ξ^β, β = {} {ci}", tick(f.beta.value))),
-                RGBColor(214, 39, 40),
-                2,
-                grid,
-            ));
-            p.notes.push("bars: 95 % paired bootstrap over seeds; fit: least squares in log-log, β with bootstrap 95 % CI".into());
-        } else {
-            p.notes.push("bars: 95 % paired bootstrap over seeds; no fit (needs two or more ξ with an estimate)".into());
-        }
-        p.empty = if xis.is_empty() {
-            "no AQRD data".into()
-        } else {
-            "no moduli in this file (moduli disabled?)".into()
-        };
-        panels.push(p);
-    }
     draw_figure(
         path,
         "Figure 2: pattern variance and modulus ratio",
@@ -1297,75 +1435,95 @@ fn msd_panel(title: String) -> Panel {
     p
 }
 
-/// Figure 4: MSD and stress drops.
-fn msd_figure(r: &Report, file: &SweepFile, path: &Path) -> Result<Vec<String>, ReportError> {
-    let ref_xi = r.reference_xi();
-    let mut panels = Vec::new();
-    for (proto, xi, letter) in [(Protocol::Aqrd, ref_xi, 'a'), (Protocol::Aqs, None, 'b')] {
-        let title = match proto {
-            Protocol::Aqrd => format!(
-                "({letter}) AQRD ξ = {}: MSD(t, t−1) per amplitude",
-                ref_xi.map_or("–".into(), |x| x.to_string())
-            ),
-            Protocol::Aqs => format!("({letter}) AQS: MSD(t, t−1) per amplitude"),
-        };
-        let mut p = msd_panel(title);
-        let groups = r.groups_of(proto, xi);
-        for (i, g) in groups.iter().enumerate() {
-            p.series
-                .push(msd_series(g, amp_text(g), sequential(i, groups.len())));
-        }
-        p.notes
-            .push("median over seeds; bars: first to third quartile".into());
-        p.empty = format!("no {} data", proto.name().to_uppercase());
-        panels.push(p);
+/// Figure 4 (a, b): MSD(t, t−1) per amplitude of a protocol (at the reference ξ for AQRD).
+fn msd_protocol_panel(r: &Report, proto: Protocol, xi: Option<f64>, letter: char) -> Panel {
+    let title = match proto {
+        Protocol::Aqrd => format!(
+            "({letter}) AQRD ξ = {}: MSD(t, t−1) per amplitude",
+            xi.map_or("–".into(), |x| x.to_string())
+        ),
+        Protocol::Aqs => format!("({letter}) AQS: MSD(t, t−1) per amplitude"),
+    };
+    let mut p = msd_panel(title);
+    let groups = r.groups_of(proto, xi);
+    for (i, g) in groups.iter().enumerate() {
+        p.series
+            .push(msd_series(g, amp_text(g), sequential(i, groups.len())));
     }
-    // (c), (d): the AQS + all-ξ overlay at the reference strain.
-    let target = r.reference_strain();
-    let mut chosen: Vec<(&Group, String, RGBColor, f64)> = Vec::new();
-    if let Some(t) = target {
-        if let Some(g) = r
-            .groups_of(Protocol::Aqs, None)
-            .into_iter()
-            .find(|g| g.strain_amplitude == t)
-        {
-            chosen.push((g, format!("AQS γmax = {}", g.key.amplitude), AQS_COLOR, 1.0));
-        }
-        for x in r.xis_with_data() {
-            if let Some(g) = r.closest_effective(x, t) {
-                chosen.push((
-                    g,
-                    format!("ξ = {x}: √κ₀γ̃max = {}", tick(g.effective_strain.value)),
-                    xi_color(r, x),
-                    1.0 / g.sqrt_kappa0,
-                ));
-            }
+    p.notes
+        .push("median over seeds; bars: first to third quartile".into());
+    p.empty = format!("no {} data", proto.name().to_uppercase());
+    p
+}
+
+/// A group of the cross-protocol overlay: its label, colour and the factor that brings its
+/// stress-drop sizes onto the AQS scale (1/√κ₀ for AQRD).
+struct Overlay<'a> {
+    group: &'a Group,
+    label: String,
+    color: RGBColor,
+    drop_scale: f64,
+}
+
+/// The overlay at the reference strain: the AQS group at it and, per ξ, the amplitude whose
+/// √κ₀γ̃max is closest on a log scale.
+fn overlay_groups(r: &Report) -> Vec<Overlay<'_>> {
+    let Some(t) = r.reference_strain() else {
+        return Vec::new();
+    };
+    let mut chosen = Vec::new();
+    if let Some(g) = r
+        .groups_of(Protocol::Aqs, None)
+        .into_iter()
+        .find(|g| g.strain_amplitude == t)
+    {
+        chosen.push(Overlay {
+            group: g,
+            label: format!("AQS γmax = {}", g.key.amplitude),
+            color: AQS_COLOR,
+            drop_scale: 1.0,
+        });
+    }
+    for x in r.xis_with_data() {
+        if let Some(g) = r.closest_effective(x, t) {
+            chosen.push(Overlay {
+                group: g,
+                label: format!("ξ = {x}: √κ₀γ̃max = {}", tick(g.effective_strain.value)),
+                color: xi_color(r, x),
+                drop_scale: 1.0 / g.sqrt_kappa0,
+            });
         }
     }
-    let tt = target.map_or("–".into(), tick);
-    let mut c = msd_panel(format!("(c) MSD(t, t−1) at effective strain ≈ {tt}"));
-    for (g, label, color, _) in &chosen {
-        c.series.push(msd_series(g, label.clone(), *color));
-    }
-    c.notes.push("per ξ the amplitude whose √κ₀γ̃max is closest to the target (log scale); median, bars: quartiles".into());
-    c.empty = "no data".into();
+    chosen
+}
+
+/// Figure 4 (d): the last-cycle stress-drop size densities of the overlay's groups (log bins
+/// over their common range, pooled over seeds; AQRD sizes divided by √κ₀).
+fn drops_panel(chosen: &[Overlay<'_>], target: &str) -> Panel {
     let mut d = Panel::new(
-        format!("(d) last-cycle stress drops at effective strain ≈ {tt}"),
+        format!("(d) last-cycle stress drops at effective strain ≈ {target}"),
         "drop size |Δσ| (AQS), |Δσ̃|/√κ₀ (AQRD)",
         "probability density",
     )
     .log(true, true);
     let samples: Vec<Vec<f64>> = chosen
         .iter()
-        .map(|(g, _, _, scale)| aggregate::pooled_drop_sizes(file, g, *scale))
-        .collect::<Result<_, _>>()?;
+        .map(|o| {
+            o.group
+                .drop_sizes
+                .iter()
+                .map(|s| s * o.drop_scale)
+                .filter(|s| s.is_finite() && *s > 0.0)
+                .collect()
+        })
+        .collect();
     if let Some(h) = aggregate::log_histogram(&samples, DROP_BINS) {
         let centres: Vec<f64> = h.edges.windows(2).map(|e| (e[0] * e[1]).sqrt()).collect();
-        for ((g, label, color, _), (dens, s)) in chosen.iter().zip(h.density.iter().zip(&samples)) {
+        for (o, (dens, s)) in chosen.iter().zip(h.density.iter().zip(&samples)) {
             if s.is_empty() {
                 d.notes.push(format!(
-                    "{label}: no stress drops in the last cycle ({} seeds)",
-                    g.done
+                    "{}: no stress drops in the last cycle ({} seeds)",
+                    o.label, o.group.status.done
                 ));
                 continue;
             }
@@ -1376,8 +1534,13 @@ fn msd_figure(r: &Report, file: &SweepFile, path: &Path) -> Result<Vec<String>, 
                 .map(|(&x, &y)| Pt::new(x, if y > 0.0 { y } else { f64::NAN }))
                 .collect();
             d.series.push(Series::new(
-                Some(format!("{label} ({} drops, {} seeds)", s.len(), g.done)),
-                *color,
+                Some(format!(
+                    "{} ({} drops, {} seeds)",
+                    o.label,
+                    s.len(),
+                    o.group.status.done
+                )),
+                o.color,
                 pts,
             ));
         }
@@ -1390,8 +1553,25 @@ fn msd_figure(r: &Report, file: &SweepFile, path: &Path) -> Result<Vec<String>, 
     } else {
         "no stress drops in the last cycle".into()
     };
-    panels.push(c);
-    panels.push(d);
+    d
+}
+
+/// Figure 4: MSD and stress drops.
+fn msd_figure(r: &Report, path: &Path) -> Result<Vec<String>, ReportError> {
+    let chosen = overlay_groups(r);
+    let tt = r.reference_strain().map_or("–".into(), tick);
+    let mut c = msd_panel(format!("(c) MSD(t, t−1) at effective strain ≈ {tt}"));
+    for o in &chosen {
+        c.series.push(msd_series(o.group, o.label.clone(), o.color));
+    }
+    c.notes.push("per ξ the amplitude whose √κ₀γ̃max is closest to the target (log scale); median, bars: quartiles".into());
+    c.empty = "no data".into();
+    let panels = [
+        msd_protocol_panel(r, Protocol::Aqrd, r.reference_xi(), 'a'),
+        msd_protocol_panel(r, Protocol::Aqs, None, 'b'),
+        c,
+        drops_panel(&chosen, &tt),
+    ];
     draw_figure(
         path,
         "Figure 4: memory (MSD between cycles) and stress drops",
@@ -1402,7 +1582,7 @@ fn msd_figure(r: &Report, file: &SweepFile, path: &Path) -> Result<Vec<String>, 
 }
 
 /// Writes the four figures into `dir`.
-pub fn write_figures(r: &Report, file: &SweepFile, dir: &Path) -> Result<Figures, ReportError> {
+pub fn write_figures(r: &Report, dir: &Path) -> Result<Figures, ReportError> {
     register_font()?;
     let mut out = Figures::default();
     let mut add = |name: &str, caption: String, empty: Vec<String>| {
@@ -1414,7 +1594,7 @@ pub fn write_figures(r: &Report, file: &SweepFile, dir: &Path) -> Result<Figures
     let target = r.reference_strain().map_or("–".into(), tick);
 
     let p = dir.join(FIG_LOOPS);
-    let e = loops_figure(r, file, &p)?;
+    let e = loops_figure(r, &p)?;
     add(FIG_LOOPS, format!("(a, b) seed-averaged last-cycle loops σ − σ_c versus γ (AQS) and σ̃ − σ̃_c versus γ̃ (AQRD at the reference ξ = {ref_xi}, the lower median of the ξ with data) at up to {LOOP_AMPLITUDES} amplitudes spread over the range; each seed's loop is centred on its own loop centre σ_c = ½[σ(+A) + σ(−A)] before averaging, since residual stresses differ between seeds by more than a small loop's σmax; shaded: 95 % t interval of the mean, per branch. (c, d) the lowest seed at the largest amplitude, raw stress, cycles 1..T shaded light to dark, the last cycle in red."), e);
 
     let p = dir.join(FIG_PATTERN);
@@ -1426,7 +1606,7 @@ pub fn write_figures(r: &Report, file: &SweepFile, dir: &Path) -> Result<Figures
     add(FIG_RESCALED, "σ̃max/√κ₀, √κ₀·γ̃₀ and Ĩ versus √κ₀·γ̃max (κ₀ ≡ 1 for AQS): linear (top), log-log (bottom, non-positive values left out and counted in the panel). Bars: 95 % t interval over seeds scaled by the point estimate of √κ₀ (κ₀'s own uncertainty is in conversion.csv).".into(), e);
 
     let p = dir.join(FIG_MSD);
-    let e = msd_figure(r, file, &p)?;
+    let e = msd_figure(r, &p)?;
     add(FIG_MSD, format!("(a) MSD(t, t−1) per amplitude at ξ = {ref_xi}, (b) for AQS, (c) AQS at γmax = {target} with, per ξ, the amplitude whose √κ₀γ̃max is closest (log scale); log y, values below {MSD_FLOOR:.0e} (round-off in a limit cycle) drawn at {MSD_FLOOR:.0e}; the median over seeds, bars from the first to the third quartile. (d) last-cycle stress-drop sizes of the same tasks, AQRD |Δσ̃| divided by √κ₀, pooled over seeds, {DROP_BINS} log bins, probability density."), e);
     Ok(out)
 }
@@ -1442,10 +1622,10 @@ mod tests {
         assert_eq!(tick(0.0), "0");
         assert_eq!(tick(12.0), "12");
         assert_eq!(lin_tick(-1.08e-19, 1e-3), "0");
-        assert_eq!(log_tick(-3.0), "0.001");
-        assert_eq!(log_tick(-5.0), "1e-5");
-        assert_eq!(log_tick(-2.5), "0.0032");
-        assert_eq!(log_tick(1.9), "79");
+        assert_eq!(log_tick(1e-3), "0.001");
+        assert_eq!(log_tick(1e-5), "1e-5");
+        assert_eq!(log_tick(10f64.powf(-2.5)), "0.0032");
+        assert_eq!(log_tick(10f64.powf(1.9)), "79");
     }
 
     #[test]

@@ -116,11 +116,11 @@ pub fn groups_csv(r: &Report) -> String {
             num(g.effective_strain.high),
             num(g.box_l),
             g.k.to_string(),
-            g.total.to_string(),
-            g.done.to_string(),
-            g.failed.to_string(),
-            g.running.to_string(),
-            g.pending.to_string(),
+            g.status.total.to_string(),
+            g.status.done.to_string(),
+            g.status.failed.to_string(),
+            g.status.running.to_string(),
+            g.status.pending.to_string(),
             g.steps_redone.to_string(),
             g.flag().to_string(),
         ];
@@ -303,10 +303,27 @@ fn fit_line(name: &str, fit: &Option<PowerLaw>) -> String {
     }
 }
 
-/// The Markdown summary.
+/// The Markdown summary: provenance and row counts, methods, warnings, the rows used per
+/// group, the κ₀(ξ) and conversion tables, the seed averages, the figures and the files.
 pub fn summary_md(r: &Report, figures: &Figures) -> String {
-    let p = &r.provenance;
+    [
+        summary_header(r),
+        summary_methods(),
+        summary_warnings(r),
+        summary_rows(r),
+        summary_xi(r),
+        summary_conversion(r),
+        summary_seed_averages(r),
+        summary_figures(figures),
+        summary_files(),
+    ]
+    .concat()
+}
+
+/// Title, source and provenance, rows by status.
+fn summary_header(r: &Report) -> String {
     let mut s = String::new();
+    let p = &r.provenance;
     let name = r.path.file_name().map_or_else(
         || r.path.display().to_string(),
         |n| n.to_string_lossy().to_string(),
@@ -328,15 +345,21 @@ pub fn summary_md(r: &Report, figures: &Figures) -> String {
     let _ = write!(
         s,
         "Rows: {} in the file: **{} done** (used), {} pending, {} running, {} failed.",
-        r.rows_total, r.rows_done, r.rows_pending, r.rows_running, r.rows_failed
+        r.rows.total, r.rows.done, r.rows.pending, r.rows.running, r.rows.failed
     );
-    if r.rows_pending + r.rows_running > 0 {
+    if r.rows.pending + r.rows.running > 0 {
         s += " **Partial file**: only the done rows enter the numbers below; rerun the report when the sweep is complete.";
     }
-    if r.rows_failed > 0 {
+    if r.rows.failed > 0 {
         s += " Failed rows are left out (their errors are in /tasks/error; a sweep can rerun them with --retry-failed).";
     }
     s += "\n\n";
+    s
+}
+
+/// How every number is computed.
+fn summary_methods() -> String {
+    let mut s = String::new();
     s += "## Methods\n\n";
     s += "- Groups are (protocol, ξ, amplitude); the amplitude is γmax (AQS) or ũmax/L (AQRD), and γ̃max = (ũmax/L)/√(N/3) (docs/physics.md §7). AQRD columns hold the tilde quantities σ̃, γ̃, Ĩ.\n";
     s += "- Seed averages: mean over the seeds with a finite value, and the two-sided 95 % Student-t interval mean ± t(0.975, n−1)·s/√n (s the sample standard deviation). Shown as mean ± half width (n). A group with one seed has no interval and is flagged `single_seed`; NaN values (e.g. γ₀ of a loop that never crosses its centre) are left out of that quantity only.\n";
@@ -346,6 +369,12 @@ pub fn summary_md(r: &Report, figures: &Figures) -> String {
     );
     s += "- Power laws y = A·ξ^β: least squares of ln y on ln ξ; intervals from the same bootstrap with seeds resampled jointly across ξ.\n";
     s += "- Effective strain √κ₀·γ̃max with κ₀ = κ₀(ξ) (AQS: κ₀ ≡ 1, effective strain γmax); its interval comes from the κ₀ interval. Rescaled measures σ̃max/√κ₀ and √κ₀·γ̃₀ scale the seed interval by the point estimate of √κ₀.\n\n";
+    s
+}
+
+/// The consistency warnings (nothing without any).
+fn summary_warnings(r: &Report) -> String {
+    let mut s = String::new();
     if !r.notes.is_empty() {
         s += "## Warnings\n\n";
         for n in &r.notes {
@@ -354,23 +383,35 @@ pub fn summary_md(r: &Report, figures: &Figures) -> String {
         s += "\n";
     }
 
+    s
+}
+
+/// The rows used per group.
+fn summary_rows(r: &Report) -> String {
+    let mut s = String::new();
     s += "## Rows used per group\n\n`redone`: steps of the done rows whose first result broke an invariant of §12 (energy gained beyond the work done, or a saddle) and were redone by plain FIRE.\n\n| protocol | ξ | amplitude | done / rows | failed | running | pending | redone | flag |\n|---|---|---|---|---|---|---|---|---|\n";
     for g in &r.groups {
         let _ = writeln!(
             s,
             "| {} | {} / {} | {} | {} | {} | {} | {} |",
             group_name(g),
-            g.done,
-            g.total,
-            g.failed,
-            g.running,
-            g.pending,
+            g.status.done,
+            g.status.total,
+            g.status.failed,
+            g.status.running,
+            g.status.pending,
             g.steps_redone,
             g.flag()
         );
     }
     s += "\n";
 
+    s
+}
+
+/// κ₀(ξ), 𝔉₀(ξ)/𝔉₀^AQS and their power-law fits.
+fn summary_xi(r: &Report) -> String {
+    let mut s = String::new();
     s += "## κ₀(ξ) and 𝔉₀(ξ)/𝔉₀^AQS\n\n";
     if r.xis.is_empty() {
         s += "No AQRD rows in this file.\n\n";
@@ -394,6 +435,12 @@ pub fn summary_md(r: &Report, figures: &Figures) -> String {
         s += "\n";
     }
 
+    s
+}
+
+/// The conversion table ũmax/L → √κ₀·γ̃max (§11).
+fn summary_conversion(r: &Report) -> String {
+    let mut s = String::new();
     s += "## Conversion table (§11)\n\n";
     if r.conversion.is_empty() {
         s += "No AQRD rows in this file.\n\n";
@@ -418,8 +465,14 @@ pub fn summary_md(r: &Report, figures: &Figures) -> String {
         );
     }
 
+    s
+}
+
+/// Seed averages of the loop measures, moduli and pattern variances.
+fn summary_seed_averages(r: &Report) -> String {
+    let mut s = String::new();
     s += "## Seed averages, last cycle (mean ± 95 % half width)\n\n| protocol | ξ | amplitude | eff. strain | σmax | γ₀ | I | σmax/√κ₀ | √κ₀·γ₀ |\n|---|---|---|---|---|---|---|---|---|\n";
-    for g in r.groups.iter().filter(|g| g.done > 0) {
+    for g in r.groups.iter().filter(|g| g.status.done > 0) {
         let _ = writeln!(
             s,
             "| {} | {} | {} | {} | {} | {} | {} |",
@@ -433,7 +486,7 @@ pub fn summary_md(r: &Report, figures: &Figures) -> String {
         );
     }
     s += "\n## Seed averages, moduli and pattern variance\n\n| protocol | ξ | amplitude | μ₀ | κ₀ | 𝔉₀ | 𝔉(end)/𝔉₀^AQS | κ(end) | MSD(1,0) | MSD(T,T−1) |\n|---|---|---|---|---|---|---|---|---|---|\n";
-    for g in r.groups.iter().filter(|g| g.done > 0) {
+    for g in r.groups.iter().filter(|g| g.status.done > 0) {
         let first = g.msd.first().copied().unwrap_or(Estimate::EMPTY);
         let last = g.msd.last().copied().unwrap_or(Estimate::EMPTY);
         let _ = writeln!(
@@ -451,6 +504,12 @@ pub fn summary_md(r: &Report, figures: &Figures) -> String {
     }
     s += "\nAll cycles: `msd.csv`. All quantities with their intervals: `groups.csv`.\n\n";
 
+    s
+}
+
+/// The figures' captions and their panels without data.
+fn summary_figures(figures: &Figures) -> String {
+    let mut s = String::new();
     s += "## Figures\n\n";
     for (file, caption) in &figures.captions {
         let _ = writeln!(s, "- `{file}`: {caption}");
@@ -461,6 +520,12 @@ pub fn summary_md(r: &Report, figures: &Figures) -> String {
             let _ = writeln!(s, "- {e}");
         }
     }
+    s
+}
+
+/// What each file holds.
+fn summary_files() -> String {
+    let mut s = String::new();
     s += "\n## Files\n\n";
     let _ = writeln!(s, "- `{GROUPS_CSV}`: per group: protocol, xi, amplitude, strain_amplitude (γmax or γ̃max), sqrt_kappa0, effective_strain (+ CI), box_L, steps_per_amplitude, row counts by status, flag; then for each quantity `<q>_mean`, `<q>_ci95` (half width of the t interval), `<q>_n`:");
     for q in Quantity::ALL {
