@@ -101,3 +101,50 @@ fn nothing_links_outside_the_repository() {
         );
     }
 }
+
+/// The README's module map (the block after `<!-- module-map -->`) names every source file —
+/// a directory's `mod.rs` only where it holds more than module docs and re-exports, or through a
+/// `dir/*.rs` line — and every path it names exists.
+#[test]
+fn the_readme_module_map_matches_the_tree() {
+    let readme = std::fs::read_to_string(root().join("README.md")).unwrap();
+    let block = readme
+        .split("<!-- module-map -->")
+        .nth(1)
+        .and_then(|r| r.split("```").nth(1))
+        .expect("README has a module map after <!-- module-map -->");
+    let named: Vec<&str> = block
+        .lines()
+        .filter_map(|l| l.split_whitespace().next())
+        .filter(|w| w.starts_with("src/"))
+        .collect();
+    for n in &named {
+        if let Some(dir) = n.strip_suffix("/*.rs") {
+            assert!(
+                root().join(dir).is_dir(),
+                "the module map names {n}: no such directory"
+            );
+        } else {
+            assert!(
+                root().join(n).is_file(),
+                "the module map names {n}: no such file"
+            );
+        }
+    }
+    let mut sources = Vec::new();
+    files(&root().join("src"), &["rs"], &mut sources);
+    assert!(sources.len() > 40, "{} source files", sources.len());
+    for p in sources {
+        let rel = p
+            .strip_prefix(root())
+            .unwrap()
+            .to_string_lossy()
+            .replace('\\', "/");
+        let dir_glob = format!("{}/*.rs", rel.rsplit_once('/').unwrap().0);
+        let is_mod = rel.ends_with("/mod.rs");
+        assert!(
+            named.contains(&rel.as_str()) || named.contains(&dir_glob.as_str()) || is_mod,
+            "{rel} is not in the README's module map"
+        );
+    }
+}

@@ -1,5 +1,5 @@
-//! The report's figures: four multi-panel PNGs (1800×1200, plotters' bitmap backend, the
-//! embedded DejaVu Sans font), drawn from the numbers of [`super::aggregate`].
+//! The report's figures: four multi-panel figures, PNG (1800×1200, plotters' bitmap backend, the
+//! embedded DejaVu Sans font) and SVG, drawn from the numbers of [`super::aggregate`].
 //!
 //! 1. `fig1_loops.png`: seed-averaged last-cycle loops σ(γ) (AQS) and σ̃(γ̃) (AQRD at the
 //!    reference ξ), each seed centred on its loop centre σ_c, at up to four amplitudes, with the
