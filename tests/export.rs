@@ -105,6 +105,71 @@ fn csv_holds_the_files_values_bit_for_bit() {
     assert_eq!(text.lines().count(), curve.strain.len() + 1);
 }
 
+/// `memsweep run` of the AQS task `t` (2 cycles, tests/configs/tiny.toml) from `initial`.
+fn run_from(
+    t: &memsweep::Task,
+    initial: &Path,
+    extra: &[&str],
+    out: &Path,
+) -> memsweep::store::SweepFile {
+    run_ok(
+        memsweep()
+            .args([
+                "run",
+                "--config",
+                "tests/configs/tiny.toml",
+                "--protocol",
+                "aqs",
+                "--amplitude",
+                &t.amplitude.to_string(),
+                "--seed",
+                &t.seed.to_string(),
+                "--job-seed",
+                &t.job_seed.to_string(),
+                "--cycles",
+                "2",
+                "-q",
+                "--initial",
+            ])
+            .arg(initial)
+            .args(extra)
+            .arg("-o")
+            .arg(out),
+    );
+    memsweep::store::SweepFile::open_read(out).unwrap()
+}
+
+/// The per-particle pattern columns of an exported AQRD frame are the task's pattern,
+/// regenerated from the seed on a fresh quench, bit for bit; and the file has every snapshot.
+fn assert_xyz_pattern_is_the_tasks(text: &str, aqrd: &memsweep::Task, snapshots: usize) {
+    let (c, _) = memsweep::Config::load(
+        &Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/configs/tiny.toml"),
+    )
+    .unwrap();
+    let (p0, _) = memsweep::simulate::initial_state(&c, aqrd.job_seed, aqrd.seed, None).unwrap();
+    let mut ff =
+        memsweep::model::ForceField::new(memsweep::model::Potential::Hertz, c.neighbors.skin);
+    let pat = memsweep::simulate::task_pattern(&c, aqrd, &p0, &mut ff);
+    let rows: Vec<Vec<f64>> = text
+        .lines()
+        .skip(2)
+        .take(c.system.n)
+        .map(|l| {
+            l.split_whitespace()
+                .skip(1)
+                .map(|v| v.parse().unwrap())
+                .collect()
+        })
+        .collect();
+    for (i, r) in rows.iter().enumerate() {
+        assert!(
+            same(r[4], pat.cx[i]) && same(r[5], pat.cy[i]),
+            "particle {i}"
+        );
+    }
+    assert_eq!(text.matches("frame=snapshot_").count(), snapshots);
+}
+
 #[test]
 fn xyz_states_round_trip_through_initial() {
     let d = scratch("xyz");
@@ -113,13 +178,7 @@ fn xyz_states_round_trip_through_initial() {
     let f = memsweep::store::SweepFile::open_read(&h5).unwrap();
     // Row 0: AQS A = 0.001 seed 0; an AQRD row for the pattern.
     let aqs = &f.layout.tasks[0];
-    let (aqrd_row, aqrd) = f
-        .layout
-        .tasks
-        .iter()
-        .enumerate()
-        .find(|(_, t)| t.xi.is_some())
-        .unwrap();
+    let aqrd = f.layout.tasks.iter().find(|t| t.xi.is_some()).unwrap();
     run_ok(
         memsweep()
             .arg("export")
@@ -133,39 +192,13 @@ fn xyz_states_round_trip_through_initial() {
     // same state, hence the same results bit for bit; and the original task's to rounding (the
     // stored state is the quench's, wrapped into the box: sums over wrapped coordinates round
     // differently, ~1e-12 relative, far below the 1e-9 σ agreement of two converged runs).
-    let run_from = |initial: &Path, extra: &[&str], out: &Path| {
-        run_ok(
-            memsweep()
-                .args([
-                    "run",
-                    "--config",
-                    "tests/configs/tiny.toml",
-                    "--protocol",
-                    "aqs",
-                    "--amplitude",
-                    &aqs.amplitude.to_string(),
-                    "--seed",
-                    &aqs.seed.to_string(),
-                    "--job-seed",
-                    &aqs.job_seed.to_string(),
-                    "--cycles",
-                    "2",
-                    "-q",
-                    "--initial",
-                ])
-                .arg(initial)
-                .args(extra)
-                .arg("-o")
-                .arg(out),
-        );
-        memsweep::store::SweepFile::open_read(out).unwrap()
-    };
     let from_xyz = run_from(
+        aqs,
         &ex.join(format!("task_{}.xyz", aqs.id)),
         &["--initial-snapshot", "initial"],
         &d.join("from-xyz.h5"),
     );
-    let from_h5 = run_from(&h5, &["--initial-row", "0"], &d.join("from-h5.h5"));
+    let from_h5 = run_from(aqs, &h5, &["--initial-row", "0"], &d.join("from-h5.h5"));
     let diff = memsweep::store::compare::differing_datasets(&from_xyz.path, &from_h5.path).unwrap();
     assert!(diff.is_empty(), "{diff:?}");
     // Tolerance 1e-9 of each quantity's scale: γ₀ and I of this elastic loop sit at the
@@ -192,33 +225,6 @@ fn xyz_states_round_trip_through_initial() {
         from_xyz.snapshots(0).unwrap().0,
         "initial positions"
     );
-    // The AQRD frame's pattern is the task's: regenerated from the seed on a fresh quench.
     let text = std::fs::read_to_string(ex.join(format!("task_{}.xyz", aqrd.id))).unwrap();
-    let (c, _) = memsweep::Config::load(
-        &Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/configs/tiny.toml"),
-    )
-    .unwrap();
-    let (p0, _) = memsweep::simulate::initial_state(&c, aqrd.job_seed, aqrd.seed, None).unwrap();
-    let mut ff =
-        memsweep::model::ForceField::new(memsweep::model::Potential::Hertz, c.neighbors.skin);
-    let pat = memsweep::simulate::task_pattern(&c, aqrd, &p0, &mut ff);
-    let rows: Vec<Vec<f64>> = text
-        .lines()
-        .skip(2)
-        .take(c.system.n)
-        .map(|l| {
-            l.split_whitespace()
-                .skip(1)
-                .map(|v| v.parse().unwrap())
-                .collect()
-        })
-        .collect();
-    for (i, r) in rows.iter().enumerate() {
-        assert!(
-            same(r[4], pat.cx[i]) && same(r[5], pat.cy[i]),
-            "particle {i}"
-        );
-    }
-    assert_eq!(text.matches("frame=snapshot_").count(), f.layout.cycles + 1);
-    let _ = aqrd_row;
+    assert_xyz_pattern_is_the_tasks(&text, aqrd, f.layout.cycles + 1);
 }

@@ -315,19 +315,17 @@ fn group_means_and_t_intervals_match_a_direct_computation() {
     );
 }
 
-#[test]
-fn kappa0_is_the_ratio_of_seed_means_and_the_conversion_follows() {
-    let _serial = serial();
-    let out = full_report();
-    let file = SweepFile::open_read(full_file()).unwrap();
+/// κ₀(ξ) of xi_summary.csv against ⟨μ₀_AQRD⟩/⟨μ₀_AQS⟩ computed here from the file (one pair
+/// per seed, its row at the smallest amplitude), inside its bootstrap interval; every amplitude
+/// of one (ξ, seed) shares μ₀ bit for bit. Returns the direct κ₀ per ξ of [`XIS`].
+fn check_kappa0_per_xi(out: &Path, file: &SweepFile) -> Vec<f64> {
     let xis = csv(&out.join("xi_summary.csv"));
     assert_eq!(xis.len(), XIS.len());
     let mu0 = file.float_column("mu0").unwrap();
     let mu0_aqs = file.float_column("mu0_aqs").unwrap();
     let mut kappa = Vec::new();
     for &xi in &XIS {
-        // One pair per seed: the seed's row at the smallest amplitude.
-        let rows = group_rows(&file, Protocol::Aqrd, Some(xi), AMPLITUDES[0]);
+        let rows = group_rows(file, Protocol::Aqrd, Some(xi), AMPLITUDES[0]);
         let want = rows.iter().map(|&r| mu0[r]).sum::<f64>()
             / rows.iter().map(|&r| mu0_aqs[r]).sum::<f64>();
         let row = xis.iter().find(|r| f(r, "xi") == xi).expect("ξ row");
@@ -339,22 +337,23 @@ fn kappa0_is_the_ratio_of_seed_means_and_the_conversion_follows() {
         );
         assert_eq!(row["kappa0_seeds"], "3");
         kappa.push(want);
-        // Every amplitude of one (ξ, seed) shares the initial state: same μ₀.
         for &a in &AMPLITUDES[1..] {
             for (r0, r1) in rows
                 .iter()
-                .zip(group_rows(&file, Protocol::Aqrd, Some(xi), a))
+                .zip(group_rows(file, Protocol::Aqrd, Some(xi), a))
             {
                 assert_eq!(mu0[*r0].to_bits(), mu0[r1].to_bits());
             }
         }
     }
-    // The fit is ordinary least squares in log-log.
-    let (lx, ly): (Vec<f64>, Vec<f64>) = XIS
-        .iter()
-        .zip(&kappa)
-        .map(|(x, k)| (x.ln(), k.ln()))
-        .unzip();
+    kappa
+}
+
+/// The κ₀ fit of fits.csv is ordinary least squares of ln κ₀ on ln ξ (computed here), inside
+/// its bootstrap interval.
+fn check_kappa0_fit(out: &Path, kappa: &[f64]) {
+    let (lx, ly): (Vec<f64>, Vec<f64>) =
+        XIS.iter().zip(kappa).map(|(x, k)| (x.ln(), k.ln())).unzip();
     let (mx, my) = (lx.iter().sum::<f64>() / 3.0, ly.iter().sum::<f64>() / 3.0);
     let beta = lx
         .iter()
@@ -374,14 +373,18 @@ fn kappa0_is_the_ratio_of_seed_means_and_the_conversion_follows() {
     );
     assert!(f(kf, "beta_ci_low") <= f(kf, "beta") && f(kf, "beta") <= f(kf, "beta_ci_high"));
     assert_eq!(kf["n_xi"], "3");
+}
 
+/// conversion.csv follows §11 from the file's values: ũmax = (ũmax/L)·L, γ̃max = (ũmax/L)/√(N/3)
+/// (also as stored), √κ₀·γ̃max and its lower bound from κ₀'s.
+fn check_conversion(out: &Path, file: &SweepFile, kappa: &[f64]) {
     let conv = csv(&out.join("conversion.csv"));
     assert_eq!(conv.len(), XIS.len() * AMPLITUDES.len());
     let l = file.float_column("box_l").unwrap()[0];
     let strain = file.float_column("strain_amplitude").unwrap();
     for row in &conv {
         let (xi, a) = (f(row, "xi"), f(row, "u_max_over_L"));
-        let r = group_rows(&file, Protocol::Aqrd, Some(xi), a)[0];
+        let r = group_rows(file, Protocol::Aqrd, Some(xi), a)[0];
         close(f(row, "u_max"), a * l, "ũmax");
         close(
             f(row, "gamma_tilde_max"),
@@ -402,6 +405,16 @@ fn kappa0_is_the_ratio_of_seed_means_and_the_conversion_follows() {
             "√κ₀γ̃max low",
         );
     }
+}
+
+#[test]
+fn kappa0_is_the_ratio_of_seed_means_and_the_conversion_follows() {
+    let _serial = serial();
+    let out = full_report();
+    let file = SweepFile::open_read(full_file()).unwrap();
+    let kappa = check_kappa0_per_xi(out, &file);
+    check_kappa0_fit(out, &kappa);
+    check_conversion(out, &file, &kappa);
     let md = std::fs::read_to_string(out.join("summary.md")).unwrap();
     for needle in [
         "Student-t",

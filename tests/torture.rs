@@ -115,6 +115,70 @@ fn done(s: &[Status]) -> usize {
     s.iter().filter(|&&x| x == Status::Done).count()
 }
 
+/// Waits for the moment of `phase` to kill a launch that started with `start` of `total` tasks
+/// done: early (a random time in the first 0.7 s), middle or late (a random target of done
+/// tasks, then up to 0.15 s more). Returns whether the sweep had already exited.
+fn wait_for_phase(
+    child: &mut std::process::Child,
+    out: &Path,
+    (start, total): (usize, usize),
+    phase: Phase,
+    rng: &mut Rng,
+) -> bool {
+    let t0 = Instant::now();
+    let extra = Duration::from_secs_f64(rng.uniform(0.0, 0.15));
+    if phase == Phase::Early {
+        std::thread::sleep(Duration::from_secs_f64(rng.uniform(0.0, 0.7)));
+        return matches!(child.try_wait(), Ok(Some(_)));
+    }
+    let (lo, hi) = if phase == Phase::Middle {
+        (0.1, 0.6)
+    } else {
+        (0.6, 0.9)
+    };
+    let target = start + ((total - start) as f64 * rng.uniform(lo, hi)).ceil() as usize;
+    loop {
+        if let Ok(Some(_)) = child.try_wait() {
+            return true;
+        }
+        let d = read_statuses(out).ok().flatten().map_or(0, |s| done(&s));
+        if d >= target {
+            break;
+        }
+        assert!(
+            t0.elapsed() < Duration::from_secs(300),
+            "no progress to {target} done tasks"
+        );
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    std::thread::sleep(extra);
+    matches!(child.try_wait(), Ok(Some(_)))
+}
+
+/// Where a kill landed, counted in the tally: after the end, early (nothing new done), middle
+/// (below 60 % done) or late.
+fn landed(
+    tally: &mut Tally,
+    finished: bool,
+    start: usize,
+    before_done: usize,
+    total: usize,
+) -> &'static str {
+    if finished {
+        tally.missed += 1;
+        "after the end"
+    } else if before_done == start {
+        tally.early += 1;
+        "early"
+    } else if (before_done as f64) < 0.6 * total as f64 {
+        tally.middle += 1;
+        "middle"
+    } else {
+        tally.late += 1;
+        "late"
+    }
+}
+
 /// One launch under `mpirun -n 3`, killed at a moment of `phase`; updates the tally.
 fn launch_and_kill(
     out: &Path,
@@ -131,60 +195,14 @@ fn launch_and_kill(
     cmd.args(sweep_args(out));
     let t0 = Instant::now();
     let mut child = spawn_tagged(cmd, tag);
-    let extra = Duration::from_secs_f64(rng.uniform(0.0, 0.15));
-    let finished = match phase {
-        Phase::Early => {
-            std::thread::sleep(Duration::from_secs_f64(rng.uniform(0.0, 0.7)));
-            matches!(child.try_wait(), Ok(Some(_)))
-        }
-        Phase::Middle | Phase::Late => {
-            let (lo, hi) = if phase == Phase::Middle {
-                (0.1, 0.6)
-            } else {
-                (0.6, 0.9)
-            };
-            let target = start + ((total - start) as f64 * rng.uniform(lo, hi)).ceil() as usize;
-            let mut exited = false;
-            loop {
-                if let Ok(Some(_)) = child.try_wait() {
-                    exited = true;
-                    break;
-                }
-                let d = read_statuses(out).ok().flatten().map_or(0, |s| done(&s));
-                if d >= target {
-                    break;
-                }
-                assert!(
-                    t0.elapsed() < Duration::from_secs(300),
-                    "no progress to {target} done tasks"
-                );
-                std::thread::sleep(Duration::from_millis(10));
-            }
-            if !exited {
-                std::thread::sleep(extra);
-            }
-            exited || matches!(child.try_wait(), Ok(Some(_)))
-        }
-    };
+    let finished = wait_for_phase(&mut child, out, (start, total), phase, rng);
     // The last look before the kill, then the kill of mpirun and every rank.
     let before = read_statuses(out).ok().flatten();
     kill_all(&mut child, tag);
     assert!(tagged_processes(tag).is_empty());
     tally.kills += 1;
     let before_done = before.as_deref().map_or(0, done);
-    let landed = if finished {
-        tally.missed += 1;
-        "after the end"
-    } else if before_done == start {
-        tally.early += 1;
-        "early"
-    } else if (before_done as f64) < 0.6 * total as f64 {
-        tally.middle += 1;
-        "middle"
-    } else {
-        tally.late += 1;
-        "late"
-    };
+    let landed = landed(tally, finished, start, before_done, total);
     match read_statuses(out) {
         Err(e) => {
             tally.unreadable += 1;
@@ -208,6 +226,54 @@ fn launch_and_kill(
     }
 }
 
+/// One trial: [`KILLS_PER_TRIAL`] launches killed at random phases (the first aimed by the
+/// trial number), then a resume to the end on 3, 1 or 2 ranks, compared with the reference.
+fn trial(i: usize, seed: u64, dir: &Path, reference: &Path, rng: &mut Rng, tally: &mut Tally) {
+    let total = read_statuses(reference).unwrap().unwrap().len();
+    let out: PathBuf = dir.join(format!("trial-{i}.h5"));
+    let tag = format!("torture-{}-{seed}-{i}", std::process::id());
+    eprintln!("trial {i}:");
+    for k in 0..KILLS_PER_TRIAL {
+        let phase = match if k == 0 {
+            i % 3
+        } else {
+            (rng.next() % 3) as usize
+        } {
+            0 => Phase::Early,
+            1 => Phase::Middle,
+            _ => Phase::Late,
+        };
+        let u = tally.unreadable;
+        launch_and_kill(&out, total, phase, rng, &format!("{tag}-{k}"), tally);
+        if tally.unreadable > u {
+            // Cannot be resumed; counted, and the next trial starts afresh.
+            tally.trials += 1;
+            return;
+        }
+    }
+    tally.trials += 1;
+    // Finish on 3, 1 (a singleton, no mpirun) or 2 ranks.
+    let ranks = [3, 1, 2][i % 3];
+    if ranks == 1 {
+        run_ok(memsweep().args(sweep_args(&out)));
+    } else {
+        run_ok(mpirun(ranks).args(sweep_args(&out)));
+    }
+    let s = read_statuses(&out).unwrap().unwrap();
+    assert_eq!(
+        done(&s),
+        s.len(),
+        "trial {i}: the resume finished every task"
+    );
+    let d = differing_datasets(reference, &out).expect("both files readable");
+    if !d.is_empty() {
+        eprintln!("  trial {i}: datasets differ from the uninterrupted run: {d:?}");
+    }
+    tally.differing += d.len();
+    eprintln!("  finished on {ranks} rank(s), identical: {}", d.is_empty());
+    let _ = std::fs::remove_file(&out);
+}
+
 fn torture(trials: usize, seed: u64) -> Tally {
     let _g = mpi_lock();
     let dir = tempfile::tempdir().expect("temp dir");
@@ -223,59 +289,7 @@ fn torture(trials: usize, seed: u64) -> Tally {
     );
     let mut tally = Tally::default();
     for i in 0..trials {
-        let out: PathBuf = dir.path().join(format!("trial-{i}.h5"));
-        let tag = format!("torture-{}-{seed}-{i}", std::process::id());
-        eprintln!("trial {i}:");
-        let mut unreadable = false;
-        for k in 0..KILLS_PER_TRIAL {
-            let phase = match if k == 0 {
-                i % 3
-            } else {
-                (rng.next() % 3) as usize
-            } {
-                0 => Phase::Early,
-                1 => Phase::Middle,
-                _ => Phase::Late,
-            };
-            let u = tally.unreadable;
-            launch_and_kill(
-                &out,
-                rs.len(),
-                phase,
-                &mut rng,
-                &format!("{tag}-{k}"),
-                &mut tally,
-            );
-            if tally.unreadable > u {
-                unreadable = true;
-                break;
-            }
-        }
-        tally.trials += 1;
-        if unreadable {
-            // Cannot be resumed; counted, and the next trial starts afresh.
-            continue;
-        }
-        // Finish on 3, 1 (a singleton, no mpirun) or 2 ranks.
-        let ranks = [3, 1, 2][i % 3];
-        if ranks == 1 {
-            run_ok(memsweep().args(sweep_args(&out)));
-        } else {
-            run_ok(mpirun(ranks).args(sweep_args(&out)));
-        }
-        let s = read_statuses(&out).unwrap().unwrap();
-        assert_eq!(
-            done(&s),
-            s.len(),
-            "trial {i}: the resume finished every task"
-        );
-        let d = differing_datasets(&reference, &out).expect("both files readable");
-        if !d.is_empty() {
-            eprintln!("  trial {i}: datasets differ from the uninterrupted run: {d:?}");
-        }
-        tally.differing += d.len();
-        eprintln!("  finished on {ranks} rank(s), identical: {}", d.is_empty());
-        let _ = std::fs::remove_file(&out);
+        trial(i, seed, dir.path(), &reference, &mut rng, &mut tally);
     }
     eprintln!(
         "torture: {} kills: {} early, {} middle, {} late, {} after the job had finished; {:.0} s",
