@@ -361,6 +361,24 @@ pub fn simulate_with(
     task: &Task,
     opts: RunOptions<'_>,
 ) -> Result<TaskResult, SimError> {
+    let RunOptions {
+        stop,
+        progress,
+        initial: given,
+    } = opts;
+    let (step, k) = task_step(config, task)?;
+    let schedule = Schedule::new(k, config.drive.cycles);
+    let (start, mut driver) = prepare(config, task, given, stop, step)?;
+    let run = drive(config, &mut driver, &schedule, stop, progress)?;
+    let measures = measure_end(config, &schedule, &run, &start);
+    Ok(finish(
+        config, task, &schedule, start, &driver, run, measures,
+    ))
+}
+
+/// The task's protocol step and K = A/Δ, after checking the task's inputs (a whole number of
+/// steps per amplitude; ξ > 0 for AQRD).
+fn task_step(config: &Config, task: &Task) -> Result<(f64, usize), SimError> {
     let step = protocol_step(config, task.protocol);
     let k = Schedule::steps_per_amplitude(task.amplitude, step)
         .map_err(|m| SimError::Input(format!("task {}: amplitude {m}", task.id)))?;
@@ -370,20 +388,39 @@ pub fn simulate_with(
             task.id, task.xi
         )));
     }
-    let schedule = Schedule::new(k, config.drive.cycles);
-    let ftol = config.minimizer.ftol;
+    Ok((step, k))
+}
 
+/// A task's initial state (§4) and what is measured on it before driving.
+struct Start {
+    initial: Packing,
+    quench_iterations: u64,
+    summary: StateSummary,
+    /// The AQRD pattern (None for AQS).
+    pattern: Option<Pattern>,
+    response0: LinearResponse,
+}
+
+/// Sets a task up (§4): its initial state, the state's summary, the driving mode and pattern,
+/// the initial linear response, and the driver that runs the ramp and cycles from it.
+fn prepare(
+    config: &Config,
+    task: &Task,
+    given: Option<Packing>,
+    stop: Option<&AtomicBool>,
+    step: f64,
+) -> Result<(Start, Driver), SimError> {
     // §4: the initial state (seeded quench, or a given configuration minimized if needed).
     let mut ff = config.force_field();
-    let (initial, quench_iterations) = match opts.initial {
+    let (initial, quench_iterations) = match given {
         Some(p) => quench(
             config,
             p,
             &mut ff,
-            opts.stop,
+            stop,
             "the minimization of the given initial state",
         )?,
-        None => initial_state(config, task.job_seed, task.seed, opts.stop)?,
+        None => initial_state(config, task.job_seed, task.seed, stop)?,
     };
     if task.protocol == Protocol::Aqrd && initial.strain != 0.0 {
         return Err(SimError::Input(format!(
@@ -391,11 +428,29 @@ pub fn simulate_with(
             task.id, initial.strain
         )));
     }
-    let n = initial.n();
-    let box_l = initial.box_l;
-    let initial_summary = summarize_state(&initial, &mut ff);
+    let summary = summarize_state(&initial, &mut ff);
+    let (mode, pattern) = driving_mode(config, task, &initial, &mut ff, step);
+    let response0 = response(config, &initial, &mut ff, pattern.as_ref());
+    let driver = Driver::from_config(config, initial.clone(), mode);
+    let start = Start {
+        initial,
+        quench_iterations,
+        summary,
+        pattern,
+        response0,
+    };
+    Ok((start, driver))
+}
 
-    let (mode, pattern) = match task.protocol {
+/// The driving mode of a task from its initial state, and its pattern (AQRD, §7; None for AQS).
+fn driving_mode(
+    config: &Config,
+    task: &Task,
+    initial: &Packing,
+    ff: &mut ForceField,
+    step: f64,
+) -> (Mode, Option<Pattern>) {
+    match task.protocol {
         Protocol::Aqs => (
             Mode::Aqs {
                 strain_step: step,
@@ -404,23 +459,40 @@ pub fn simulate_with(
             None,
         ),
         Protocol::Aqrd => {
-            let c = task_pattern(config, task, &initial, &mut ff);
+            let c = task_pattern(config, task, initial, ff);
             (
                 Mode::Aqrd {
                     pattern: c.clone(),
-                    step: step * box_l,
+                    step: step * initial.box_l,
                 },
                 Some(c),
             )
         }
-    };
-    let response0 = response(config, &initial, &mut ff, pattern.as_ref());
+    }
+}
 
-    // §8: ramp and cycles.
-    let mut driver = Driver::from_config(config, initial.clone(), mode);
+/// What the ramp and cycles record (§8): the curve, the snapshots and the totals over all steps.
+struct DriveRun {
+    curve: Curve,
+    snapshots: Vec<Packing>,
+    fire_iterations: u64,
+    hessian_products: u64,
+    max_residual: f64,
+}
+
+/// Runs the ramp and cycles (§8): relaxes the initial state, then takes every step of the
+/// schedule, recording each step and a snapshot at the end of the ramp and of each cycle.
+fn drive(
+    config: &Config,
+    driver: &mut Driver,
+    schedule: &Schedule,
+    stop: Option<&AtomicBool>,
+    progress: Option<&dyn Fn(usize, usize)>,
+) -> Result<DriveRun, SimError> {
+    let ftol = config.minimizer.ftol;
     let mut curve = Curve::default();
     let first = driver
-        .relax(opts.stop)
+        .relax(stop)
         .map_err(|s| step_error("the initial state", 0, &s, ftol))?;
     curve.push(&first);
     let mut snapshots: Vec<Packing> = Vec::with_capacity(schedule.cycles + 1);
@@ -430,7 +502,7 @@ pub fn simulate_with(
     let total = schedule.total_steps();
     for s in 1..=total {
         let rec = driver
-            .step_to(schedule.position(s), opts.stop)
+            .step_to(schedule.position(s), stop)
             .map_err(|st| step_error("a driving step", s, &st, ftol))?;
         fire_iterations += rec.iterations;
         hessian_products += rec.hessian_products;
@@ -439,51 +511,98 @@ pub fn simulate_with(
         if schedule.snapshot_index(s).is_some() {
             snapshots.push(driver.packing.clone());
         }
-        if let Some(cb) = opts.progress {
+        if let Some(cb) = progress {
             cb(s, total);
         }
     }
+    Ok(DriveRun {
+        curve,
+        snapshots,
+        fire_iterations,
+        hessian_products,
+        max_residual,
+    })
+}
 
-    // §9: measures.
+/// The measures of a driven task (§9).
+struct EndMeasures {
+    last_cycle: LoopMeasures,
+    drops: Vec<StressDrop>,
+    msd: Vec<f64>,
+    msd2: Vec<f64>,
+    lock: Lock,
+    end: StateSummary,
+    response_end: LinearResponse,
+}
+
+/// §9: the last cycle's loop and stress drops, the MSDs between snapshots and the lock, and the
+/// state and linear response at the last snapshot.
+fn measure_end(config: &Config, schedule: &Schedule, run: &DriveRun, start: &Start) -> EndMeasures {
+    let (n, box_l) = (start.initial.n(), start.initial.box_l);
+    let curve = &run.curve;
+    let snapshots = &run.snapshots;
     let (a, b) = schedule.cycle_points(schedule.cycles);
     let last_cycle = measure_cycle(&curve.strain[a..=b], &curve.stress[a..=b]);
     let drop_threshold = config.record.drop_threshold.unwrap_or_else(|| {
         crate::measure::drops::default_threshold(config.minimizer.ftol, n, box_l)
     });
     let drops = stress_drops(&curve.strain[a..=b], &curve.stress[a..=b], drop_threshold);
-    let msd = msd_per_cycle(&snapshots);
-    let msd2 = msd_two_cycles(&snapshots);
+    let msd = msd_per_cycle(snapshots);
+    let msd2 = msd_two_cycles(snapshots);
     let lock = lock(&msd, &msd2);
     let last = snapshots.last().expect("at least one cycle").clone();
     let mut ff_end = config.force_field();
     let end = summarize_state(&last, &mut ff_end);
-    let response_end = response(config, &last, &mut ff_end, pattern.as_ref());
-
-    let record_snapshots = config.record.snapshots;
-    Ok(TaskResult {
-        task: *task,
-        n,
-        box_l,
-        cycles: schedule.cycles,
-        steps_per_amplitude: k,
-        strain_amplitude: driver.strain_of(k as i64) - driver.strain_of(0),
-        initial: initial_summary,
-        end,
-        response0,
-        response_end,
+    let response_end = response(config, &last, &mut ff_end, start.pattern.as_ref());
+    EndMeasures {
         last_cycle,
+        drops,
         msd,
         msd2,
         lock,
-        drops,
-        quench_iterations,
-        fire_iterations,
-        hessian_products,
+        end,
+        response_end,
+    }
+}
+
+/// The task's result from its start, run and measures, keeping the curve and positions only
+/// where `[record]` asks for them.
+fn finish(
+    config: &Config,
+    task: &Task,
+    schedule: &Schedule,
+    start: Start,
+    driver: &Driver,
+    run: DriveRun,
+    m: EndMeasures,
+) -> TaskResult {
+    let k = schedule.k;
+    let initial = start.initial;
+    let record_snapshots = config.record.snapshots;
+    TaskResult {
+        task: *task,
+        n: initial.n(),
+        box_l: initial.box_l,
+        cycles: schedule.cycles,
+        steps_per_amplitude: k,
+        strain_amplitude: driver.strain_of(k as i64) - driver.strain_of(0),
+        initial: start.summary,
+        end: m.end,
+        response0: start.response0,
+        response_end: m.response_end,
+        last_cycle: m.last_cycle,
+        msd: m.msd,
+        msd2: m.msd2,
+        lock: m.lock,
+        drops: m.drops,
+        quench_iterations: start.quench_iterations,
+        fire_iterations: run.fire_iterations,
+        hessian_products: run.hessian_products,
         steps_redone: driver.counts.redone,
         steps_continued: driver.counts.continued,
-        max_residual_force: max_residual,
+        max_residual_force: run.max_residual,
         curve: if config.record.curve {
-            curve
+            run.curve
         } else {
             Curve::default()
         },
@@ -493,7 +612,7 @@ pub fn simulate_with(
             Vec::new()
         },
         snapshots: if record_snapshots {
-            snapshots
+            run.snapshots
                 .iter()
                 .map(|p| p.real_positions_wrapped())
                 .collect()
@@ -505,5 +624,5 @@ pub fn simulate_with(
         } else {
             Vec::new()
         },
-    })
+    }
 }
