@@ -37,11 +37,11 @@ use super::field::Pattern;
 use crate::config::Config;
 use crate::error::{SimError, Termination};
 use crate::minimize::branch::{
-    chord, project_force, BranchFactor, ChordStop, Reach, CHORD_REFRESH_ITERATIONS,
+    chord, project_force, BranchFactor, Chord, ChordStop, Reach, CHORD_REFRESH_ITERATIONS,
     DISPLACEMENT_FACTOR,
 };
 use crate::minimize::newton::FactorCache;
-use crate::minimize::{Fire, FireStats};
+use crate::minimize::{Fire, FireStats, Residual};
 use crate::model::{ForceField, Packing};
 use std::sync::atomic::AtomicBool;
 
@@ -252,10 +252,7 @@ impl Driver {
     }
 
     fn minimize(&mut self, stop: Option<&AtomicBool>) -> FireStats {
-        let constraint = match &self.mode {
-            Mode::Aqs { .. } => None,
-            Mode::Aqrd { pattern, .. } => Some((&pattern.cx[..], &pattern.cy[..])),
-        };
+        let constraint = constraint_of(&self.mode);
         self.fire
             .minimize(&mut self.packing, &mut self.ff, constraint, stop)
     }
@@ -263,10 +260,7 @@ impl Driver {
     /// Factors the Hessian of the current state and keeps the factor if the state is a minimum;
     /// returns a description of the violation otherwise.
     fn renew_factor(&mut self) -> Option<String> {
-        let constraint = match &self.mode {
-            Mode::Aqs { .. } => None,
-            Mode::Aqrd { pattern, .. } => Some((&pattern.cx[..], &pattern.cy[..])),
-        };
+        let constraint = constraint_of(&self.mode);
         renew(
             &self.packing,
             &mut self.ff,
@@ -286,6 +280,18 @@ impl Driver {
             None => self.relax(stop)?.energy,
         };
         let delta = position - self.position;
+        self.drive_affinely(position, delta);
+        let (candidate, affine_energy) = self.relax_candidate(delta, stop)?;
+        let work = affine_energy - previous_energy;
+        let accepted = self.accept(candidate, affine_energy, stop)?;
+        self.keep_elastic(&accepted, delta);
+        self.energy = Some(accepted.stats.evaluation.energy);
+        Ok(self.record(&accepted.stats, work, accepted.method))
+    }
+
+    /// Drives the packing affinely to `position`, `delta` steps from the current one (AQS: the
+    /// strain; AQRD: rᵢ ← rᵢ + (Δũ) cᵢ), and keeps the affine state x_a.
+    fn drive_affinely(&mut self, position: i64, delta: i64) {
         let n = self.packing.n();
         match &self.mode {
             Mode::Aqs { .. } => {
@@ -302,6 +308,15 @@ impl Driver {
         self.position = position;
         self.affine.0.clone_from(&self.packing.sx);
         self.affine.1.clone_from(&self.packing.sy);
+    }
+
+    /// The candidate of the step from the affine state, and U(x_a): the branch continuation
+    /// where it is on and converges, FIRE from x_a otherwise (module doc).
+    fn relax_candidate(
+        &mut self,
+        delta: i64,
+        stop: Option<&AtomicBool>,
+    ) -> Result<(Candidate, f64), StepFailure> {
         let mut candidate = None;
         let mut affine_energy = f64::NAN;
         if self.options.continuation {
@@ -331,7 +346,18 @@ impl Driver {
                 }
             }
         };
-        let work = affine_energy - previous_energy;
+        Ok((candidate, affine_energy))
+    }
+
+    /// The accepted state of the step: the candidate if it satisfies the invariants (when
+    /// checked), else the step redone by plain FIRE; unchecked, the factor the continuation
+    /// needs is renewed.
+    fn accept(
+        &mut self,
+        candidate: Candidate,
+        affine_energy: f64,
+        stop: Option<&AtomicBool>,
+    ) -> Result<Candidate, StepFailure> {
         let accepted = if self.options.check_invariants {
             match self.violation(&candidate, affine_energy) {
                 None => candidate,
@@ -343,6 +369,13 @@ impl Driver {
             }
             candidate
         };
+        Ok(accepted)
+    }
+
+    /// Counts a step accepted by continuation and keeps its non-affine change and increment
+    /// (the next step's secant predictor); forgets it after any other step.
+    fn keep_elastic(&mut self, accepted: &Candidate, delta: i64) {
+        let n = self.packing.n();
         if accepted.method == Method::Continuation {
             self.counts.continued += 1;
             let (mut dx, mut dy) = self
@@ -360,8 +393,6 @@ impl Driver {
         } else {
             self.last_elastic = None;
         }
-        self.energy = Some(accepted.stats.evaluation.energy);
-        Ok(self.record(&accepted.stats, work, accepted.method))
     }
 
     fn restore_affine(&mut self) {
@@ -383,19 +414,43 @@ impl Driver {
         );
         fx.resize(n, 0.0);
         fy.resize(n, 0.0);
-        let constraint = match &self.mode {
-            Mode::Aqs { .. } => None,
-            Mode::Aqrd { pattern, .. } => Some((&pattern.cx[..], &pattern.cy[..])),
-        };
-        let mut ev = self.ff.compute(&self.packing, &mut fx, &mut fy);
+        let constraint = constraint_of(&self.mode);
+        let ev = self.ff.compute(&self.packing, &mut fx, &mut fy);
         let affine_energy = ev.energy;
-        let (mut fmax2, mut fc) = project_force(&mut fx, &mut fy, constraint);
+        let (fmax2, fc) = project_force(&mut fx, &mut fy, constraint);
+        let mut start = Residual {
+            fmax2,
+            evaluation: ev,
+            force_along_pattern: fc,
+        };
         let mut evaluations = 1u64;
         let mut reach = Reach {
             ftol: self.fire.params.ftol,
             origin: self.affine.clone(),
             allowed: None,
         };
+        evaluations += self.secant_predictor(delta, (&mut fx, &mut fy), &mut start, &mut reach);
+        let out = self.correct((&mut fx, &mut fy), start, &mut reach, evaluations);
+        self.fire.fx = fx;
+        self.fire.fy = fy;
+        (out, affine_energy)
+    }
+
+    /// The secant predictor from x_a: adds the last step's non-affine change if that step was
+    /// accepted by continuation with the same increment, and keeps it (its forces into `forces`
+    /// and `start`, and the reach it sets) if it lowers max|F| at a finite energy; restores x_a
+    /// otherwise. Returns the force evaluations made.
+    fn secant_predictor(
+        &mut self,
+        delta: i64,
+        forces: (&mut Vec<f64>, &mut Vec<f64>),
+        start: &mut Residual,
+        reach: &mut Reach,
+    ) -> u64 {
+        let (fx, fy) = forces;
+        let n = self.packing.n();
+        let constraint = constraint_of(&self.mode);
+        let mut evaluations = 0u64;
         if let Some((dx, dy, last)) = &self.last_elastic {
             if *last == delta {
                 for i in 0..n {
@@ -406,10 +461,14 @@ impl Driver {
                 let e = self.ff.compute(&self.packing, &mut gx, &mut gy);
                 evaluations += 1;
                 let (m2, c) = project_force(&mut gx, &mut gy, constraint);
-                if m2 < fmax2 && e.energy.is_finite() {
-                    (ev, fmax2, fc) = (e, m2, c);
-                    (fx, gx) = (gx, fx);
-                    (fy, gy) = (gy, fy);
+                if m2 < start.fmax2 && e.energy.is_finite() {
+                    *start = Residual {
+                        fmax2: m2,
+                        evaluation: e,
+                        force_along_pattern: c,
+                    };
+                    std::mem::swap(fx, &mut gx);
+                    std::mem::swap(fy, &mut gy);
                     // The predictor is the last step's linear response: the reach is set by it.
                     let g = self.packing.strain;
                     let pred = crate::model::sums::sticky_max((0..n).map(|i| {
@@ -424,7 +483,24 @@ impl Driver {
                 drop((gx, gy));
             }
         }
-        let mut out = None;
+        evaluations
+    }
+
+    /// The corrector of `minimize::branch` with the kept factor, from the state whose forces are
+    /// in `forces` with residual `start` (`evaluations` made so far); a corrector that only ran
+    /// out of iterations is run once more with a factor of the state it reached, if that is a
+    /// minimum's. Returns the candidate if it converged.
+    fn correct(
+        &mut self,
+        forces: (&mut [f64], &mut [f64]),
+        start: Residual,
+        reach: &mut Reach,
+        mut evaluations: u64,
+    ) -> Option<Candidate> {
+        let (fx, fy) = forces;
+        let constraint = constraint_of(&self.mode);
+        let (mut fmax2, mut ev, mut fc) =
+            (start.fmax2, start.evaluation, start.force_along_pattern);
         let mut refreshed = false;
         while let Some(bf) = self.fire.factor_cache.factor() {
             let ch = chord(
@@ -432,13 +508,13 @@ impl Driver {
                 &mut self.ff,
                 constraint,
                 bf,
-                (&mut fx, &mut fy),
-                crate::minimize::Residual {
+                (&mut *fx, &mut *fy),
+                Residual {
                     fmax2,
                     evaluation: ev,
                     force_along_pattern: fc,
                 },
-                &mut reach,
+                reach,
             );
             evaluations += ch.evaluations;
             if ch.converged {
@@ -446,23 +522,7 @@ impl Driver {
                 if stale {
                     self.fire.factor_cache.mark_stale();
                 }
-                out = Some(Candidate {
-                    stats: FireStats {
-                        termination: Termination::Converged,
-                        iterations: evaluations - 1,
-                        max_force: ch.residual.fmax2.sqrt(),
-                        evaluation: ch.residual.evaluation,
-                        force_along_pattern: ch.residual.force_along_pattern,
-                        hessian_products: 0,
-                    },
-                    method: if evaluations == 1 {
-                        Method::None
-                    } else {
-                        Method::Continuation
-                    },
-                    needs_factor: stale,
-                });
-                break;
+                return Some(continued(&ch, evaluations, stale));
             }
             if ch.stop != ChordStop::Budget || refreshed {
                 break;
@@ -480,13 +540,11 @@ impl Driver {
             {
                 break;
             }
-            ev = self.ff.compute(&self.packing, &mut fx, &mut fy);
+            ev = self.ff.compute(&self.packing, fx, fy);
             evaluations += 1;
-            (fmax2, fc) = project_force(&mut fx, &mut fy, constraint);
+            (fmax2, fc) = project_force(fx, fy, constraint);
         }
-        self.fire.fx = fx;
-        self.fire.fy = fy;
-        (out, affine_energy)
+        None
     }
 
     /// The invariant a candidate violates, if any (module doc); renews the factor (the
@@ -536,6 +594,35 @@ impl Driver {
     /// Current position in units of the step.
     pub fn position(&self) -> i64 {
         self.position
+    }
+}
+
+/// The AQRD constraint of a mode, the pattern (c_x, c_y); None for AQS.
+fn constraint_of(mode: &Mode) -> Option<(&[f64], &[f64])> {
+    match mode {
+        Mode::Aqs { .. } => None,
+        Mode::Aqrd { pattern, .. } => Some((&pattern.cx[..], &pattern.cy[..])),
+    }
+}
+
+/// The candidate of a converged corrector after `evaluations` force evaluations of the step (the
+/// first, at x_a, not counted as an iteration); `needs_factor` where its factor went stale.
+fn continued(ch: &Chord, evaluations: u64, needs_factor: bool) -> Candidate {
+    Candidate {
+        stats: FireStats {
+            termination: Termination::Converged,
+            iterations: evaluations - 1,
+            max_force: ch.residual.fmax2.sqrt(),
+            evaluation: ch.residual.evaluation,
+            force_along_pattern: ch.residual.force_along_pattern,
+            hessian_products: 0,
+        },
+        method: if evaluations == 1 {
+            Method::None
+        } else {
+            Method::Continuation
+        },
+        needs_factor,
     }
 }
 
