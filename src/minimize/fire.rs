@@ -136,84 +136,38 @@ impl Fire {
         constraint: Option<(&[f64], &[f64])>,
         stop: Option<&AtomicBool>,
     ) -> FireStats {
-        let n = p.n();
         let prm = self.params;
-        self.vx.clear();
-        self.vx.resize(n, 0.0);
-        self.vy.clear();
-        self.vy.resize(n, 0.0);
-        self.fx.resize(n, 0.0);
-        self.fy.resize(n, 0.0);
+        self.reset(p.n());
         let ftol2 = prm.ftol * prm.ftol;
 
-        let ev = ff.compute(p, &mut self.fx, &mut self.fy);
-        let (fc, fmax2, fnorm2, _) =
-            project(&mut self.fx, &mut self.fy, constraint, &self.vx, &self.vy);
-        let mut res = Residual {
-            fmax2,
-            evaluation: ev,
-            force_along_pattern: fc,
-        };
+        let (mut res, fnorm2, _) = self.evaluate(p, ff, constraint);
         let mut tally = Tally::default();
         if let Some(t) = finished(&res, ftol2) {
             return tally.stats(t, 0, &res);
         }
-        let mut polish_attempts = 0;
-        // max|F|² below which the next polish attempt starts.
-        let mut polish_gate2 = prm.polish_below * prm.polish_below;
+        let mut gate = PolishGate::new(&prm);
         let mut state = FireState::at_rest(&prm, fnorm2);
         for it in 1..=prm.max_iterations {
             self.advance(&mut state, it, p, constraint);
-            let ev = ff.compute(p, &mut self.fx, &mut self.fy);
-            let (fc, fmax2, fnorm2, power) =
-                project(&mut self.fx, &mut self.fy, constraint, &self.vx, &self.vy);
+            let (now, fnorm2, power) = self.evaluate(p, ff, constraint);
             (state.fnorm2, state.power) = (fnorm2, power);
-            res = Residual {
-                fmax2,
-                evaluation: ev,
-                force_along_pattern: fc,
-            };
+            res = now;
             if let Some(t) = finished(&res, ftol2) {
                 return tally.stats(t, it, &res);
             }
-            if prm.polish_below > 0.0
-                && res.fmax2 < polish_gate2
-                && polish_attempts < MAX_POLISH_ATTEMPTS
-            {
-                polish_attempts += 1;
-                let pol = super::newton::polish(
-                    p,
-                    ff,
-                    constraint,
-                    (&mut self.fx, &mut self.fy),
-                    res,
-                    super::newton::PolishRequest {
-                        ftol: prm.ftol,
-                        forcing: prm.polish_forcing,
-                        cg_max_iterations: POLISH_CG_MAX_ITERATIONS,
-                        cache: prm.polish_factor.then_some(&mut self.factor_cache),
-                    },
-                );
-                tally.hessian_products += pol.hessian_products;
-                tally.extra_evaluations += pol.evaluations;
+            if gate.opens(&prm, res.fmax2) {
+                gate.attempts += 1;
+                let pol = self.polish(p, ff, constraint, res, &mut tally);
                 res = pol.residual;
                 if pol.converged {
                     return tally.stats(Termination::Converged, it, &res);
                 }
-                polish_gate2 = res.fmax2 * (POLISH_RETRY_FACTOR * POLISH_RETRY_FACTOR);
+                gate.gate2 = res.fmax2 * (POLISH_RETRY_FACTOR * POLISH_RETRY_FACTOR);
                 // FIRE goes on from the best point, afresh — or, if the polish moved nothing
                 // (no Newton step accepted: positions and forces are as they were), as if the
                 // attempt had not been made.
                 if pol.moved {
-                    self.vx.fill(0.0);
-                    self.vy.fill(0.0);
-                    let fnorm2 = self
-                        .fx
-                        .iter()
-                        .zip(&self.fy)
-                        .map(|(a, b)| a * a + b * b)
-                        .sum();
-                    state = FireState::at_rest(&prm, fnorm2);
+                    state = self.restart_at_rest(&prm);
                 }
             }
             if it % STOP_POLL_INTERVAL == 0 && stop.is_some_and(|s| s.load(Ordering::Relaxed)) {
@@ -221,6 +175,78 @@ impl Fire {
             }
         }
         tally.stats(Termination::MaxIterations, prm.max_iterations, &res)
+    }
+
+    /// Sizes the work buffers for `n` particles, velocities zeroed.
+    fn reset(&mut self, n: usize) {
+        self.vx.clear();
+        self.vx.resize(n, 0.0);
+        self.vy.clear();
+        self.vy.resize(n, 0.0);
+        self.fx.resize(n, 0.0);
+        self.fy.resize(n, 0.0);
+    }
+
+    /// Evaluates the forces at `p` into `self.fx, self.fy`, projected when constrained; returns
+    /// the residual, |F|² and P = F·v with the current velocities.
+    fn evaluate(
+        &mut self,
+        p: &Packing,
+        ff: &mut ForceField,
+        constraint: Option<(&[f64], &[f64])>,
+    ) -> (Residual, f64, f64) {
+        let ev = ff.compute(p, &mut self.fx, &mut self.fy);
+        let (fc, fmax2, fnorm2, power) =
+            project(&mut self.fx, &mut self.fy, constraint, &self.vx, &self.vy);
+        let res = Residual {
+            fmax2,
+            evaluation: ev,
+            force_along_pattern: fc,
+        };
+        (res, fnorm2, power)
+    }
+
+    /// One Newton polish attempt (`minimize::newton`) from `res`, the residual of the forces in
+    /// `self.fx, self.fy`; its Hessian products and force evaluations are counted in `tally`.
+    fn polish(
+        &mut self,
+        p: &mut Packing,
+        ff: &mut ForceField,
+        constraint: Option<(&[f64], &[f64])>,
+        res: Residual,
+        tally: &mut Tally,
+    ) -> super::newton::Polish {
+        let prm = self.params;
+        let pol = super::newton::polish(
+            p,
+            ff,
+            constraint,
+            (&mut self.fx, &mut self.fy),
+            res,
+            super::newton::PolishRequest {
+                ftol: prm.ftol,
+                forcing: prm.polish_forcing,
+                cg_max_iterations: POLISH_CG_MAX_ITERATIONS,
+                cache: prm.polish_factor.then_some(&mut self.factor_cache),
+            },
+        );
+        tally.hessian_products += pol.hessian_products;
+        tally.extra_evaluations += pol.evaluations;
+        pol
+    }
+
+    /// FIRE afresh at the current positions: velocities zeroed, the state at rest with |F|² of
+    /// the forces in `self.fx, self.fy`.
+    fn restart_at_rest(&mut self, prm: &FireParams) -> FireState {
+        self.vx.fill(0.0);
+        self.vy.fill(0.0);
+        let fnorm2 = self
+            .fx
+            .iter()
+            .zip(&self.fy)
+            .map(|(a, b)| a * a + b * b)
+            .sum();
+        FireState::at_rest(prm, fnorm2)
     }
 
     /// One FIRE iteration up to the next force evaluation (module doc): the adaptation of Δt and
@@ -362,6 +388,27 @@ impl Tally {
             force_along_pattern: res.force_along_pattern,
             hessian_products: self.hessian_products,
         }
+    }
+}
+
+/// When a minimization's polish attempts start: the attempts made, and max|F|² below which the
+/// next one starts (`polish_below`², then [`POLISH_RETRY_FACTOR`]² below a failure point).
+struct PolishGate {
+    attempts: u32,
+    gate2: f64,
+}
+
+impl PolishGate {
+    fn new(prm: &FireParams) -> PolishGate {
+        PolishGate {
+            attempts: 0,
+            gate2: prm.polish_below * prm.polish_below,
+        }
+    }
+
+    /// Whether a polish attempt starts at max|F|² = `fmax2`.
+    fn opens(&self, prm: &FireParams, fmax2: f64) -> bool {
+        prm.polish_below > 0.0 && fmax2 < self.gate2 && self.attempts < MAX_POLISH_ATTEMPTS
     }
 }
 
