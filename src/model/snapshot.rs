@@ -23,9 +23,7 @@ use std::fmt::Write as _;
 
 /// Parses the text format; `source` names the file in errors.
 pub fn parse_text(text: &str, source: &str) -> Result<Packing, InputError> {
-    let mut n: Option<usize> = None;
-    let mut l: Option<f64> = None;
-    let mut gamma: Option<f64> = None;
+    let mut header = Header::default();
     let mut rows: Vec<(f64, f64, f64)> = Vec::new();
     for (lineno, raw) in text.lines().enumerate() {
         let line = raw.trim();
@@ -36,78 +34,12 @@ pub fn parse_text(text: &str, source: &str) -> Result<Packing, InputError> {
         let fields: Vec<&str> = line.split_whitespace().collect();
         let key = fields[0].to_ascii_lowercase();
         if rows.is_empty() && matches!(key.as_str(), "n" | "l" | "gamma") {
-            if fields.len() != 2 {
-                return Err(InputError::new(
-                    source,
-                    at,
-                    format!("header '{}' needs exactly one value", fields[0]),
-                ));
-            }
-            let v = fields[1];
-            match key.as_str() {
-                "n" => {
-                    n = Some(v.parse().map_err(|_| {
-                        InputError::new(
-                            source,
-                            at.clone(),
-                            format!("N must be a positive integer (got '{v}')"),
-                        )
-                    })?)
-                }
-                "l" => l = Some(parse_f64(v, source, &at, "L")?),
-                _ => gamma = Some(parse_f64(v, source, &at, "gamma")?),
-            }
+            header.read(&key, &fields, source, at)?;
             continue;
         }
-        if fields.len() != 3 {
-            return Err(InputError::new(
-                source,
-                at,
-                format!(
-                    "expected 'x y radius' (3 numbers), got {} fields",
-                    fields.len()
-                ),
-            ));
-        }
-        let x = parse_f64(fields[0], source, &at, "x")?;
-        let y = parse_f64(fields[1], source, &at, "y")?;
-        let r = parse_f64(fields[2], source, &at, "radius")?;
-        if r <= 0.0 {
-            return Err(InputError::new(
-                source,
-                at,
-                format!("radius must be > 0 (got {r})"),
-            ));
-        }
-        rows.push((x, y, r));
+        rows.push(parse_row(&fields, source, at)?);
     }
-    let n = n.ok_or_else(|| InputError::new(source, "header N", "is missing"))?;
-    let l = l.ok_or_else(|| InputError::new(source, "header L", "is missing"))?;
-    let gamma = gamma.unwrap_or(0.0);
-    if l.is_nan() || l <= 0.0 {
-        return Err(InputError::new(
-            source,
-            "header L",
-            format!("must be > 0 (got {l})"),
-        ));
-    }
-    if !(-0.5..=0.5).contains(&gamma) {
-        return Err(InputError::new(
-            source,
-            "header gamma",
-            format!("must be in [-0.5, 0.5] (got {gamma})"),
-        ));
-    }
-    if n < 2 || rows.len() != n {
-        return Err(InputError::new(
-            source,
-            "header N",
-            format!(
-                "says {n} particles but the file has {} particle lines (need N ≥ 2)",
-                rows.len()
-            ),
-        ));
-    }
+    let (l, gamma) = header.checked(rows.len(), source)?;
     let p = Packing {
         box_l: l,
         strain: gamma,
@@ -116,6 +48,110 @@ pub fn parse_text(text: &str, source: &str) -> Result<Packing, InputError> {
         radius: rows.iter().map(|&(_, _, r)| r).collect(),
     };
     Ok(p.wrapped())
+}
+
+/// The header values read so far (N, L, γ; each optional until checked).
+#[derive(Default)]
+struct Header {
+    n: Option<usize>,
+    l: Option<f64>,
+    gamma: Option<f64>,
+}
+
+impl Header {
+    /// Reads a header line `fields` (its lowercase key `key`) at `at`.
+    fn read(
+        &mut self,
+        key: &str,
+        fields: &[&str],
+        source: &str,
+        at: String,
+    ) -> Result<(), InputError> {
+        if fields.len() != 2 {
+            return Err(InputError::new(
+                source,
+                at,
+                format!("header '{}' needs exactly one value", fields[0]),
+            ));
+        }
+        let v = fields[1];
+        match key {
+            "n" => {
+                self.n = Some(v.parse().map_err(|_| {
+                    InputError::new(
+                        source,
+                        at.clone(),
+                        format!("N must be a positive integer (got '{v}')"),
+                    )
+                })?)
+            }
+            "l" => self.l = Some(parse_f64(v, source, &at, "L")?),
+            _ => self.gamma = Some(parse_f64(v, source, &at, "gamma")?),
+        }
+        Ok(())
+    }
+
+    /// L and γ (0 if not given), after checking the header is complete and valid and N matches
+    /// the `rows` particle lines read.
+    fn checked(&self, rows: usize, source: &str) -> Result<(f64, f64), InputError> {
+        let n = self
+            .n
+            .ok_or_else(|| InputError::new(source, "header N", "is missing"))?;
+        let l = self
+            .l
+            .ok_or_else(|| InputError::new(source, "header L", "is missing"))?;
+        let gamma = self.gamma.unwrap_or(0.0);
+        if l.is_nan() || l <= 0.0 {
+            return Err(InputError::new(
+                source,
+                "header L",
+                format!("must be > 0 (got {l})"),
+            ));
+        }
+        if !(-0.5..=0.5).contains(&gamma) {
+            return Err(InputError::new(
+                source,
+                "header gamma",
+                format!("must be in [-0.5, 0.5] (got {gamma})"),
+            ));
+        }
+        if n < 2 || rows != n {
+            return Err(InputError::new(
+                source,
+                "header N",
+                format!(
+                    "says {n} particles but the file has {} particle lines (need N ≥ 2)",
+                    rows
+                ),
+            ));
+        }
+        Ok((l, gamma))
+    }
+}
+
+/// A particle line `x y radius` at `at` (finite numbers, radius > 0).
+fn parse_row(fields: &[&str], source: &str, at: String) -> Result<(f64, f64, f64), InputError> {
+    if fields.len() != 3 {
+        return Err(InputError::new(
+            source,
+            at,
+            format!(
+                "expected 'x y radius' (3 numbers), got {} fields",
+                fields.len()
+            ),
+        ));
+    }
+    let x = parse_f64(fields[0], source, &at, "x")?;
+    let y = parse_f64(fields[1], source, &at, "y")?;
+    let r = parse_f64(fields[2], source, &at, "radius")?;
+    if r <= 0.0 {
+        return Err(InputError::new(
+            source,
+            at,
+            format!("radius must be > 0 (got {r})"),
+        ));
+    }
+    Ok((x, y, r))
 }
 
 fn parse_f64(v: &str, source: &str, at: &str, what: &str) -> Result<f64, InputError> {

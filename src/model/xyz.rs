@@ -116,6 +116,7 @@ pub fn parse_xyz(text: &str, which: Option<&str>, source: &str) -> Result<Packin
     ))
 }
 
+/// Reads the frame whose count line is `lines[at]` (N = `n`, comment values by `get`).
 fn parse_frame(
     lines: &[&str],
     at: usize,
@@ -123,56 +124,9 @@ fn parse_frame(
     get: &dyn Fn(&str) -> Option<String>,
     source: &str,
 ) -> Result<Packing, InputError> {
-    let err = |line: usize, m: String| InputError::new(source, format!("line {}", line + 1), m);
-    let lattice = get("Lattice").ok_or_else(|| err(at + 1, "has no Lattice".into()))?;
-    let v: Vec<f64> = lattice
-        .split_whitespace()
-        .map(|x| x.parse::<f64>())
-        .collect::<Result<_, _>>()
-        .map_err(|_| {
-            err(
-                at + 1,
-                format!("Lattice must be 9 numbers (got '{lattice}')"),
-            )
-        })?;
-    if v.len() != 9 {
-        return Err(err(
-            at + 1,
-            format!("Lattice must be 9 numbers (got {})", v.len()),
-        ));
-    }
-    let l = v[0];
-    if !(l.is_finite() && l > 0.0 && v[1] == 0.0 && v[4] == l && v[5] == 0.0) {
-        return Err(err(
-            at + 1,
-            "Lattice must be a = (L, 0, 0), b = (γL, L, 0): a square box with a Lees-Edwards tilt"
-                .into(),
-        ));
-    }
-    let strain = v[3] / l;
-    let props = get("Properties").unwrap_or_else(|| "species:S:1:pos:R:3".into());
-    let parts: Vec<&str> = props.split(':').collect();
-    let (mut col, mut pos_col, mut rad_col) = (0usize, None, None);
-    for c in parts.chunks(3) {
-        let [name, _, count] = c else {
-            return Err(err(
-                at + 1,
-                format!("Properties '{props}' is not name:type:count triples"),
-            ));
-        };
-        let count: usize = count
-            .parse()
-            .map_err(|_| err(at + 1, format!("Properties '{props}': bad count '{count}'")))?;
-        match *name {
-            "pos" => pos_col = Some(col),
-            "radius" => rad_col = Some(col),
-            _ => {}
-        }
-        col += count;
-    }
-    let (Some(pc), Some(rc)) = (pos_col, rad_col) else {
-        return Err(err(at + 1, "Properties needs pos and radius".into()));
-    };
+    let err = |line: usize, m: String| line_error(source, line, m);
+    let (l, strain) = frame_box(at, get, source)?;
+    let (pc, rc) = position_columns(at, get, source)?;
     let (mut sx, mut sy, mut radius) = (
         Vec::with_capacity(n),
         Vec::with_capacity(n),
@@ -206,6 +160,82 @@ fn parse_frame(
         radius,
     }
     .wrapped())
+}
+
+/// The error of (0-based) line `line`.
+fn line_error(source: &str, line: usize, m: String) -> InputError {
+    InputError::new(source, format!("line {}", line + 1), m)
+}
+
+/// L and γ of the frame's `Lattice` (comment line `at + 1`), which must be a = (L, 0, 0),
+/// b = (γL, L, 0).
+fn frame_box(
+    at: usize,
+    get: &dyn Fn(&str) -> Option<String>,
+    source: &str,
+) -> Result<(f64, f64), InputError> {
+    let err = |line: usize, m: String| line_error(source, line, m);
+    let lattice = get("Lattice").ok_or_else(|| err(at + 1, "has no Lattice".into()))?;
+    let v: Vec<f64> = lattice
+        .split_whitespace()
+        .map(|x| x.parse::<f64>())
+        .collect::<Result<_, _>>()
+        .map_err(|_| {
+            err(
+                at + 1,
+                format!("Lattice must be 9 numbers (got '{lattice}')"),
+            )
+        })?;
+    if v.len() != 9 {
+        return Err(err(
+            at + 1,
+            format!("Lattice must be 9 numbers (got {})", v.len()),
+        ));
+    }
+    let l = v[0];
+    if !(l.is_finite() && l > 0.0 && v[1] == 0.0 && v[4] == l && v[5] == 0.0) {
+        return Err(err(
+            at + 1,
+            "Lattice must be a = (L, 0, 0), b = (γL, L, 0): a square box with a Lees-Edwards tilt"
+                .into(),
+        ));
+    }
+    let strain = v[3] / l;
+    Ok((l, strain))
+}
+
+/// The first columns of `pos` and `radius` in the frame's `Properties` (comment line `at + 1`;
+/// `species:S:1:pos:R:3` if absent).
+fn position_columns(
+    at: usize,
+    get: &dyn Fn(&str) -> Option<String>,
+    source: &str,
+) -> Result<(usize, usize), InputError> {
+    let err = |line: usize, m: String| line_error(source, line, m);
+    let props = get("Properties").unwrap_or_else(|| "species:S:1:pos:R:3".into());
+    let parts: Vec<&str> = props.split(':').collect();
+    let (mut col, mut pos_col, mut rad_col) = (0usize, None, None);
+    for c in parts.chunks(3) {
+        let [name, _, count] = c else {
+            return Err(err(
+                at + 1,
+                format!("Properties '{props}' is not name:type:count triples"),
+            ));
+        };
+        let count: usize = count
+            .parse()
+            .map_err(|_| err(at + 1, format!("Properties '{props}': bad count '{count}'")))?;
+        match *name {
+            "pos" => pos_col = Some(col),
+            "radius" => rad_col = Some(col),
+            _ => {}
+        }
+        col += count;
+    }
+    let (Some(pc), Some(rc)) = (pos_col, rad_col) else {
+        return Err(err(at + 1, "Properties needs pos and radius".into()));
+    };
+    Ok((pc, rc))
 }
 
 #[cfg(test)]
