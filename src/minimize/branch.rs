@@ -234,118 +234,40 @@ pub fn chord(
         iterations: 0,
         residual: start,
     };
-    let mut b = vec![0.0; 2 * n];
-    let rattler: Vec<bool> = (0..n).map(|i| !bf.h.is_active(i)).collect();
-    // z = C F (the preconditioned force) with the rattlers' own Newton steps, their blocks from
-    // the current contacts. A rattler's equilibrium is degenerate (a one-contact rattler may sit
-    // anywhere along its contact's tangent); its current-contact block has no component along
-    // the degenerate directions, so the rattler never moves along them and its end point does
-    // not depend on the solver's path. (Blocks of the factor's older state can have full rank
-    // where the rattler has since lost a contact: they moved it along its tangent, differently
-    // in every cycle — MSD 1e-13 … 1e-10 in a limit cycle.)
-    let mut precondition =
-        |p: &Packing, ff: &mut ForceField, fx: &[f64], fy: &[f64], z: &mut [f64]| {
-            for i in 0..n {
-                b[2 * i] = fx[i];
-                b[2 * i + 1] = fy[i];
-            }
-            bf.apply(&b, z);
-            if bf.has_rattlers {
-                let contacts = ff.contacts(p);
-                let blocks = rattler_blocks(ff.potential, &contacts, &rattler);
-                complete_step(&blocks, fx, fy, constraint, z);
-            }
-        };
-    let move_by = |p: &mut Packing, t: f64, d: &[f64]| {
-        let g = p.strain;
-        for i in 0..n {
-            let (dx, dy) = (t * d[2 * i], t * d[2 * i + 1]);
-            p.sx[i] += dx - g * dy;
-            p.sy[i] += dy;
-        }
-    };
-    let (start_x, start_y) = (&reach.origin.0, &reach.origin.1);
-    let mut z = vec![0.0; 2 * n];
-    let mut d = vec![0.0; 2 * n];
-    // ⟨z, F⟩ of the last direction's start and the force there (for Polak–Ribière).
-    let mut zf_old = 0.0;
-    let (mut fx_old, mut fy_old) = (vec![0.0; n], vec![0.0; n]);
+    let mut precondition = Preconditioner::new(bf, constraint, n);
+    let mut search = Directions::new(n);
     for it in 0..CHORD_MAX_ITERATIONS {
         if fmax2 < ftol * ftol {
             break;
         }
-        precondition(p, ff, fx, fy, &mut z);
-        let zf = force_dot(fx, fy, &z);
-        if it == 0 {
-            d.copy_from_slice(&z);
-        } else {
-            // β = max(0, ⟨z, F − F_old⟩ / ⟨z_old, F_old⟩).
-            let zdf: f64 = (0..n)
-                .map(|i| z[2 * i] * (fx[i] - fx_old[i]) + z[2 * i + 1] * (fy[i] - fy_old[i]))
-                .sum();
-            let beta = (zdf / zf_old).max(0.0);
-            for k in 0..2 * n {
-                d[k] = z[k] + beta * d[k];
-            }
-            let g = force_dot(fx, fy, &d);
-            if g.is_nan() || g <= 0.0 {
-                d.copy_from_slice(&z); // not a descent direction: restart
-            }
-        }
-        let g0 = force_dot(fx, fy, &d);
-        if !(g0 > 0.0 && zf > 0.0) {
+        precondition.apply(p, ff, fx, fy, &mut search.z);
+        let Some(g0) = search.next(it, fx, fy) else {
             out.stop = ChordStop::Curvature;
             return out;
-        }
-        zf_old = zf;
-        fx_old.copy_from_slice(fx);
-        fy_old.copy_from_slice(fy);
-        // Trial unit step, then the secant minimizer of the energy along d:
-        // U(x + t d) ≈ U − t g₀ + ½ t² (g₀ − g₁), g = ⟨F, d⟩.
-        let (sx0, sy0) = (p.sx.clone(), p.sy.clone());
-        move_by(p, 1.0, &d);
-        let ev1 = ff.compute(p, fx, fy);
-        out.evaluations += 1;
-        let (m1, c1) = project_force(fx, fy, constraint);
-        let g1 = force_dot(fx, fy, &d);
-        let curvature = g0 - g1;
-        if !(curvature > 0.0 && ev1.energy.is_finite() && m1.is_finite()) {
+        };
+        let (trial, evaluations) = secant_search(
+            p,
+            ff,
+            constraint,
+            (&mut *fx, &mut *fy),
+            &search.d,
+            g0,
+            reach,
+        );
+        out.evaluations += evaluations;
+        let Some(r) = trial else {
             // Not positive curvature along a descent direction: not an elastic branch.
             out.stop = ChordStop::Curvature;
             return out;
-        }
-        let t = g0 / curvature;
-        if reach.allowed.is_none() {
-            // The first step is the linear response.
-            let first = crate::model::sums::sticky_max(
-                (0..n).map(|i| t * t * (d[2 * i] * d[2 * i] + d[2 * i + 1] * d[2 * i + 1])),
-            );
-            reach.allowed = Some(DISPLACEMENT_FACTOR * first.sqrt());
-        }
-        let (m2, ev2, c2) = if (t - 1.0).abs() <= 1e-3 {
-            (m1, ev1, c1)
-        } else {
-            p.sx.copy_from_slice(&sx0);
-            p.sy.copy_from_slice(&sy0);
-            move_by(p, t, &d);
-            let ev = ff.compute(p, fx, fy);
-            out.evaluations += 1;
-            let (m, c) = project_force(fx, fy, constraint);
-            (m, ev, c)
         };
+        let (m2, ev2, c2) = (r.fmax2, r.evaluation, r.force_along_pattern);
         let ratio = (m2 / fmax2).sqrt();
         if !(ev2.energy.is_finite() && ratio.is_finite()) || ratio > CHORD_FAIL_RATIO {
             out.worst_ratio = if ratio.is_nan() { f64::INFINITY } else { ratio };
             out.stop = ChordStop::Divergence;
             return out;
         }
-        // Displacement from the start in real coordinates: Δy = Δs_y, Δx = Δs_x + γΔs_y.
-        let g = p.strain;
-        let moved = crate::model::sums::sticky_max((0..n).map(|i| {
-            let dy = p.sy[i] - start_y[i];
-            let dx = p.sx[i] - start_x[i] + g * dy;
-            dx * dx + dy * dy
-        }));
+        let moved = displacement2(p, &reach.origin);
         let allowed = reach.allowed.unwrap_or(f64::INFINITY);
         if moved.is_nan() || moved.sqrt() > allowed {
             out.stop = ChordStop::Displacement; // beyond linear response: a plastic event
@@ -365,4 +287,189 @@ pub fn chord(
         force_along_pattern: fc,
     };
     out
+}
+
+/// z = C F (the preconditioned force) with the rattlers' own Newton steps, their blocks from
+/// the current contacts. A rattler's equilibrium is degenerate (a one-contact rattler may sit
+/// anywhere along its contact's tangent); its current-contact block has no component along
+/// the degenerate directions, so the rattler never moves along them and its end point does
+/// not depend on the solver's path. (Blocks of the factor's older state can have full rank
+/// where the rattler has since lost a contact: they moved it along its tangent, differently
+/// in every cycle — MSD 1e-13 … 1e-10 in a limit cycle.)
+struct Preconditioner<'a> {
+    bf: &'a BranchFactor,
+    constraint: Option<(&'a [f64], &'a [f64])>,
+    /// The factor's rattlers (particles outside its Hessian).
+    rattler: Vec<bool>,
+    /// F interleaved.
+    b: Vec<f64>,
+}
+
+impl<'a> Preconditioner<'a> {
+    fn new(
+        bf: &'a BranchFactor,
+        constraint: Option<(&'a [f64], &'a [f64])>,
+        n: usize,
+    ) -> Preconditioner<'a> {
+        Preconditioner {
+            bf,
+            constraint,
+            rattler: (0..n).map(|i| !bf.h.is_active(i)).collect(),
+            b: vec![0.0; 2 * n],
+        }
+    }
+
+    /// z = C F for the forces (fx, fy) at `p`.
+    fn apply(&mut self, p: &Packing, ff: &mut ForceField, fx: &[f64], fy: &[f64], z: &mut [f64]) {
+        let n = self.rattler.len();
+        let b = &mut self.b;
+        for i in 0..n {
+            b[2 * i] = fx[i];
+            b[2 * i + 1] = fy[i];
+        }
+        self.bf.apply(b, z);
+        if self.bf.has_rattlers {
+            let contacts = ff.contacts(p);
+            let blocks = rattler_blocks(ff.potential, &contacts, &self.rattler);
+            complete_step(&blocks, fx, fy, self.constraint, z);
+        }
+    }
+}
+
+/// The corrector's search directions: Polak–Ribière⁺ on the preconditioned force z.
+struct Directions {
+    /// z = C F at the current point (set by the [`Preconditioner`]).
+    z: Vec<f64>,
+    /// The search direction.
+    d: Vec<f64>,
+    /// ⟨z, F⟩ of the last direction's start and the force there (for Polak–Ribière).
+    zf_old: f64,
+    fx_old: Vec<f64>,
+    fy_old: Vec<f64>,
+}
+
+impl Directions {
+    fn new(n: usize) -> Directions {
+        Directions {
+            z: vec![0.0; 2 * n],
+            d: vec![0.0; 2 * n],
+            zf_old: 0.0,
+            fx_old: vec![0.0; n],
+            fy_old: vec![0.0; n],
+        }
+    }
+
+    /// The direction of iteration `it` from z and the forces (fx, fy): z at the first iteration
+    /// and where the Polak–Ribière⁺ direction is not a descent direction. Returns g₀ = ⟨F, d⟩,
+    /// or None where d or z is not a descent direction; keeps ⟨z, F⟩ and F for the next.
+    fn next(&mut self, it: usize, fx: &[f64], fy: &[f64]) -> Option<f64> {
+        let n = self.fx_old.len();
+        let (z, d) = (&self.z, &mut self.d);
+        let (fx_old, fy_old) = (&mut self.fx_old, &mut self.fy_old);
+        let zf = force_dot(fx, fy, z);
+        if it == 0 {
+            d.copy_from_slice(z);
+        } else {
+            // β = max(0, ⟨z, F − F_old⟩ / ⟨z_old, F_old⟩).
+            let zdf: f64 = (0..n)
+                .map(|i| z[2 * i] * (fx[i] - fx_old[i]) + z[2 * i + 1] * (fy[i] - fy_old[i]))
+                .sum();
+            let beta = (zdf / self.zf_old).max(0.0);
+            for k in 0..2 * n {
+                d[k] = z[k] + beta * d[k];
+            }
+            let g = force_dot(fx, fy, d);
+            if g.is_nan() || g <= 0.0 {
+                d.copy_from_slice(z); // not a descent direction: restart
+            }
+        }
+        let g0 = force_dot(fx, fy, d);
+        if !(g0 > 0.0 && zf > 0.0) {
+            return None;
+        }
+        self.zf_old = zf;
+        fx_old.copy_from_slice(fx);
+        fy_old.copy_from_slice(fy);
+        Some(g0)
+    }
+}
+
+/// Moves `p` by t·d (interleaved, real coordinates; the reduced frame follows).
+fn move_by(p: &mut Packing, t: f64, d: &[f64]) {
+    let n = p.n();
+    let g = p.strain;
+    for i in 0..n {
+        let (dx, dy) = (t * d[2 * i], t * d[2 * i + 1]);
+        p.sx[i] += dx - g * dy;
+        p.sy[i] += dy;
+    }
+}
+
+/// The line search along `d` from `p`, g₀ = ⟨F, d⟩: a trial unit step, then the secant
+/// minimizer of the energy along d (the unit step itself where that is within 1e-3 of it); sets
+/// `reach.allowed` from the first step where unset. Returns the residual at the new point, None
+/// where the curvature along d is not positive or the trial not finite, and the force
+/// evaluations made.
+fn secant_search(
+    p: &mut Packing,
+    ff: &mut ForceField,
+    constraint: Option<(&[f64], &[f64])>,
+    forces: (&mut [f64], &mut [f64]),
+    d: &[f64],
+    g0: f64,
+    reach: &mut Reach,
+) -> (Option<super::Residual>, u64) {
+    let (fx, fy) = forces;
+    let n = p.n();
+    let mut evaluations = 0u64;
+    // Trial unit step, then the secant minimizer of the energy along d:
+    // U(x + t d) ≈ U − t g₀ + ½ t² (g₀ − g₁), g = ⟨F, d⟩.
+    let (sx0, sy0) = (p.sx.clone(), p.sy.clone());
+    move_by(p, 1.0, d);
+    let ev1 = ff.compute(p, fx, fy);
+    evaluations += 1;
+    let (m1, c1) = project_force(fx, fy, constraint);
+    let g1 = force_dot(fx, fy, d);
+    let curvature = g0 - g1;
+    if !(curvature > 0.0 && ev1.energy.is_finite() && m1.is_finite()) {
+        return (None, evaluations);
+    }
+    let t = g0 / curvature;
+    if reach.allowed.is_none() {
+        // The first step is the linear response.
+        let first = crate::model::sums::sticky_max(
+            (0..n).map(|i| t * t * (d[2 * i] * d[2 * i] + d[2 * i + 1] * d[2 * i + 1])),
+        );
+        reach.allowed = Some(DISPLACEMENT_FACTOR * first.sqrt());
+    }
+    let (m2, ev2, c2) = if (t - 1.0).abs() <= 1e-3 {
+        (m1, ev1, c1)
+    } else {
+        p.sx.copy_from_slice(&sx0);
+        p.sy.copy_from_slice(&sy0);
+        move_by(p, t, d);
+        let ev = ff.compute(p, fx, fy);
+        evaluations += 1;
+        let (m, c) = project_force(fx, fy, constraint);
+        (m, ev, c)
+    };
+    let reached = super::Residual {
+        fmax2: m2,
+        evaluation: ev2,
+        force_along_pattern: c2,
+    };
+    (Some(reached), evaluations)
+}
+
+/// max_i |Δrᵢ|² of `p` from the reduced positions `origin`, in real coordinates: Δy = Δs_y,
+/// Δx = Δs_x + γΔs_y.
+fn displacement2(p: &Packing, origin: &(Vec<f64>, Vec<f64>)) -> f64 {
+    let n = p.n();
+    let (start_x, start_y) = (&origin.0, &origin.1);
+    let g = p.strain;
+    crate::model::sums::sticky_max((0..n).map(|i| {
+        let dy = p.sy[i] - start_y[i];
+        let dx = p.sx[i] - start_x[i] + g * dy;
+        dx * dx + dy * dy
+    }))
 }
