@@ -597,66 +597,102 @@ mod tests {
     use super::*;
     use rand::{RngExt, SeedableRng};
 
-    /// The block LDLᵀ against an independent implementation, `sprs-ldl`'s scalar LDL (Tim
-    /// Davis's algorithm on the 2N × 2N CSC matrix), in the same random particle order, on a
-    /// periodic triangular spring network with random stiffnesses (a Hessian-like positive
-    /// definite matrix, shifted as the factorization shifts it): L (stored in f32: ≤ 1e-6 of
-    /// max|L|, single-precision rounding 6e-8 with margin) and D (f64: 1e-9 relative, rounding
-    /// in a different operation order on a well-conditioned matrix).
-    #[test]
-    fn block_ldl_matches_scalar_sprs_ldl() {
-        use sprs::{PermOwnedI, SymmetryCheck};
-        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
-        let side = 9usize;
-        let nb = side * side;
-        let mut blocks: Vec<Vec<(usize, [f64; 3])>> = vec![Vec::new(); nb];
-        let mut diag = vec![[0.0f64; 3]; nb];
-        for y in 0..side {
-            for x in 0..side {
-                let i = y * side + x;
-                for (dx, dy) in [(1usize, 0usize), (0, 1), (1, 1)] {
-                    let j = ((y + dy) % side) * side + (x + dx) % side;
-                    let th = rng.random::<f64>() * std::f64::consts::PI;
-                    let (c, s) = (th.cos(), th.sin());
-                    let (kn, kt) = (0.5 + rng.random::<f64>(), 0.1 * rng.random::<f64>());
-                    let k = [
-                        kn * c * c + kt * s * s,
-                        (kn - kt) * c * s,
-                        kn * s * s + kt * c * c,
-                    ];
-                    blocks[i].push((j, k.map(|v| -v)));
-                    blocks[j].push((i, k.map(|v| -v)));
-                    for t in 0..3 {
-                        diag[i][t] += k[t];
-                        diag[j][t] += k[t];
+    /// A periodic triangular spring network on a `side` × `side` grid with random bond angles
+    /// and normal stiffnesses (and random transverse ones if `transverse`): its off-diagonal
+    /// 2×2 blocks per row and its diagonal blocks, a Hessian-like matrix.
+    struct SpringNetwork {
+        off: Vec<Vec<(usize, [f64; 3])>>,
+        diag: Vec<[f64; 3]>,
+    }
+
+    impl SpringNetwork {
+        fn random(rng: &mut rand_chacha::ChaCha8Rng, side: usize, transverse: bool) -> Self {
+            let nb = side * side;
+            let mut off: Vec<Vec<(usize, [f64; 3])>> = vec![Vec::new(); nb];
+            let mut diag = vec![[0.0f64; 3]; nb];
+            for y in 0..side {
+                for x in 0..side {
+                    let i = y * side + x;
+                    for (dx, dy) in [(1usize, 0usize), (0, 1), (1, 1)] {
+                        let j = ((y + dy) % side) * side + (x + dx) % side;
+                        let th = rng.random::<f64>() * std::f64::consts::PI;
+                        let (c, s) = (th.cos(), th.sin());
+                        let k = if transverse {
+                            let (kn, kt) = (0.5 + rng.random::<f64>(), 0.1 * rng.random::<f64>());
+                            [
+                                kn * c * c + kt * s * s,
+                                (kn - kt) * c * s,
+                                kn * s * s + kt * c * c,
+                            ]
+                        } else {
+                            let kn = 0.5 + rng.random::<f64>();
+                            [kn * c * c, kn * c * s, kn * s * s]
+                        };
+                        off[i].push((j, k.map(|v| -v)));
+                        off[j].push((i, k.map(|v| -v)));
+                        for t in 0..3 {
+                            diag[i][t] += k[t];
+                            diag[j][t] += k[t];
+                        }
                     }
                 }
             }
+            SpringNetwork { off, diag }
         }
-        for i in 0..nb {
-            let d = diag[i];
-            blocks[i].push((i, [d[0] + 1e-3, d[1], d[2] + 1e-3]));
-            blocks[i].sort_unstable_by_key(|e| e.0);
+
+        /// The block rows of the matrix minus `shift`·1, each sorted by column (the input of
+        /// [`block_ldl`]).
+        fn shifted_blocks(&self, shift: f64) -> Vec<Vec<(usize, [f64; 3])>> {
+            (0..self.off.len())
+                .map(|i| {
+                    let mut list = self.off[i].clone();
+                    let [p, q, r] = self.diag[i];
+                    list.push((i, [p - shift, q, r - shift]));
+                    list.sort_unstable_by_key(|e| e.0);
+                    list
+                })
+                .collect()
         }
-        let mut ord: Vec<usize> = (0..nb).collect();
-        for k in (1..nb).rev() {
+
+        /// The matrix minus `shift`·1, dense.
+        fn dense(&self, shift: f64) -> nalgebra::DMatrix<f64> {
+            let m = 2 * self.off.len();
+            let mut a = nalgebra::DMatrix::<f64>::zeros(m, m);
+            for (i, list) in self.off.iter().enumerate() {
+                for &(j, [p, q, r]) in list {
+                    a[(2 * i, 2 * j)] += p;
+                    a[(2 * i, 2 * j + 1)] += q;
+                    a[(2 * i + 1, 2 * j)] += q;
+                    a[(2 * i + 1, 2 * j + 1)] += r;
+                }
+                let [p, q, r] = self.diag[i];
+                a[(2 * i, 2 * i)] += p - shift;
+                a[(2 * i, 2 * i + 1)] += q;
+                a[(2 * i + 1, 2 * i)] += q;
+                a[(2 * i + 1, 2 * i + 1)] += r - shift;
+            }
+            a
+        }
+    }
+
+    /// A random order of 0..n (Fisher–Yates).
+    fn shuffled(rng: &mut rand_chacha::ChaCha8Rng, n: usize) -> Vec<usize> {
+        let mut ord: Vec<usize> = (0..n).collect();
+        for k in (1..n).rev() {
             ord.swap(k, rng.random_range(0..=k));
         }
-        let BlockFactor {
-            colptr,
-            rows,
-            cvals,
-            ldiag,
-            dinv,
-            negative,
-        } = block_ldl(&blocks, &ord, 1e-12).expect("factor");
-        assert_eq!(
-            negative, 0,
-            "a positive definite matrix has no negative pivot"
-        );
-        // The same matrix in scalar CSC, factored by sprs-ldl.
+        ord
+    }
+
+    /// The same matrix in scalar CSC, factored by sprs-ldl in the particle order `ord`.
+    fn sprs_reference(
+        blocks: &[Vec<(usize, [f64; 3])>],
+        ord: &[usize],
+    ) -> sprs_ldl::LdlNumeric<f64, usize> {
+        use sprs::{PermOwnedI, SymmetryCheck};
+        let nb = blocks.len();
         let (mut indptr, mut indices, mut data) = (vec![0usize], Vec::new(), Vec::new());
-        for list in &blocks {
+        for list in blocks {
             for col in 0..2 {
                 for &(j, [a, b, d]) in list {
                     let (u, l) = if col == 0 { (a, b) } else { (b, d) };
@@ -668,29 +704,59 @@ mod tests {
         }
         let mat = sprs::CsMat::new_csc((2 * nb, 2 * nb), indptr, indices, data);
         let perm: Vec<usize> = ord.iter().flat_map(|&i| [2 * i, 2 * i + 1]).collect();
-        let ldl = sprs_ldl::LdlNumeric::new_perm(
+        sprs_ldl::LdlNumeric::new_perm(
             mat.view(),
             PermOwnedI::new(perm),
             SymmetryCheck::DontCheckSymmetry,
         )
-        .expect("sprs-ldl");
+        .expect("sprs-ldl")
+    }
+
+    /// The strictly lower part of a block factor's L as a dense 2nb × 2nb matrix (the scalar
+    /// lower entry of each diagonal block included).
+    fn dense_lower(f: &BlockFactor, nb: usize) -> Vec<Vec<f64>> {
         let m = 2 * nb;
-        let mut dense_ref = vec![vec![0.0f64; m]; m];
-        for (v, (r, c)) in ldl.l().iter() {
-            dense_ref[r][c] = *v;
-        }
         let mut dense = vec![vec![0.0f64; m]; m];
         for k in 0..nb {
-            dense[2 * k + 1][2 * k] = ldiag[k];
-            for e in colptr[k] as usize..colptr[k + 1] as usize {
-                let r = rows[e] as usize;
-                let b = cvals[e];
+            dense[2 * k + 1][2 * k] = f.ldiag[k];
+            for e in f.colptr[k] as usize..f.colptr[k + 1] as usize {
+                let r = f.rows[e] as usize;
+                let b = f.cvals[e];
                 dense[2 * r][2 * k] = f64::from(b[0]);
                 dense[2 * r][2 * k + 1] = f64::from(b[1]);
                 dense[2 * r + 1][2 * k] = f64::from(b[2]);
                 dense[2 * r + 1][2 * k + 1] = f64::from(b[3]);
             }
         }
+        dense
+    }
+
+    /// The block LDLᵀ against an independent implementation, `sprs-ldl`'s scalar LDL (Tim
+    /// Davis's algorithm on the 2N × 2N CSC matrix), in the same random particle order, on a
+    /// periodic triangular spring network with random stiffnesses (a Hessian-like positive
+    /// definite matrix, shifted as the factorization shifts it): L (stored in f32: ≤ 1e-6 of
+    /// max|L|, single-precision rounding 6e-8 with margin) and D (f64: 1e-9 relative, rounding
+    /// in a different operation order on a well-conditioned matrix).
+    #[test]
+    fn block_ldl_matches_scalar_sprs_ldl() {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
+        let side = 9usize;
+        let nb = side * side;
+        // The diagonal shifted by 1e-3 (positive definite).
+        let blocks = SpringNetwork::random(&mut rng, side, true).shifted_blocks(-1e-3);
+        let ord = shuffled(&mut rng, nb);
+        let factor = block_ldl(&blocks, &ord, 1e-12).expect("factor");
+        assert_eq!(
+            factor.negative, 0,
+            "a positive definite matrix has no negative pivot"
+        );
+        let ldl = sprs_reference(&blocks, &ord);
+        let m = 2 * nb;
+        let mut dense_ref = vec![vec![0.0f64; m]; m];
+        for (v, (r, c)) in ldl.l().iter() {
+            dense_ref[r][c] = *v;
+        }
+        let dense = dense_lower(&factor, nb);
         let lmax = dense_ref
             .iter()
             .flatten()
@@ -705,11 +771,11 @@ mod tests {
             lmax > 0.1 && worst <= 1e-6 * lmax,
             "max |ΔL| = {worst:e} (max|L| {lmax})"
         );
-        for (k, (&di, &dr)) in dinv.iter().zip(ldl.d()).enumerate() {
+        for (k, (&di, &dr)) in factor.dinv.iter().zip(ldl.d()).enumerate() {
             assert!((di * dr - 1.0).abs() < 1e-9, "D[{k}]: 1/{di} vs {dr}");
         }
         // Fill: sprs-ldl's scalar pattern is the block pattern (every block of L is dense here).
-        assert_eq!(ldl.l().nnz(), 4 * rows.len() + nb);
+        assert_eq!(ldl.l().nnz(), 4 * factor.rows.len() + nb);
     }
 
     /// A factor with random block structure and entries (nb particles), its blocks as the
@@ -828,54 +894,15 @@ mod tests {
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(21);
         let side = 6usize;
         let nb = side * side;
-        let mut blocks: Vec<Vec<(usize, [f64; 3])>> = vec![Vec::new(); nb];
-        let mut diag = vec![[0.0f64; 3]; nb];
-        for y in 0..side {
-            for x in 0..side {
-                let i = y * side + x;
-                for (dx, dy) in [(1usize, 0usize), (0, 1), (1, 1)] {
-                    let j = ((y + dy) % side) * side + (x + dx) % side;
-                    let th = rng.random::<f64>() * std::f64::consts::PI;
-                    let (c, s) = (th.cos(), th.sin());
-                    let kn = 0.5 + rng.random::<f64>();
-                    let k = [kn * c * c, kn * c * s, kn * s * s];
-                    blocks[i].push((j, k.map(|v| -v)));
-                    blocks[j].push((i, k.map(|v| -v)));
-                    for t in 0..3 {
-                        diag[i][t] += k[t];
-                        diag[j][t] += k[t];
-                    }
-                }
-            }
-        }
-        let m = 2 * nb;
-        let dense_of = |shift: f64| {
-            let mut a = nalgebra::DMatrix::<f64>::zeros(m, m);
-            for (i, list) in blocks.iter().enumerate() {
-                for &(j, [p, q, r]) in list {
-                    a[(2 * i, 2 * j)] += p;
-                    a[(2 * i, 2 * j + 1)] += q;
-                    a[(2 * i + 1, 2 * j)] += q;
-                    a[(2 * i + 1, 2 * j + 1)] += r;
-                }
-                let [p, q, r] = diag[i];
-                a[(2 * i, 2 * i)] += p - shift;
-                a[(2 * i, 2 * i + 1)] += q;
-                a[(2 * i + 1, 2 * i)] += q;
-                a[(2 * i + 1, 2 * i + 1)] += r - shift;
-            }
-            a
-        };
-        let mut eig: Vec<f64> = dense_of(0.0)
+        let net = SpringNetwork::random(&mut rng, side, false);
+        let mut eig: Vec<f64> = net
+            .dense(0.0)
             .symmetric_eigenvalues()
             .iter()
             .copied()
             .collect();
         eig.sort_by(f64::total_cmp);
-        let mut ord: Vec<usize> = (0..nb).collect();
-        for k in (1..nb).rev() {
-            ord.swap(k, rng.random_range(0..=k));
-        }
+        let ord = shuffled(&mut rng, nb);
         // The network's own zero modes (translations) sit at eig[0], eig[1] ≈ 0: a shift between
         // those two would be decided by rounding, so counts with a gap below 1e-6 are skipped.
         let counts: Vec<usize> = [0usize, 1, 2, 3, 5, 8, 13]
@@ -891,20 +918,15 @@ mod tests {
             } else {
                 0.5 * (eig[want - 1] + eig[want])
             };
-            let a = dense_of(shift);
-            let mut ev: Vec<f64> = a.symmetric_eigenvalues().iter().copied().collect();
+            let mut ev: Vec<f64> = net
+                .dense(shift)
+                .symmetric_eigenvalues()
+                .iter()
+                .copied()
+                .collect();
             ev.sort_by(f64::total_cmp);
             assert_eq!(ev.iter().filter(|&&v| v < 0.0).count(), want);
-            let shifted: Vec<Vec<(usize, [f64; 3])>> = (0..nb)
-                .map(|i| {
-                    let mut list = blocks[i].clone();
-                    let [p, q, r] = diag[i];
-                    list.push((i, [p - shift, q, r - shift]));
-                    list.sort_unstable_by_key(|e| e.0);
-                    list
-                })
-                .collect();
-            let f = block_ldl(&shifted, &ord, 1e-12).expect("nonsingular");
+            let f = block_ldl(&net.shifted_blocks(shift), &ord, 1e-12).expect("nonsingular");
             assert_eq!(
                 f.negative,
                 want,
