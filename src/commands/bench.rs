@@ -14,9 +14,9 @@
 use super::CommandError;
 use crate::config::Config;
 use crate::drive::step::{step_error, Mode};
-use crate::drive::Driver;
+use crate::drive::{Driver, Pattern};
 use crate::measure::moduli::{linear_response, SolveOptions};
-use crate::model::Potential;
+use crate::model::{Packing, Potential};
 use crate::simulate::{initial_state, task_pattern, Protocol, Task};
 use serde_json::json;
 use std::path::Path;
@@ -117,114 +117,26 @@ pub fn bench(args: &BenchArgs) -> Result<BenchReport, CommandError> {
     let t0 = Instant::now();
     let (p0, _) = initial_state(&c, 0, 0, None)?;
     let quench_seconds = t0.elapsed().as_secs_f64();
-    let potential = Potential::from_alpha(c.system.alpha);
     let n = p0.n();
 
-    // Static force evaluation on the inherent state.
-    let mut ff = c.force_field();
-    let (mut fx, mut fy) = (vec![0.0; n], vec![0.0; n]);
-    ff.compute(&p0, &mut fx, &mut fy);
-    let reps = (20_000_000 / n).max(10);
-    let t = Instant::now();
-    for _ in 0..reps {
-        std::hint::black_box(ff.compute(std::hint::black_box(&p0), &mut fx, &mut fy));
-    }
-    let ns_static = t.elapsed().as_secs_f64() * 1e9 / (reps * n) as f64;
+    let ns_static = static_force_ns(&c, &p0);
 
     // AQS steps.
     say(&format!("{} AQS steps ...", args.steps));
-    let mut d = Driver::from_config(
-        &c,
-        p0.clone(),
-        Mode::Aqs {
-            strain_step: c.drive.strain_step,
-            strain_offset: 0.0,
-        },
-    );
-    d.relax(None)
-        .map_err(|st| step_error("bench AQS", 0, &st, c.minimizer.ftol))?;
-    let (mut iters, mut hp) = (0u64, 0u64);
-    let evals_before = d.ff.evaluations();
-    let t = Instant::now();
-    for s in 1..=args.steps as i64 {
-        let r = d
-            .step_to(s, None)
-            .map_err(|st| step_error("bench AQS", s as usize, &st, c.minimizer.ftol))?;
-        iters += r.iterations;
-        hp += r.hessian_products;
-    }
-    let aqs_s = t.elapsed().as_secs_f64();
+    let mut d = aqs_driver(&c, &p0);
+    let aqs = relax_and_step(&mut d, "bench AQS", args.steps, c.minimizer.ftol)?;
     let factorizations_aqs = d.fire.factor_cache.factorizations;
-    let evals = d.ff.evaluations() - evals_before;
-    // Force time in the run: re-time the evaluations at the final state with the list as the run
-    // left it, plus the run's rebuilds (counted by the list), per evaluation of the run.
-    let builds = d.ff.list.builds();
-    let ns_run = {
-        let p = d.packing.clone();
-        let t = Instant::now();
-        let k = 2000usize;
-        for _ in 0..k {
-            std::hint::black_box(d.ff.compute(std::hint::black_box(&p), &mut fx, &mut fy));
-        }
-        let per_eval = t.elapsed().as_secs_f64() / k as f64;
-        // Amortize the rebuilds of the run: time one rebuild.
-        let t = Instant::now();
-        for _ in 0..20 {
-            d.ff.list.build(&p);
-        }
-        let per_build = t.elapsed().as_secs_f64() / 20.0;
-        (per_eval * evals as f64 + per_build * builds as f64) / evals as f64 * 1e9 / n as f64
-    };
+    let ns_run = run_force_ns(&mut d, aqs.evaluations);
 
     // AQRD steps along a ξ = 3.5 pattern.
     say(&format!("{} AQRD steps ...", args.steps));
-    let task = Task {
-        id: 0,
-        protocol: Protocol::Aqrd,
-        xi: Some(3.5),
-        amplitude: c.drive.displacement_step,
-        seed: 0,
-        job_seed: 0,
-    };
-    let mut ff2 = c.force_field();
-    let pattern = task_pattern(&c, &task, &p0, &mut ff2);
-    let mut d2 = Driver::from_config(
-        &c,
-        p0.clone(),
-        Mode::Aqrd {
-            pattern: pattern.clone(),
-            step: c.drive.displacement_step * p0.box_l,
-        },
-    );
-    d2.relax(None)
-        .map_err(|st| step_error("bench AQRD", 0, &st, c.minimizer.ftol))?;
-    let (mut iters2, mut hp2) = (0u64, 0u64);
-    let t = Instant::now();
-    for s in 1..=args.steps as i64 {
-        let r = d2
-            .step_to(s, None)
-            .map_err(|st| step_error("bench AQRD", s as usize, &st, c.minimizer.ftol))?;
-        iters2 += r.iterations;
-        hp2 += r.hessian_products;
-    }
-    let aqrd_s = t.elapsed().as_secs_f64();
+    let pattern = bench_pattern(&c, &p0);
+    let mut d2 = aqrd_driver(&c, &p0, &pattern);
+    let aqrd = relax_and_step(&mut d2, "bench AQRD", args.steps, c.minimizer.ftol)?;
 
     // Exact moduli.
     say("exact moduli ...");
-    let mut ff3 = c.force_field();
-    let contacts = ff3.contacts(&p0);
-    let t = Instant::now();
-    let lr = linear_response(
-        potential,
-        &p0,
-        &contacts,
-        Some((&pattern.cx, &pattern.cy)),
-        SolveOptions {
-            rtol: c.moduli.cg_rtol,
-            max_iterations: c.moduli.cg_max_iterations,
-        },
-    )?;
-    let moduli_s = t.elapsed().as_secs_f64();
+    let (moduli_s, cg_iterations_moduli) = time_moduli(&c, &p0, &pattern)?;
 
     say("scheduler ...");
     let (tps, ranks) = scheduler_throughput(args.scheduler_tasks)?;
@@ -236,9 +148,9 @@ pub fn bench(args: &BenchArgs) -> Result<BenchReport, CommandError> {
         steps: args.steps,
         ns_per_particle_force: ns_run,
         ns_per_particle_force_static: ns_static,
-        fire_iterations_per_aqs_step: iters as f64 / args.steps as f64,
-        hessian_products_per_aqs_step: hp as f64 / args.steps as f64,
-        hessian_products_per_aqrd_step: hp2 as f64 / args.steps as f64,
+        fire_iterations_per_aqs_step: aqs.iterations as f64 / args.steps as f64,
+        hessian_products_per_aqs_step: aqs.hessian_products as f64 / args.steps as f64,
+        hessian_products_per_aqrd_step: aqrd.hessian_products as f64 / args.steps as f64,
         continuation: c.minimizer.continuation,
         check_invariants: c.minimizer.check_invariants,
         steps_continued_aqs: d.counts.continued,
@@ -250,15 +162,152 @@ pub fn bench(args: &BenchArgs) -> Result<BenchReport, CommandError> {
         polish_factor: c.minimizer.polish_factor,
         factorizations_aqs,
         factorizations_aqrd: d2.fire.factor_cache.factorizations,
-        ms_per_aqs_step: aqs_s * 1000.0 / args.steps as f64,
-        fire_iterations_per_aqrd_step: iters2 as f64 / args.steps as f64,
-        ms_per_aqrd_step: aqrd_s * 1000.0 / args.steps as f64,
+        ms_per_aqs_step: aqs.seconds * 1000.0 / args.steps as f64,
+        fire_iterations_per_aqrd_step: aqrd.iterations as f64 / args.steps as f64,
+        ms_per_aqrd_step: aqrd.seconds * 1000.0 / args.steps as f64,
         seconds_exact_moduli: moduli_s,
-        cg_iterations_moduli: lr.cg_iterations,
+        cg_iterations_moduli,
         scheduler_tasks_per_second: tps,
         scheduler_ranks: ranks,
         quench_seconds,
     })
+}
+
+/// Static force evaluation on the inherent state: ns per particle per force + energy + virial
+/// evaluation, the neighbor list built once.
+fn static_force_ns(c: &Config, p0: &Packing) -> f64 {
+    let n = p0.n();
+    let mut ff = c.force_field();
+    let (mut fx, mut fy) = (vec![0.0; n], vec![0.0; n]);
+    ff.compute(p0, &mut fx, &mut fy);
+    let reps = (20_000_000 / n).max(10);
+    let t = Instant::now();
+    for _ in 0..reps {
+        std::hint::black_box(ff.compute(std::hint::black_box(p0), &mut fx, &mut fy));
+    }
+    t.elapsed().as_secs_f64() * 1e9 / (reps * n) as f64
+}
+
+/// What a timed run of quasistatic steps did.
+struct StepRun {
+    /// FIRE iterations and Hessian products summed over the steps.
+    iterations: u64,
+    hessian_products: u64,
+    /// Force evaluations of the steps (not of the initial relaxation).
+    evaluations: u64,
+    /// Wall time of the steps.
+    seconds: f64,
+}
+
+/// Relaxes the driver's state, then times `steps` quasistatic steps from it; `stage` names the
+/// run in a step's error.
+fn relax_and_step(
+    d: &mut Driver,
+    stage: &str,
+    steps: usize,
+    ftol: f64,
+) -> Result<StepRun, CommandError> {
+    d.relax(None)
+        .map_err(|st| step_error(stage, 0, &st, ftol))?;
+    let (mut iters, mut hp) = (0u64, 0u64);
+    let evals_before = d.ff.evaluations();
+    let t = Instant::now();
+    for s in 1..=steps as i64 {
+        let r = d
+            .step_to(s, None)
+            .map_err(|st| step_error(stage, s as usize, &st, ftol))?;
+        iters += r.iterations;
+        hp += r.hessian_products;
+    }
+    let seconds = t.elapsed().as_secs_f64();
+    Ok(StepRun {
+        iterations: iters,
+        hessian_products: hp,
+        evaluations: d.ff.evaluations() - evals_before,
+        seconds,
+    })
+}
+
+/// Force time in the run, ns per particle per evaluation: re-times the evaluations at the final
+/// state with the list as the run left it, plus the run's rebuilds (counted by the list), per
+/// evaluation of the run (`evals`).
+fn run_force_ns(d: &mut Driver, evals: u64) -> f64 {
+    let builds = d.ff.list.builds();
+    let p = d.packing.clone();
+    let n = p.n();
+    let (mut fx, mut fy) = (vec![0.0; n], vec![0.0; n]);
+    let t = Instant::now();
+    let k = 2000usize;
+    for _ in 0..k {
+        std::hint::black_box(d.ff.compute(std::hint::black_box(&p), &mut fx, &mut fy));
+    }
+    let per_eval = t.elapsed().as_secs_f64() / k as f64;
+    // Amortize the rebuilds of the run: time one rebuild.
+    let t = Instant::now();
+    for _ in 0..20 {
+        d.ff.list.build(&p);
+    }
+    let per_build = t.elapsed().as_secs_f64() / 20.0;
+    (per_eval * evals as f64 + per_build * builds as f64) / evals as f64 * 1e9 / n as f64
+}
+
+/// The ξ = 3.5 displacement pattern of the AQRD benchmark (seed 0) on the inherent state.
+fn bench_pattern(c: &Config, p0: &Packing) -> Pattern {
+    let task = Task {
+        id: 0,
+        protocol: Protocol::Aqrd,
+        xi: Some(3.5),
+        amplitude: c.drive.displacement_step,
+        seed: 0,
+        job_seed: 0,
+    };
+    let mut ff2 = c.force_field();
+    task_pattern(c, &task, p0, &mut ff2)
+}
+
+/// The AQS driver of the benchmark: steps of Δγ from γ = 0 on the inherent state.
+fn aqs_driver(c: &Config, p0: &Packing) -> Driver {
+    Driver::from_config(
+        c,
+        p0.clone(),
+        Mode::Aqs {
+            strain_step: c.drive.strain_step,
+            strain_offset: 0.0,
+        },
+    )
+}
+
+/// The AQRD driver of the benchmark: steps of Δũ along `pattern` on the inherent state.
+fn aqrd_driver(c: &Config, p0: &Packing, pattern: &Pattern) -> Driver {
+    Driver::from_config(
+        c,
+        p0.clone(),
+        Mode::Aqrd {
+            pattern: pattern.clone(),
+            step: c.drive.displacement_step * p0.box_l,
+        },
+    )
+}
+
+/// Times the exact moduli (μ_AQS, μ_AQRD along `pattern`, κ, 𝔉) of the inherent state by CG;
+/// returns the seconds and the CG iterations.
+fn time_moduli(c: &Config, p0: &Packing, pattern: &Pattern) -> Result<(f64, usize), CommandError> {
+    let potential = Potential::from_alpha(c.system.alpha);
+    let mut ff3 = c.force_field();
+    let contacts = ff3.contacts(p0);
+    let t = Instant::now();
+    let lr = linear_response(
+        potential,
+        p0,
+        &contacts,
+        Some((&pattern.cx, &pattern.cy)),
+        SolveOptions {
+            rtol: c.moduli.cg_rtol,
+            max_iterations: c.moduli.cg_max_iterations,
+        },
+    )?;
+    let moduli_s = t.elapsed().as_secs_f64();
+    Ok((moduli_s, lr.cg_iterations))
 }
 
 /// Runs `bench-scheduler` under `mpirun -n 2` if available, else in this process (1 rank).

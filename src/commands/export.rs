@@ -20,7 +20,7 @@ use crate::simulate::Protocol;
 use crate::store::schema::{FLOAT_FIELDS, INT_FIELDS};
 use crate::store::{Status, SweepFile};
 use std::fmt::Write as _;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 /// Arguments of `memsweep export`.
 #[derive(Debug, Clone, clap::Args)]
@@ -77,6 +77,21 @@ fn parse_ids(spec: &str) -> Result<Vec<u64>, InputError> {
 
 /// Runs `memsweep export`; returns the files written.
 pub fn export(args: &ExportArgs) -> Result<Vec<PathBuf>, CommandError> {
+    check_format_and_dir(args)?;
+    let dir = &args.output_dir;
+    let f = SweepFile::open_read(&args.input)?;
+    let status = f.statuses()?;
+    let rows = selected_rows(args, &f.layout, &status)?;
+    std::fs::create_dir_all(dir)
+        .map_err(|e| CommandError::Other(format!("{}: cannot create: {e}", dir.display())))?;
+    match args.format.as_str() {
+        "csv" => export_csv(&f, &rows, dir),
+        _ => export_xyz(args, &f, &rows),
+    }
+}
+
+/// Checks `--format` and that `-o` is a directory or does not exist yet.
+fn check_format_and_dir(args: &ExportArgs) -> Result<(), CommandError> {
     if !matches!(args.format.as_str(), "csv" | "xyz") {
         return Err(InputError::new(
             "command line",
@@ -94,9 +109,15 @@ pub fn export(args: &ExportArgs) -> Result<Vec<PathBuf>, CommandError> {
         )
         .into());
     }
-    let f = SweepFile::open_read(&args.input)?;
-    let status = f.statuses()?;
-    let l = &f.layout;
+    Ok(())
+}
+
+/// The rows to export: every done row, or those of the `--tasks` ids (each must be done).
+fn selected_rows(
+    args: &ExportArgs,
+    l: &crate::store::Layout,
+    status: &[Status],
+) -> Result<Vec<usize>, CommandError> {
     let rows: Vec<usize> = match &args.tasks {
         None => (0..l.rows())
             .filter(|&r| status[r] == Status::Done)
@@ -125,56 +146,71 @@ pub fn export(args: &ExportArgs) -> Result<Vec<PathBuf>, CommandError> {
             rows
         }
     };
-    std::fs::create_dir_all(dir)
-        .map_err(|e| CommandError::Other(format!("{}: cannot create: {e}", dir.display())))?;
-    let write = |p: PathBuf, text: String| -> Result<PathBuf, CommandError> {
-        std::fs::write(&p, text)
-            .map_err(|e| CommandError::Other(format!("{}: cannot write: {e}", p.display())))?;
-        Ok(p)
-    };
+    Ok(rows)
+}
+
+/// Writes `text` to `p`; returns `p`.
+fn write_file(p: PathBuf, text: String) -> Result<PathBuf, CommandError> {
+    std::fs::write(&p, text)
+        .map_err(|e| CommandError::Other(format!("{}: cannot write: {e}", p.display())))?;
+    Ok(p)
+}
+
+/// `--format csv`: `summary.csv`, then `curves/task_ID.csv` per row when curves are recorded.
+fn export_csv(f: &SweepFile, rows: &[usize], dir: &Path) -> Result<Vec<PathBuf>, CommandError> {
+    let l = &f.layout;
     let mut written = Vec::new();
-    match args.format.as_str() {
-        "csv" => {
-            written.push(write(dir.join("summary.csv"), summary_csv(&f, &rows)?)?);
-            if l.record_curve {
-                std::fs::create_dir_all(dir.join("curves")).map_err(|e| {
-                    CommandError::Other(format!("{}: cannot create: {e}", dir.display()))
-                })?;
-                for &r in &rows {
-                    let c = f.curve(r)?;
-                    let mut s = String::from("step,strain,stress,energy,work,evaluations\n");
-                    for k in 0..c.strain.len() {
-                        let _ = writeln!(
-                            s,
-                            "{k},{:?},{:?},{:?},{:?},{}",
-                            c.strain[k], c.stress[k], c.energy[k], c.work[k], c.iterations[k]
-                        );
-                    }
-                    written.push(write(
-                        dir.join("curves")
-                            .join(format!("task_{}.csv", l.tasks[r].id)),
-                        s,
-                    )?);
-                }
-            }
+    written.push(write_file(dir.join("summary.csv"), summary_csv(f, rows)?)?);
+    if l.record_curve {
+        std::fs::create_dir_all(dir.join("curves"))
+            .map_err(|e| CommandError::Other(format!("{}: cannot create: {e}", dir.display())))?;
+        for &r in rows {
+            written.push(write_file(
+                dir.join("curves")
+                    .join(format!("task_{}.csv", l.tasks[r].id)),
+                curve_csv(f, r)?,
+            )?);
         }
-        _ => {
-            if !l.record_snapshots {
-                return Err(InputError::whole(
-                    args.input.display().to_string(),
-                    "holds no snapshots ([record] snapshots = false when it was written): nothing to export as xyz",
-                )
-                .into());
-            }
-            let config =
-                Config::from_toml_str(&f.provenance.config_text, "the file's config_text")?;
-            for &r in &rows {
-                written.push(write(
-                    dir.join(format!("task_{}.xyz", l.tasks[r].id)),
-                    task_xyz(&f, r, &config)?,
-                )?);
-            }
-        }
+    }
+    Ok(written)
+}
+
+/// The curve of row `r` as CSV: step, strain, stress, energy, work, evaluations.
+fn curve_csv(f: &SweepFile, r: usize) -> Result<String, CommandError> {
+    let c = f.curve(r)?;
+    let mut s = String::from("step,strain,stress,energy,work,evaluations\n");
+    for k in 0..c.strain.len() {
+        let _ = writeln!(
+            s,
+            "{k},{:?},{:?},{:?},{:?},{}",
+            c.strain[k], c.stress[k], c.energy[k], c.work[k], c.iterations[k]
+        );
+    }
+    Ok(s)
+}
+
+/// `--format xyz`: `task_ID.xyz` per row (the file must hold snapshots).
+fn export_xyz(
+    args: &ExportArgs,
+    f: &SweepFile,
+    rows: &[usize],
+) -> Result<Vec<PathBuf>, CommandError> {
+    let l = &f.layout;
+    let dir = &args.output_dir;
+    if !l.record_snapshots {
+        return Err(InputError::whole(
+            args.input.display().to_string(),
+            "holds no snapshots ([record] snapshots = false when it was written): nothing to export as xyz",
+        )
+        .into());
+    }
+    let config = Config::from_toml_str(&f.provenance.config_text, "the file's config_text")?;
+    let mut written = Vec::new();
+    for &r in rows {
+        written.push(write_file(
+            dir.join(format!("task_{}.xyz", l.tasks[r].id)),
+            task_xyz(f, r, &config)?,
+        )?);
     }
     Ok(written)
 }

@@ -73,6 +73,7 @@ pub fn cli(args: &PlanArgs) -> Result<(), CommandError> {
     Ok(())
 }
 
+/// The plan of a job: tasks, steps, estimated core-hours, output size and memory per task.
 pub fn plan(
     job: &LoadedJob,
     cost: Option<StepCost>,
@@ -133,6 +134,18 @@ pub fn plan(
         "  output: {:.2} GB",
         crate::commands::sweep::layout_for(job, None).bytes() as f64 / 1e9
     );
+    write_memory(&mut s, job);
+    Ok(PlanReport {
+        tasks: job.tasks.len(),
+        steps,
+        core_hours,
+        cost,
+        text: s,
+    })
+}
+
+/// The memory line: what the largest task needs, and whether this machine has it.
+fn write_memory(s: &mut String, job: &LoadedJob) {
     let k_max = job.k.iter().copied().max().unwrap_or(0);
     let mem = job.config.task_memory_bytes(k_max).total();
     let here = match crate::commands::available_memory() {
@@ -147,13 +160,6 @@ pub fn plan(
         "  memory per task: at least {} (largest task){here}",
         crate::commands::human_bytes(mem)
     );
-    Ok(PlanReport {
-        tasks: job.tasks.len(),
-        steps,
-        core_hours,
-        cost,
-        text: s,
-    })
 }
 
 /// Measures the cost per step of both protocols at the job's config on this machine, from the

@@ -153,11 +153,26 @@ pub fn load_initial(
     row: Option<usize>,
 ) -> Result<Packing, CommandError> {
     let shown = path.display().to_string();
+    let is_h5 = is_hdf5_file(path, &shown)?;
+    let is_xyz = !is_h5 && is_extended_xyz(path);
+    if is_xyz {
+        return load_xyz_initial(path, snapshot, row, &shown);
+    }
+    if !is_h5 {
+        return load_text_initial(path, snapshot, row, &shown);
+    }
+    let snapshot = snapshot.unwrap_or("initial");
+    let row = row.unwrap_or(0);
+    load_h5_initial(path, snapshot, row, shown)
+}
+
+/// Whether `path` starts with the HDF5 signature; a missing or unreadable file is an input error.
+fn is_hdf5_file(path: &Path, shown: &str) -> Result<bool, CommandError> {
     let is_h5 = std::fs::read(path)
         .map(|b| b.starts_with(b"\x89HDF\r\n\x1a\n"))
         .map_err(|e| {
             InputError::whole(
-                shown.clone(),
+                shown.to_string(),
                 if e.kind() == std::io::ErrorKind::NotFound {
                     "no such file".to_string()
                 } else {
@@ -165,54 +180,104 @@ pub fn load_initial(
                 },
             )
         })?;
-    let is_xyz = !is_h5
-        && std::fs::read_to_string(path).is_ok_and(|t| {
-            let mut l = t.lines();
-            l.next().is_some_and(|a| a.trim().parse::<usize>().is_ok())
-                && l.next().is_some_and(|b| b.contains("Lattice="))
-        });
-    if is_xyz {
-        if row.is_some() {
+    Ok(is_h5)
+}
+
+/// Whether `path` looks like extended XYZ: a particle count, then a line with `Lattice=`.
+fn is_extended_xyz(path: &Path) -> bool {
+    std::fs::read_to_string(path).is_ok_and(|t| {
+        let mut l = t.lines();
+        l.next().is_some_and(|a| a.trim().parse::<usize>().is_ok())
+            && l.next().is_some_and(|b| b.contains("Lattice="))
+    })
+}
+
+/// Reads an extended-XYZ `--initial`: its initial frame or snapshot t (`--initial-snapshot`).
+fn load_xyz_initial(
+    path: &Path,
+    snapshot: Option<&str>,
+    row: Option<usize>,
+    shown: &str,
+) -> Result<Packing, CommandError> {
+    if row.is_some() {
+        return Err(InputError::new(
+            CLI,
+            "--initial-row",
+            format!("applies to a memsweep .h5 state only; {shown} is extended XYZ"),
+        )
+        .into());
+    }
+    let which = match snapshot {
+        None => None,
+        Some("initial") => Some("initial".to_string()),
+        Some(t) => Some(format!("snapshot_{t}")),
+    };
+    let text = crate::config::read_text(path)?;
+    Ok(crate::model::xyz::parse_xyz(
+        &text,
+        which.as_deref(),
+        shown,
+    )?)
+}
+
+/// Reads a plain-text `--initial` (`model::snapshot`), refusing the .h5-only options.
+fn load_text_initial(
+    path: &Path,
+    snapshot: Option<&str>,
+    row: Option<usize>,
+    shown: &str,
+) -> Result<Packing, CommandError> {
+    // Options that only apply to an .h5 state are errors here, not silently ignored.
+    for (key, given) in [
+        ("--initial-snapshot", snapshot.is_some()),
+        ("--initial-row", row.is_some()),
+    ] {
+        if given {
             return Err(InputError::new(
                 CLI,
-                "--initial-row",
-                format!("applies to a memsweep .h5 state only; {shown} is extended XYZ"),
+                key,
+                format!("applies to a memsweep .h5 state only; {shown} is a text state"),
             )
             .into());
         }
-        let which = match snapshot {
-            None => None,
-            Some("initial") => Some("initial".to_string()),
-            Some(t) => Some(format!("snapshot_{t}")),
-        };
-        let text = crate::config::read_text(path)?;
-        return Ok(crate::model::xyz::parse_xyz(
-            &text,
-            which.as_deref(),
-            &shown,
-        )?);
     }
-    if !is_h5 {
-        // Options that only apply to an .h5 state are errors here, not silently ignored.
-        for (key, given) in [
-            ("--initial-snapshot", snapshot.is_some()),
-            ("--initial-row", row.is_some()),
-        ] {
-            if given {
-                return Err(InputError::new(
-                    CLI,
-                    key,
-                    format!("applies to a memsweep .h5 state only; {shown} is a text state"),
-                )
-                .into());
-            }
-        }
-        let text = crate::config::read_text(path)?;
-        return Ok(parse_text(&text, &shown)?);
-    }
-    let snapshot = snapshot.unwrap_or("initial");
-    let row = row.unwrap_or(0);
+    let text = crate::config::read_text(path)?;
+    Ok(parse_text(&text, shown)?)
+}
+
+/// Reads an .h5 `--initial`: row `row`'s initial state or its snapshot `snapshot` (a cycle
+/// index), which must be recorded and finished.
+fn load_h5_initial(
+    path: &Path,
+    snapshot: &str,
+    row: usize,
+    shown: String,
+) -> Result<Packing, CommandError> {
     let f = SweepFile::open_read(path)?;
+    check_h5_row(&f, row, shown)?;
+    let l = &f.layout;
+    let (ini, pos, radius) = f.snapshots(row)?;
+    let n = l.n;
+    let box_l = f.float_column("box_l")?[row];
+    let (flat, strain) = if snapshot == "initial" {
+        (ini, 0.0)
+    } else {
+        snapshot_positions(l, row, snapshot, &pos)?
+    };
+    let p = Packing {
+        box_l,
+        strain,
+        sx: (0..n)
+            .map(|i| flat[2 * i] - strain * flat[2 * i + 1])
+            .collect(),
+        sy: (0..n).map(|i| flat[2 * i + 1]).collect(),
+        radius,
+    };
+    Ok(p.wrapped())
+}
+
+/// Checks that row `row` of an .h5 `--initial` exists, has snapshots and is finished.
+fn check_h5_row(f: &SweepFile, row: usize, shown: String) -> Result<(), CommandError> {
     let l = &f.layout;
     if row >= l.rows() {
         return Err(InputError::new(
@@ -236,44 +301,39 @@ pub fn load_initial(
         )
         .into());
     }
-    let (ini, pos, radius) = f.snapshots(row)?;
+    Ok(())
+}
+
+/// The flat positions of snapshot `snapshot` (a cycle index in [0, T]) of row `row`, with the
+/// strain they are at (the amplitude for AQS, 0 for AQRD).
+fn snapshot_positions(
+    l: &Layout,
+    row: usize,
+    snapshot: &str,
+    pos: &[f64],
+) -> Result<(Vec<f64>, f64), CommandError> {
     let n = l.n;
-    let box_l = f.float_column("box_l")?[row];
-    let (flat, strain) = if snapshot == "initial" {
-        (ini, 0.0)
+    let t: usize = snapshot
+        .parse()
+        .ok()
+        .filter(|&t| t <= l.cycles)
+        .ok_or_else(|| {
+            InputError::new(
+                CLI,
+                "--initial-snapshot",
+                format!(
+                    "must be 'initial' or a cycle index in [0, {}] (got '{snapshot}')",
+                    l.cycles
+                ),
+            )
+        })?;
+    let task = &l.tasks[row];
+    let strain = if task.protocol == Protocol::Aqs {
+        task.amplitude
     } else {
-        let t: usize = snapshot
-            .parse()
-            .ok()
-            .filter(|&t| t <= l.cycles)
-            .ok_or_else(|| {
-                InputError::new(
-                    CLI,
-                    "--initial-snapshot",
-                    format!(
-                        "must be 'initial' or a cycle index in [0, {}] (got '{snapshot}')",
-                        l.cycles
-                    ),
-                )
-            })?;
-        let task = &l.tasks[row];
-        let strain = if task.protocol == Protocol::Aqs {
-            task.amplitude
-        } else {
-            0.0
-        };
-        (pos[t * n * 2..(t + 1) * n * 2].to_vec(), strain)
+        0.0
     };
-    let p = Packing {
-        box_l,
-        strain,
-        sx: (0..n)
-            .map(|i| flat[2 * i] - strain * flat[2 * i + 1])
-            .collect(),
-        sy: (0..n).map(|i| flat[2 * i + 1]).collect(),
-        radius,
-    };
-    Ok(p.wrapped())
+    Ok((pos[t * n * 2..(t + 1) * n * 2].to_vec(), strain))
 }
 
 /// The `--json` summary of a task (keys documented in README.md).
@@ -414,12 +474,38 @@ pub fn run(args: &RunArgs) -> Result<(), CommandError> {
     check_output(&args.output, Some(args.force), "memsweep run")?;
     // One writer per output, for the whole run (store::lock).
     let _lock = super::lock_output(&args.output, "memsweep run")?;
-    let initial = match &args.initial {
-        Some(p) => Some(load_initial(
+    let initial = initial_from_args(args)?;
+    if let Some(p) = &initial {
+        check_initial_fits(p, &config, args)?;
+    }
+    let (result, wall) = simulate_with_progress(args, &config, &task, k, initial)?;
+
+    let provenance = run_provenance(args, &config, &task);
+    let layout = Layout::new(
+        vec![task],
+        vec![k],
+        config.drive.cycles,
+        result.n,
+        config.record.curve,
+        config.record.snapshots,
+    );
+    write_run_file(args, layout, provenance, &result, wall)?;
+    if args.json {
+        println!("{}", summary_json(&result, wall));
+    } else {
+        println!("{}", summary_text(&result, wall, &args.output));
+    }
+    Ok(())
+}
+
+/// The `--initial` state, if given; `--initial-snapshot`/`--initial-row` without it are errors.
+fn initial_from_args(args: &RunArgs) -> Result<Option<Packing>, CommandError> {
+    match &args.initial {
+        Some(p) => Ok(Some(load_initial(
             p,
             args.initial_snapshot.as_deref(),
             args.initial_row,
-        )?),
+        )?)),
         None => {
             for (key, given) in [
                 ("--initial-snapshot", args.initial_snapshot.is_some()),
@@ -431,61 +517,62 @@ pub fn run(args: &RunArgs) -> Result<(), CommandError> {
                     );
                 }
             }
-            None
-        }
-    };
-    if let Some(p) = &initial {
-        // The state's box must be the config's: a different L is a different φ, which the
-        // file's config_text would misstate.
-        let want_l = config.box_length();
-        if p.n() == config.system.n && (p.box_l - want_l).abs() > 1e-9 * want_l {
-            return Err(InputError::new(
-                args.initial.as_ref().unwrap().display().to_string(),
-                "L",
-                format!(
-                    "is {} (φ = {:.6}) but the config's box for N = {} at φ = {} is L = {}; use a config with that φ, or a state in this box",
-                    p.box_l,
-                    p.packing_fraction(),
-                    config.system.n,
-                    config.system.phi,
-                    want_l
-                ),
-            )
-            .into());
-        }
-        if p.n() != config.system.n {
-            return Err(InputError::new(
-                args.initial.as_ref().unwrap().display().to_string(),
-                "N",
-                format!(
-                    "is {} but [system] n = {} in {}; use a config with the same N",
-                    p.n(),
-                    config.system.n,
-                    args.config.display()
-                ),
-            )
-            .into());
+            Ok(None)
         }
     }
+}
+
+/// Checks that an `--initial` state has the config's N and box.
+fn check_initial_fits(p: &Packing, config: &Config, args: &RunArgs) -> Result<(), CommandError> {
+    // The state's box must be the config's: a different L is a different φ, which the
+    // file's config_text would misstate.
+    let want_l = config.box_length();
+    if p.n() == config.system.n && (p.box_l - want_l).abs() > 1e-9 * want_l {
+        return Err(InputError::new(
+            args.initial.as_ref().unwrap().display().to_string(),
+            "L",
+            format!(
+                "is {} (φ = {:.6}) but the config's box for N = {} at φ = {} is L = {}; use a config with that φ, or a state in this box",
+                p.box_l,
+                p.packing_fraction(),
+                config.system.n,
+                config.system.phi,
+                want_l
+            ),
+        )
+        .into());
+    }
+    if p.n() != config.system.n {
+        return Err(InputError::new(
+            args.initial.as_ref().unwrap().display().to_string(),
+            "N",
+            format!(
+                "is {} but [system] n = {} in {}; use a config with the same N",
+                p.n(),
+                config.system.n,
+                args.config.display()
+            ),
+        )
+        .into());
+    }
+    Ok(())
+}
+
+/// Simulates the task, with a progress bar (unless `--quiet` or `--json`) and SIGINT/SIGTERM
+/// stopping it; returns the result and the wall time in seconds.
+fn simulate_with_progress(
+    args: &RunArgs,
+    config: &Config,
+    task: &Task,
+    k: usize,
+    initial: Option<Packing>,
+) -> Result<(TaskResult, f64), CommandError> {
     let stop = Arc::new(AtomicBool::new(false));
     for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
         let _ = signal_hook::flag::register(sig, Arc::clone(&stop));
     }
     let total = Schedule::new(k, config.drive.cycles).total_steps();
-    let bar = if args.quiet || args.json {
-        indicatif::ProgressBar::hidden()
-    } else {
-        let b = indicatif::ProgressBar::new(total as u64);
-        b.set_style(
-            indicatif::ProgressStyle::with_template(
-                "{spinner} {msg} [{bar:30}] {pos}/{len} steps, {per_sec}, ETA {eta}",
-            )
-            .unwrap()
-            .progress_chars("=> "),
-        );
-        b.set_message(format!("{} {}", task.protocol, task.amplitude));
-        b
-    };
+    let bar = progress_bar(args, task, total);
     if !args.quiet && !args.json {
         eprintln!(
             "memsweep run: preparing the initial state (N = {}) ...",
@@ -495,8 +582,8 @@ pub fn run(args: &RunArgs) -> Result<(), CommandError> {
     let start = Instant::now();
     let progress = |s: usize, _t: usize| bar.set_position(s as u64);
     let result = simulate_with(
-        &config,
-        &task,
+        config,
+        task,
         RunOptions {
             stop: Some(&stop),
             progress: Some(&progress),
@@ -514,7 +601,30 @@ pub fn run(args: &RunArgs) -> Result<(), CommandError> {
         Err(e) => return Err(e.into()),
     };
     let wall = start.elapsed().as_secs_f64();
+    Ok((result, wall))
+}
 
+/// The progress bar of a run of `total` steps (hidden with `--quiet` or `--json`).
+fn progress_bar(args: &RunArgs, task: &Task, total: usize) -> indicatif::ProgressBar {
+    if args.quiet || args.json {
+        indicatif::ProgressBar::hidden()
+    } else {
+        let b = indicatif::ProgressBar::new(total as u64);
+        b.set_style(
+            indicatif::ProgressStyle::with_template(
+                "{spinner} {msg} [{bar:30}] {pos}/{len} steps, {per_sec}, ETA {eta}",
+            )
+            .unwrap()
+            .progress_chars("=> "),
+        );
+        b.set_message(format!("{} {}", task.protocol, task.amplitude));
+        b
+    }
+}
+
+/// The provenance of a run's file: the canonical config and a job text naming the task and the
+/// `--initial` state.
+fn run_provenance(args: &RunArgs, config: &Config, task: &Task) -> Provenance {
     let canonical = config.to_toml();
     let job_text = format!(
         "# memsweep run\nprotocol = \"{}\"\namplitude = {}\nxi = {}\nseed = {}\njob_seed = {}\ninitial = \"{}\"\n",
@@ -530,7 +640,7 @@ pub fn run(args: &RunArgs) -> Result<(), CommandError> {
             args.initial_snapshot.as_deref().unwrap_or("initial")
         )),
     );
-    let provenance = Provenance {
+    Provenance {
         kind: "run".into(),
         job_name: "run".into(),
         job_hash: sha256_hex(&job_text),
@@ -543,20 +653,22 @@ pub fn run(args: &RunArgs) -> Result<(), CommandError> {
         shard: String::new(),
         warnings: config.physics_warnings(task.xi.as_slice()).join("\n"),
         job_tasks: 1,
-    };
-    let layout = Layout::new(
-        vec![task],
-        vec![k],
-        config.drive.cycles,
-        result.n,
-        config.record.curve,
-        config.record.snapshots,
-    );
+    }
+}
+
+/// Writes the one-task sweep file to a temporary sibling, then moves it onto `--output`.
+fn write_run_file(
+    args: &RunArgs,
+    layout: Layout,
+    provenance: Provenance,
+    result: &TaskResult,
+    wall: f64,
+) -> Result<(), CommandError> {
     let tmp = partial_path(&args.output);
     let _ = std::fs::remove_file(&tmp);
     let written = (|| {
         let f = SweepFile::create(&tmp, layout, provenance, None, true)?;
-        f.write_result(0, &result, wall, 1)?;
+        f.write_result(0, result, wall, 1)?;
         f.close()
     })();
     if let Err(e) = written {
@@ -572,10 +684,5 @@ pub fn run(args: &RunArgs) -> Result<(), CommandError> {
             args.output.display()
         ))
     })?;
-    if args.json {
-        println!("{}", summary_json(&result, wall));
-    } else {
-        println!("{}", summary_text(&result, wall, &args.output));
-    }
     Ok(())
 }

@@ -56,6 +56,7 @@ pub fn cli(args: &StatusArgs) -> Result<(), CommandError> {
     Ok(())
 }
 
+/// Reads `path` and builds its status report (counts, failures and the printed text).
 pub fn status(path: &Path) -> Result<StatusReport, CommandError> {
     let f = SweepFile::open_read(path)?;
     let st = f.statuses()?;
@@ -63,10 +64,29 @@ pub fn status(path: &Path) -> Result<StatusReport, CommandError> {
     let errors = f.errors()?;
     let wall = f.wall_seconds()?;
     let redone = f.int_column("steps_redone")?;
+    let mut report = count_tasks(&f.layout.tasks, &st, &attempts, &errors, &redone);
+    let mut s = String::new();
+    write_header(&mut s, path, &f.provenance, &report.total, &wall, &st);
+    write_groups(&mut s, &report);
+    write_writers(&mut s, path);
+    write_failures(&mut s, &report);
+    report.text = s;
+    Ok(report)
+}
+
+/// Counts the tasks by status, overall and per (protocol, ξ), and lists the failures; the
+/// report's text is left empty.
+fn count_tasks(
+    tasks: &[crate::simulate::Task],
+    st: &[Status],
+    attempts: &[u32],
+    errors: &[String],
+    redone: &[u64],
+) -> StatusReport {
     let mut total = Counts::default();
     let mut groups: BTreeMap<(Protocol, String), Counts> = BTreeMap::new();
     let mut failures = Vec::new();
-    for (r, t) in f.layout.tasks.iter().enumerate() {
+    for (r, t) in tasks.iter().enumerate() {
         total.add(st[r]);
         let xi = t.xi.map_or("-".to_string(), |x| x.to_string());
         let g = groups.entry((t.protocol, xi)).or_default();
@@ -79,8 +99,23 @@ pub fn status(path: &Path) -> Result<StatusReport, CommandError> {
             failures.push((super::sweep::task_label(t), attempts[r], errors[r].clone()));
         }
     }
-    let p = &f.provenance;
-    let mut s = String::new();
+    StatusReport {
+        total,
+        groups,
+        failures,
+        text: String::new(),
+    }
+}
+
+/// The file line (kind, job, shard, creation, version) and the overall counts line.
+fn write_header(
+    s: &mut String,
+    path: &Path,
+    p: &crate::store::Provenance,
+    total: &Counts,
+    wall: &[f64],
+    st: &[Status],
+) {
     let _ = writeln!(
         s,
         "{}: {} file of job '{}'{}, created {}, memsweep {} ({})",
@@ -99,7 +134,7 @@ pub fn status(path: &Path) -> Result<StatusReport, CommandError> {
     // fold from +0.0: f64's `sum` of nothing is −0.0, printed "-0.00 core-hours".
     let done_wall: f64 = wall
         .iter()
-        .zip(&st)
+        .zip(st)
         .filter(|(_, s)| **s == Status::Done)
         .fold(0.0, |acc, (w, _)| acc + w);
     let _ = writeln!(
@@ -113,12 +148,16 @@ pub fn status(path: &Path) -> Result<StatusReport, CommandError> {
         100.0 * (total.done + total.failed) as f64 / total.total().max(1) as f64,
         done_wall / 3600.0
     );
+}
+
+/// The table of counts per (protocol, ξ), with its note on 'redone'.
+fn write_groups(s: &mut String, report: &StatusReport) {
     let _ = writeln!(
         s,
         "{:<9}{:>8}{:>8}{:>8}{:>9}{:>9}{:>9}",
         "protocol", "xi", "done", "failed", "running", "pending", "redone"
     );
-    for ((proto, xi), c) in &groups {
+    for ((proto, xi), c) in &report.groups {
         let _ = writeln!(
             s,
             "{:<9}{:>8}{:>8}{:>8}{:>9}{:>9}{:>9}",
@@ -135,8 +174,12 @@ pub fn status(path: &Path) -> Result<StatusReport, CommandError> {
         s,
         "('redone': steps of finished tasks whose first result broke an invariant (§12) and \
          were redone by plain FIRE; {} in all)",
-        total.steps_redone
+        report.total.steps_redone
     );
+}
+
+/// The writer holding the file's lock (or a stale lock) and leftover temporary files.
+fn write_writers(s: &mut String, path: &Path) {
     match crate::store::lock::holder(path) {
         Some((who, true)) => {
             let _ = writeln!(
@@ -167,23 +210,21 @@ pub fn status(path: &Path) -> Result<StatusReport, CommandError> {
             );
         }
     }
-    if total.running > 0 {
+}
+
+/// The note on 'running' tasks and the failures with their errors.
+fn write_failures(s: &mut String, report: &StatusReport) {
+    if report.total.running > 0 {
         let _ = writeln!(s, "('running' tasks are unfinished: if no sweep is writing this file now, they run again on resume)");
     }
-    if !failures.is_empty() {
+    if !report.failures.is_empty() {
         let _ = writeln!(
             s,
             "failures ({}; rerun them with --retry-failed):",
-            failures.len()
+            report.failures.len()
         );
-        for (label, a, e) in &failures {
+        for (label, a, e) in &report.failures {
             let _ = writeln!(s, "  {label}, attempt {a}: {e}");
         }
     }
-    Ok(StatusReport {
-        total,
-        groups,
-        failures,
-        text: s,
-    })
 }

@@ -163,81 +163,13 @@ fn decide(
     let k_max = layout.k.iter().copied().max().unwrap_or(0);
     super::check_task_memory(&job.source, &job.config, k_max, super::available_memory())?;
     super::check_output_location(out)?;
-    let create_checked = || -> Result<Action, CommandError> {
-        if let Some(free) = free_bytes(out) {
-            let need = layout.bytes();
-            if need > free {
-                return Err(InputError::new(
-                    shown.clone(),
-                    "-o",
-                    format!("needs {:.2} GB for this job, but only {:.2} GB are free there (disable [record] snapshots, or shard the job)", need as f64 / 1e9, free as f64 / 1e9),
-                )
-                .into());
-            }
-        }
-        Ok(Action::Create)
-    };
     if !out.exists() {
-        return create_checked();
+        return create_checked(out, layout);
     }
-    let mismatch = match SweepFile::open_read(out) {
-        Err(crate::store::StoreError::Input { message, .. }) => Some(format!("it {message}")),
-        Err(e) => Some(e.to_string()),
-        Ok(f) => {
-            let p = &f.provenance;
-            let want_shard = shard.map_or(String::new(), |(i, k)| format!("{i}/{k}"));
-            if p.config_hash != job.config_hash() {
-                let diff =
-                    crate::config::Config::differences(&p.config_text, &job.config.to_toml());
-                Some(format!(
-                    "{shown} was written with another config (config hash {}…; now {}…){}",
-                    &p.config_hash[..12.min(p.config_hash.len())],
-                    &job.config_hash()[..12],
-                    if diff.is_empty() {
-                        String::new()
-                    } else {
-                        format!("; differing keys (file → now): {}", diff.join(", "))
-                    }
-                ))
-            } else if p.job_hash != job.job_hash()
-                && p.shard == shard.map_or(String::new(), |(i, k)| format!("{i}/{k}"))
-                && (p.kind == "sweep" || p.kind == "shard")
-            {
-                // The same config, another job: grow the file if no finished task is lost.
-                match crate::store::grow::carried_rows(&f, layout) {
-                    Ok(_) => return Ok(Action::Grow),
-                    Err(why) => Some(format!(
-                        "{shown} belongs to another job ('{}', job hash {}…; this job '{}' has {}…) under the same config, and cannot grow into this one: {why}",
-                        p.job_name,
-                        &p.job_hash[..12.min(p.job_hash.len())],
-                        job.name,
-                        &job.job_hash()[..12]
-                    )),
-                }
-            } else if p.job_hash != job.job_hash() {
-                Some(format!(
-                    "{shown} belongs to another job ('{}', job hash {}…; this job '{}' has {}…)",
-                    p.job_name,
-                    &p.job_hash[..12.min(p.job_hash.len())],
-                    job.name,
-                    &job.job_hash()[..12]
-                ))
-            } else if p.shard != want_shard {
-                Some(format!(
-                    "{shown} holds shard '{}' but this run is shard '{want_shard}'",
-                    p.shard
-                ))
-            } else if p.kind == "merged" || p.kind == "run" {
-                Some(format!(
-                    "{shown} is a '{}' file, not a sweep file to resume",
-                    p.kind
-                ))
-            } else if f.layout.tasks != layout.tasks {
-                Some(format!("{shown} lists other tasks than this job"))
-            } else {
-                None
-            }
-        }
+    let mismatch = match compare_existing(out, job, shard, layout) {
+        Existing::Same => None,
+        Existing::Growable => return Ok(Action::Grow),
+        Existing::Differs(why) => Some(why),
     };
     match mismatch {
         None => Ok(Action::Resume),
@@ -245,7 +177,7 @@ fn decide(
             let aside = PathBuf::from(format!("{}.replaced-{}", out.display(), utc_now().replace(':', "")));
             std::fs::rename(out, &aside).map_err(|e| CommandError::Other(format!("{shown}: cannot move it aside: {e}")))?;
             eprintln!("memsweep sweep: --force: {why}; moved the old file to {} (nothing deleted)", aside.display());
-            create_checked()
+            create_checked(out, layout)
         }
         Some(why) => Err(InputError::whole(
             shown,
@@ -253,6 +185,101 @@ fn decide(
         )
         .into()),
     }
+}
+
+/// `Action::Create`, if the filesystem of `out` has room for the file of `layout` (where the
+/// free space is known).
+fn create_checked(out: &Path, layout: &Layout) -> Result<Action, CommandError> {
+    let shown = out.display().to_string();
+    if let Some(free) = free_bytes(out) {
+        let need = layout.bytes();
+        if need > free {
+            return Err(InputError::new(
+                shown.clone(),
+                "-o",
+                format!("needs {:.2} GB for this job, but only {:.2} GB are free there (disable [record] snapshots, or shard the job)", need as f64 / 1e9, free as f64 / 1e9),
+            )
+            .into());
+        }
+    }
+    Ok(Action::Create)
+}
+
+/// What an existing output is to this job.
+enum Existing {
+    /// The same job, shard and tasks: resume it.
+    Same,
+    /// A smaller job under the same config that can grow into this one.
+    Growable,
+    /// Unreadable or something else; why, for the message.
+    Differs(String),
+}
+
+/// Compares the existing output `out` with this job, shard and layout.
+fn compare_existing(
+    out: &Path,
+    job: &LoadedJob,
+    shard: Option<(u64, u64)>,
+    layout: &Layout,
+) -> Existing {
+    let shown = out.display().to_string();
+    let f = match SweepFile::open_read(out) {
+        Err(crate::store::StoreError::Input { message, .. }) => {
+            return Existing::Differs(format!("it {message}"))
+        }
+        Err(e) => return Existing::Differs(e.to_string()),
+        Ok(f) => f,
+    };
+    let p = &f.provenance;
+    let want_shard = shard.map_or(String::new(), |(i, k)| format!("{i}/{k}"));
+    let why = if p.config_hash != job.config_hash() {
+        let diff = crate::config::Config::differences(&p.config_text, &job.config.to_toml());
+        format!(
+            "{shown} was written with another config (config hash {}…; now {}…){}",
+            &p.config_hash[..12.min(p.config_hash.len())],
+            &job.config_hash()[..12],
+            if diff.is_empty() {
+                String::new()
+            } else {
+                format!("; differing keys (file → now): {}", diff.join(", "))
+            }
+        )
+    } else if p.job_hash != job.job_hash()
+        && p.shard == shard.map_or(String::new(), |(i, k)| format!("{i}/{k}"))
+        && (p.kind == "sweep" || p.kind == "shard")
+    {
+        // The same config, another job: grow the file if no finished task is lost.
+        match crate::store::grow::carried_rows(&f, layout) {
+            Ok(_) => return Existing::Growable,
+            Err(why) => format!(
+                "{shown} belongs to another job ('{}', job hash {}…; this job '{}' has {}…) under the same config, and cannot grow into this one: {why}",
+                p.job_name,
+                &p.job_hash[..12.min(p.job_hash.len())],
+                job.name,
+                &job.job_hash()[..12]
+            ),
+        }
+    } else if p.job_hash != job.job_hash() {
+        format!(
+            "{shown} belongs to another job ('{}', job hash {}…; this job '{}' has {}…)",
+            p.job_name,
+            &p.job_hash[..12.min(p.job_hash.len())],
+            job.name,
+            &job.job_hash()[..12]
+        )
+    } else if p.shard != want_shard {
+        format!(
+            "{shown} holds shard '{}' but this run is shard '{want_shard}'",
+            p.shard
+        )
+    } else if p.kind == "merged" || p.kind == "run" {
+        format!("{shown} is a '{}' file, not a sweep file to resume", p.kind)
+    } else if f.layout.tasks != layout.tasks {
+        format!("{shown} lists other tasks than this job")
+    } else {
+        return Existing::Same;
+    };
+    Existing::Differs(why)
 }
 
 /// Grows the output into the file of this (larger) job (`store::grow`): the new file is written
@@ -732,38 +759,13 @@ fn run_master(
         args.quiet,
     );
     if !args.quiet {
-        progress.note(&format!(
-            "memsweep sweep: job '{}' ({}), {} of {} tasks to run on {} rank(s){} → {}",
-            job.name,
-            job.source,
-            plan.queue.len(),
-            summary.rows,
-            world.size(),
-            if args.dedicated_master && world.size() > 1 {
-                " (rank 0 schedules only)"
-            } else {
-                ""
-            },
-            args.output.display()
-        ));
+        announce(&progress, args, world, job, plan.queue.len(), summary.rows);
     }
     let tasks = file.layout.tasks.clone();
     let quiet = args.quiet;
     let mut on_report = |rep: &Report| {
         let label = task_label(&tasks[rep.row]);
-        match &rep.outcome {
-            Outcome::Done => {
-                progress.finished(&label, steps(rep.row) as u64, rep.wall_seconds, None)
-            }
-            Outcome::Failed(m) => {
-                progress.finished(&label, steps(rep.row) as u64, rep.wall_seconds, Some(m))
-            }
-            Outcome::Interrupted if !quiet => progress.note(&format!(
-                "{label}: abandoned (stop request); it will run again on resume"
-            )),
-            Outcome::Interrupted | Outcome::NotStarted => {}
-            Outcome::Fatal(m) => progress.note(&format!("{label}: cannot store the result: {m}")),
-        }
+        report_task(&mut progress, &label, steps(rep.row) as u64, rep, quiet)
     };
     let grace_s = args.grace;
     let resume = resume_command(args);
@@ -786,10 +788,59 @@ fn run_master(
         },
     );
     progress.finish();
+    settle(args, &tally, summary)
+}
+
+/// The opening line of a sweep: the job, how many tasks run on how many ranks, the output.
+fn announce(
+    progress: &Progress,
+    args: &SweepArgs,
+    world: &mpi::topology::SimpleCommunicator,
+    job: &LoadedJob,
+    queued: usize,
+    rows: usize,
+) {
+    progress.note(&format!(
+        "memsweep sweep: job '{}' ({}), {} of {} tasks to run on {} rank(s){} → {}",
+        job.name,
+        job.source,
+        queued,
+        rows,
+        world.size(),
+        if args.dedicated_master && world.size() > 1 {
+            " (rank 0 schedules only)"
+        } else {
+            ""
+        },
+        args.output.display()
+    ));
+}
+
+/// The progress output for one report of the master: a finished or failed task of `steps`
+/// steps, an abandoned one (unless `quiet`), or a store error.
+fn report_task(progress: &mut Progress, label: &str, steps: u64, rep: &Report, quiet: bool) {
+    match &rep.outcome {
+        Outcome::Done => progress.finished(label, steps, rep.wall_seconds, None),
+        Outcome::Failed(m) => progress.finished(label, steps, rep.wall_seconds, Some(m)),
+        Outcome::Interrupted if !quiet => progress.note(&format!(
+            "{label}: abandoned (stop request); it will run again on resume"
+        )),
+        Outcome::Interrupted | Outcome::NotStarted => {}
+        Outcome::Fatal(m) => progress.note(&format!("{label}: cannot store the result: {m}")),
+    }
+}
+
+/// Fills in the summary from the master's tally; returns the run's error: a fatal store error,
+/// or a stop request with tasks left (`Interrupted`).
+fn settle(
+    args: &SweepArgs,
+    tally: &scheduler::Tally,
+    summary: &mut SweepSummary,
+) -> Result<(), CommandError> {
     summary.done_now = tally.done;
     summary.failed_now = tally.failed;
     summary.remaining = tally.interrupted + tally.not_started;
-    if let Some(m) = tally.fatal {
+    if let Some(m) = &tally.fatal {
         return Err(CommandError::Other(format!("stopped: {m}")));
     }
     if tally.stopped_by_request && summary.remaining > 0 {
