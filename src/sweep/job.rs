@@ -227,6 +227,7 @@ impl LoadedJob {
         )
     }
 
+    /// Validates a parsed job against its config (`config_text`) and expands it into tasks.
     fn build(
         job: Job,
         job_text: String,
@@ -237,148 +238,28 @@ impl LoadedJob {
     ) -> Result<LoadedJob, InputError> {
         let mut config = Config::from_toml_str(config_text, &config_source)?;
         let src = source.as_str();
+        check_header(&job, src)?;
         if let Some(c) = job.cycles {
-            if c == 0 || c > 10_000 {
-                return Err(InputError::new(
-                    src,
-                    "cycles",
-                    format!("must be in [1, 10000] (got {c})"),
-                ));
-            }
             config.drive.cycles = c;
         }
-        if let Some(name) = &job.name {
-            if name.trim().is_empty() || name.len() > 200 {
-                return Err(InputError::new(
-                    src,
-                    "name",
-                    "must be a non-empty string of at most 200 characters",
-                ));
-            }
-        }
-        if job.seeds.count == 0 {
-            return Err(InputError::new(src, "[seeds] count", "must be ≥ 1 (got 0)"));
-        }
-        if job.seeds.first > MAX_SEED || job.seeds.count > MAX_SEED - job.seeds.first.min(MAX_SEED)
-        {
-            return Err(InputError::new(
-                src,
-                "[seeds]",
-                format!(
-                    "first + count must be ≤ 2^48 = {MAX_SEED} (got first = {}, count = {})",
-                    job.seeds.first, job.seeds.count
-                ),
-            ));
-        }
-        if job.aqs.is_none() && job.aqrd.is_none() {
-            return Err(InputError::whole(
-                src,
-                "names no protocol: add an [aqs] and/or an [aqrd] table",
-            ));
-        }
-        let step_error = |key: String, m: String, step_key: &str, step: f64| {
-            InputError::new(
-                src,
-                key,
-                format!("{m}; the step is {step_key} = {step} in {config_source}"),
-            )
-        };
-        let mut count = 0usize;
-        if let Some(aqs) = &job.aqs {
-            check_list(src, "[aqs] amplitudes", &aqs.amplitudes, "amplitude")?;
-            count += aqs.amplitudes.len();
-        }
-        if let Some(aqrd) = &job.aqrd {
-            check_list(src, "[aqrd] xi", &aqrd.xi, "ξ")?;
-            check_list(src, "[aqrd] amplitudes", &aqrd.amplitudes, "amplitude")?;
-            for (i, ex) in aqrd.exclude.iter().enumerate() {
-                if !aqrd.xi.iter().any(|&x| same(x, ex.xi)) {
-                    return Err(InputError::new(
-                        src,
-                        format!("[aqrd] exclude[{i}].xi"),
-                        format!("= {} is not in [aqrd] xi", ex.xi),
-                    ));
-                }
-                for (j, &a) in ex.amplitudes.iter().enumerate() {
-                    if !aqrd.amplitudes.iter().any(|&b| same(a, b)) {
-                        return Err(InputError::new(
-                            src,
-                            format!("[aqrd] exclude[{i}].amplitudes[{j}]"),
-                            format!("= {a} is not in [aqrd] amplitudes"),
-                        ));
-                    }
-                }
-            }
-            count += aqrd.xi.len() * aqrd.amplitudes.len();
-        }
+        let count = check_protocols(&job, src)?;
         // Checked before the seed list is built: [seeds] count alone may be up to 2^48.
         let total = (count as u128) * (job.seeds.count as u128);
         if total > MAX_TASKS as u128 {
             return Err(InputError::new(src, "[seeds] count", format!("gives {total} tasks; at most {MAX_TASKS} are allowed per job (use shards or several jobs)")));
         }
-        let mut tasks = Vec::new();
-        let mut k = Vec::new();
-        let seeds: Vec<u64> = (job.seeds.first..job.seeds.first + job.seeds.count).collect();
-        let mut id = 0u64;
+        let steps = StepSources {
+            job: src,
+            config: &config_source,
+        };
+        let mut list = TaskList::new(&job);
         if let Some(aqs) = &job.aqs {
-            for (i, &a) in aqs.amplitudes.iter().enumerate() {
-                let kk =
-                    Schedule::steps_per_amplitude(a, config.drive.strain_step).map_err(|m| {
-                        step_error(
-                            format!("[aqs] amplitudes[{i}]"),
-                            m,
-                            "[drive] strain_step",
-                            config.drive.strain_step,
-                        )
-                    })?;
-                for &seed in &seeds {
-                    tasks.push(Task {
-                        id,
-                        protocol: Protocol::Aqs,
-                        xi: None,
-                        amplitude: a,
-                        seed,
-                        job_seed: job.job_seed,
-                    });
-                    k.push(kk);
-                    id += 1;
-                }
-            }
+            list.add_aqs(aqs, &config, &steps)?;
         }
         if let Some(aqrd) = &job.aqrd {
-            for &xi in &aqrd.xi {
-                for (i, &a) in aqrd.amplitudes.iter().enumerate() {
-                    let excluded = aqrd
-                        .exclude
-                        .iter()
-                        .any(|ex| same(ex.xi, xi) && ex.amplitudes.iter().any(|&b| same(a, b)));
-                    if excluded {
-                        continue;
-                    }
-                    let kk = Schedule::steps_per_amplitude(a, config.drive.displacement_step)
-                        .map_err(|m| {
-                            step_error(
-                                format!("[aqrd] amplitudes[{i}]"),
-                                m,
-                                "[drive] displacement_step",
-                                config.drive.displacement_step,
-                            )
-                        })?;
-                    for &seed in &seeds {
-                        tasks.push(Task {
-                            id,
-                            protocol: Protocol::Aqrd,
-                            xi: Some(xi),
-                            amplitude: a,
-                            seed,
-                            job_seed: job.job_seed,
-                        });
-                        k.push(kk);
-                        id += 1;
-                    }
-                }
-            }
+            list.add_aqrd(aqrd, &config, &steps)?;
         }
+        let TaskList { tasks, k, .. } = list;
         if tasks.is_empty() {
             return Err(InputError::new(
                 src,
@@ -386,18 +267,7 @@ impl LoadedJob {
                 "leaves no task: every (ξ, amplitude) combination is excluded",
             ));
         }
-        // Bounded so that step totals and file offsets never overflow (u64).
-        let total_steps: u128 = k
-            .iter()
-            .map(|&kk| crate::drive::cycle::task_steps(kk, config.drive.cycles))
-            .sum();
-        if total_steps > MAX_TOTAL_STEPS {
-            return Err(InputError::new(
-                src,
-                "[seeds] count",
-                format!("gives {total_steps} quasistatic steps in all; at most {MAX_TOTAL_STEPS:e} are allowed per job (fewer seeds, amplitudes or cycles, or several jobs)"),
-            ));
-        }
+        check_total_steps(&k, config.drive.cycles, src)?;
         let name = job.name.clone().unwrap_or(default_name);
         Ok(LoadedJob {
             job,
@@ -430,6 +300,201 @@ impl LoadedJob {
     pub fn config_hash(&self) -> String {
         sha256_hex(&self.config.to_toml())
     }
+}
+
+/// Checks the job's own keys: `cycles`, `name`, `[seeds]`, and that it names a protocol.
+fn check_header(job: &Job, src: &str) -> Result<(), InputError> {
+    if let Some(c) = job.cycles {
+        if c == 0 || c > 10_000 {
+            return Err(InputError::new(
+                src,
+                "cycles",
+                format!("must be in [1, 10000] (got {c})"),
+            ));
+        }
+    }
+    if let Some(name) = &job.name {
+        if name.trim().is_empty() || name.len() > 200 {
+            return Err(InputError::new(
+                src,
+                "name",
+                "must be a non-empty string of at most 200 characters",
+            ));
+        }
+    }
+    if job.seeds.count == 0 {
+        return Err(InputError::new(src, "[seeds] count", "must be ≥ 1 (got 0)"));
+    }
+    if job.seeds.first > MAX_SEED || job.seeds.count > MAX_SEED - job.seeds.first.min(MAX_SEED) {
+        return Err(InputError::new(
+            src,
+            "[seeds]",
+            format!(
+                "first + count must be ≤ 2^48 = {MAX_SEED} (got first = {}, count = {})",
+                job.seeds.first, job.seeds.count
+            ),
+        ));
+    }
+    if job.aqs.is_none() && job.aqrd.is_none() {
+        return Err(InputError::whole(
+            src,
+            "names no protocol: add an [aqs] and/or an [aqrd] table",
+        ));
+    }
+    Ok(())
+}
+
+/// Checks the amplitude and ξ lists and the exclusions; returns the number of (protocol, ξ,
+/// amplitude) combinations before exclusions.
+fn check_protocols(job: &Job, src: &str) -> Result<usize, InputError> {
+    let mut count = 0usize;
+    if let Some(aqs) = &job.aqs {
+        check_list(src, "[aqs] amplitudes", &aqs.amplitudes, "amplitude")?;
+        count += aqs.amplitudes.len();
+    }
+    if let Some(aqrd) = &job.aqrd {
+        check_list(src, "[aqrd] xi", &aqrd.xi, "ξ")?;
+        check_list(src, "[aqrd] amplitudes", &aqrd.amplitudes, "amplitude")?;
+        for (i, ex) in aqrd.exclude.iter().enumerate() {
+            if !aqrd.xi.iter().any(|&x| same(x, ex.xi)) {
+                return Err(InputError::new(
+                    src,
+                    format!("[aqrd] exclude[{i}].xi"),
+                    format!("= {} is not in [aqrd] xi", ex.xi),
+                ));
+            }
+            for (j, &a) in ex.amplitudes.iter().enumerate() {
+                if !aqrd.amplitudes.iter().any(|&b| same(a, b)) {
+                    return Err(InputError::new(
+                        src,
+                        format!("[aqrd] exclude[{i}].amplitudes[{j}]"),
+                        format!("= {a} is not in [aqrd] amplitudes"),
+                    ));
+                }
+            }
+        }
+        count += aqrd.xi.len() * aqrd.amplitudes.len();
+    }
+    Ok(count)
+}
+
+/// Where an amplitude's step count is checked: the job file and its config (for the message).
+struct StepSources<'a> {
+    job: &'a str,
+    config: &'a str,
+}
+
+impl StepSources<'_> {
+    /// K of amplitude `a` at `step` (`Schedule::steps_per_amplitude`); an error names the job's
+    /// `key` and the config's `step_key`.
+    fn steps(&self, a: f64, step: f64, key: String, step_key: &str) -> Result<usize, InputError> {
+        Schedule::steps_per_amplitude(a, step).map_err(|m| {
+            InputError::new(
+                self.job,
+                key,
+                format!("{m}; the step is {step_key} = {step} in {}", self.config),
+            )
+        })
+    }
+}
+
+/// The tasks being expanded, in id order (module docs), with each one's K.
+struct TaskList {
+    tasks: Vec<Task>,
+    k: Vec<usize>,
+    seeds: Vec<u64>,
+    job_seed: u64,
+}
+
+impl TaskList {
+    fn new(job: &Job) -> TaskList {
+        TaskList {
+            tasks: Vec::new(),
+            k: Vec::new(),
+            seeds: (job.seeds.first..job.seeds.first + job.seeds.count).collect(),
+            job_seed: job.job_seed,
+        }
+    }
+
+    /// One task per seed (ascending) of this protocol, ξ and amplitude, each of K = `kk`.
+    fn push_seeds(&mut self, protocol: Protocol, xi: Option<f64>, amplitude: f64, kk: usize) {
+        for &seed in &self.seeds {
+            self.tasks.push(Task {
+                id: self.tasks.len() as u64,
+                protocol,
+                xi,
+                amplitude,
+                seed,
+                job_seed: self.job_seed,
+            });
+            self.k.push(kk);
+        }
+    }
+
+    /// The AQS tasks: for each amplitude (file order), for each seed.
+    fn add_aqs(
+        &mut self,
+        aqs: &AqsSpec,
+        config: &Config,
+        steps: &StepSources,
+    ) -> Result<(), InputError> {
+        for (i, &a) in aqs.amplitudes.iter().enumerate() {
+            let kk = steps.steps(
+                a,
+                config.drive.strain_step,
+                format!("[aqs] amplitudes[{i}]"),
+                "[drive] strain_step",
+            )?;
+            self.push_seeds(Protocol::Aqs, None, a, kk);
+        }
+        Ok(())
+    }
+
+    /// The AQRD tasks: for each ξ (file order), for each amplitude (file order, skipping
+    /// exclusions), for each seed.
+    fn add_aqrd(
+        &mut self,
+        aqrd: &AqrdSpec,
+        config: &Config,
+        steps: &StepSources,
+    ) -> Result<(), InputError> {
+        for &xi in &aqrd.xi {
+            for (i, &a) in aqrd.amplitudes.iter().enumerate() {
+                let excluded = aqrd
+                    .exclude
+                    .iter()
+                    .any(|ex| same(ex.xi, xi) && ex.amplitudes.iter().any(|&b| same(a, b)));
+                if excluded {
+                    continue;
+                }
+                let kk = steps.steps(
+                    a,
+                    config.drive.displacement_step,
+                    format!("[aqrd] amplitudes[{i}]"),
+                    "[drive] displacement_step",
+                )?;
+                self.push_seeds(Protocol::Aqrd, Some(xi), a, kk);
+            }
+        }
+        Ok(())
+    }
+}
+
+/// Bounds the job's total quasistatic steps so that step totals and file offsets never overflow
+/// (u64).
+fn check_total_steps(k: &[usize], cycles: usize, src: &str) -> Result<(), InputError> {
+    let total_steps: u128 = k
+        .iter()
+        .map(|&kk| crate::drive::cycle::task_steps(kk, cycles))
+        .sum();
+    if total_steps > MAX_TOTAL_STEPS {
+        return Err(InputError::new(
+            src,
+            "[seeds] count",
+            format!("gives {total_steps} quasistatic steps in all; at most {MAX_TOTAL_STEPS:e} are allowed per job (fewer seeds, amplitudes or cycles, or several jobs)"),
+        ));
+    }
+    Ok(())
 }
 
 fn resolve(job_path: &Path, config: &str) -> PathBuf {

@@ -216,146 +216,14 @@ pub fn master<C: Compute + 'static, S: Store<C::Output>>(
     store: &mut S,
     opts: MasterOptions<'_>,
 ) -> Tally {
-    let size = world.size() as usize;
-    let mut queue: VecDeque<usize> = plan.queue.into_iter().collect();
-    // Per remote rank: the assignments it holds (running first), and whether it got STOP.
-    let mut held: Vec<VecDeque<Assignment>> = vec![VecDeque::new(); size];
-    let mut stopped = vec![false; size];
-    stopped[0] = true;
-    let mut remote_stopped = 0usize;
-    let mut tally = Tally::default();
-    let mut local = if opts.master_computes || size == 1 {
-        Some(spawn_local(compute))
-    } else {
-        None
-    };
-    let mut draining = false;
-    let mut drain_started = Instant::now();
-    let mut abort_sent = false;
+    let mut m = Master::new(world, plan, compute, store, opts);
     let mut waiter = Waiter::master();
-    let next = |queue: &mut VecDeque<usize>, draining: bool| -> Option<Assignment> {
-        if draining {
-            None
-        } else {
-            queue.pop_front().map(|row| Assignment {
-                row,
-                attempt: plan.attempt[row],
-            })
-        }
-    };
-    let mut record = |tally: &mut Tally, rep: &Report| {
-        match &rep.outcome {
-            Outcome::Done => tally.done += 1,
-            Outcome::Failed(_) => tally.failed += 1,
-            Outcome::Interrupted => tally.interrupted += 1,
-            Outcome::NotStarted => tally.not_started += 1,
-            Outcome::Fatal(m) => tally.fatal = Some(m.clone()),
-        }
-        (opts.on_report)(rep);
-    };
     loop {
-        let mut active = false;
-        let stop_now = opts.term.load(Ordering::Relaxed) || tally.fatal.is_some();
-        if stop_now && !draining {
-            draining = true;
-            drain_started = Instant::now();
-            tally.stopped_by_request = tally.fatal.is_none();
-            // Queued (unstarted) tasks come back at once; running ones get the grace period.
-            for (r, h) in held.iter().enumerate() {
-                if h.len() > 1 {
-                    world
-                        .process_at_rank(r as i32)
-                        .send_with_tag(&[0u8][..], TAG_RECALL);
-                }
-            }
-            (opts.on_drain)(
-                held.iter().filter(|h| !h.is_empty()).count()
-                    + local.as_ref().map_or(0, |l| l.busy.is_some() as usize),
-            );
-        }
-        if draining
-            && !abort_sent
-            && (drain_started.elapsed() >= opts.grace || tally.fatal.is_some())
-        {
-            for (r, h) in held.iter().enumerate() {
-                if !h.is_empty() {
-                    world
-                        .process_at_rank(r as i32)
-                        .send_with_tag(&[0u8][..], TAG_ABORT);
-                }
-            }
-            if let Some(l) = &local {
-                l.abort.store(true, Ordering::Relaxed);
-            }
-            abort_sent = true;
-        }
-        // Remote messages: READY, or RESULT (which also means ready for more).
-        while let Some((msg, status)) = world.any_process().immediate_matched_probe() {
-            active = true;
-            let src = status.source_rank() as usize;
-            let (bytes, _) = (msg, status).matched_receive_vec::<u8>();
-            if status.tag() == TAG_RESULT {
-                let rep: Report = decode(&bytes);
-                if let Some(k) = held[src].iter().position(|a| a.row == rep.row) {
-                    held[src].remove(k);
-                }
-                if rep.outcome == Outcome::Interrupted && !draining {
-                    // A worker stopped on its own signal: stop the whole sweep.
-                    opts.term.store(true, Ordering::Relaxed);
-                }
-                record(&mut tally, &rep);
-            }
-            let stop = draining || opts.term.load(Ordering::Relaxed) || tally.fatal.is_some();
-            while held[src].len() < PREFETCH {
-                match next(&mut queue, stop) {
-                    Some(a) => {
-                        world
-                            .process_at_rank(src as i32)
-                            .send_with_tag(&encode(&a)[..], TAG_TASK);
-                        held[src].push_back(a);
-                    }
-                    None => break,
-                }
-            }
-            if held[src].is_empty() && !stopped[src] {
-                world
-                    .process_at_rank(src as i32)
-                    .send_with_tag(&[0u8][..], TAG_STOP);
-                stopped[src] = true;
-                remote_stopped += 1;
-            }
-        }
-        // The local worker.
-        if let Some(l) = local.as_mut() {
-            if let Ok((a, out, wall)) = l.rx.try_recv() {
-                active = true;
-                l.busy = None;
-                let outcome = store.store(a.row, a.attempt, out, wall);
-                if outcome == Outcome::Interrupted && !draining {
-                    opts.term.store(true, Ordering::Relaxed);
-                }
-                record(
-                    &mut tally,
-                    &Report {
-                        row: a.row,
-                        outcome,
-                        wall_seconds: wall,
-                    },
-                );
-            }
-            let stop = draining || opts.term.load(Ordering::Relaxed) || tally.fatal.is_some();
-            if l.busy.is_none() {
-                if let Some(a) = next(&mut queue, stop) {
-                    store.start(a.row, a.attempt);
-                    l.busy = Some(a);
-                    l.tx.send(a).expect("local worker alive");
-                    active = true;
-                }
-            }
-        }
-        let local_idle = local.as_ref().is_none_or(|l| l.busy.is_none());
-        let nothing_left = queue.is_empty() || draining;
-        if remote_stopped == size - 1 && local_idle && nothing_left {
+        m.start_drain_on_stop();
+        m.abort_after_grace();
+        let mut active = m.serve_remote();
+        active |= m.serve_local();
+        if m.all_stopped() {
             break;
         }
         if active {
@@ -364,14 +232,252 @@ pub fn master<C: Compute + 'static, S: Store<C::Output>>(
             waiter.wait();
         }
     }
-    if let Some(mut l) = local.take() {
-        drop(l.tx);
-        if let Some(h) = l.handle.take() {
-            let _ = h.join();
+    m.finish()
+}
+
+/// The rows still to hand out, in order, with each row's attempt number.
+struct Queue {
+    rows: VecDeque<usize>,
+    attempt: Vec<u32>,
+}
+
+impl Queue {
+    /// The next assignment, unless stopping (`stop`) or the queue is empty.
+    fn next(&mut self, stop: bool) -> Option<Assignment> {
+        if stop {
+            None
+        } else {
+            self.rows.pop_front().map(|row| Assignment {
+                row,
+                attempt: self.attempt[row],
+            })
         }
     }
-    tally.not_started += queue.len();
-    tally
+}
+
+/// The master's state, one [`master`] loop iteration at a time.
+struct Master<'a, 'o, O, S> {
+    world: &'a SimpleCommunicator,
+    size: usize,
+    queue: Queue,
+    /// Per remote rank: the assignments it holds (running first), and whether it got STOP.
+    held: Vec<VecDeque<Assignment>>,
+    stopped: Vec<bool>,
+    remote_stopped: usize,
+    tally: Tally,
+    local: Option<LocalWorker<O>>,
+    draining: bool,
+    drain_started: Instant,
+    abort_sent: bool,
+    store: &'a mut S,
+    opts: MasterOptions<'o>,
+}
+
+impl<'a, 'o, O, S: Store<O>> Master<'a, 'o, O, S> {
+    /// The state before the first message: nothing handed out; rank 0's local worker thread
+    /// started if it computes (or is the only rank).
+    fn new<C: Compute<Output = O> + 'static>(
+        world: &'a SimpleCommunicator,
+        plan: Plan,
+        compute: Arc<C>,
+        store: &'a mut S,
+        opts: MasterOptions<'o>,
+    ) -> Self {
+        let size = world.size() as usize;
+        let queue: VecDeque<usize> = plan.queue.into_iter().collect();
+        let held: Vec<VecDeque<Assignment>> = vec![VecDeque::new(); size];
+        let mut stopped = vec![false; size];
+        stopped[0] = true;
+        let local = if opts.master_computes || size == 1 {
+            Some(spawn_local(compute))
+        } else {
+            None
+        };
+        Master {
+            world,
+            size,
+            queue: Queue {
+                rows: queue,
+                attempt: plan.attempt,
+            },
+            held,
+            stopped,
+            remote_stopped: 0,
+            tally: Tally::default(),
+            local,
+            draining: false,
+            drain_started: Instant::now(),
+            abort_sent: false,
+            store,
+            opts,
+        }
+    }
+
+    /// Counts a finished report and passes it on (`on_report`).
+    fn record(&mut self, rep: &Report) {
+        match &rep.outcome {
+            Outcome::Done => self.tally.done += 1,
+            Outcome::Failed(_) => self.tally.failed += 1,
+            Outcome::Interrupted => self.tally.interrupted += 1,
+            Outcome::NotStarted => self.tally.not_started += 1,
+            Outcome::Fatal(m) => self.tally.fatal = Some(m.clone()),
+        }
+        (self.opts.on_report)(rep);
+    }
+
+    /// Whether to hand out nothing more: draining, a stop request, or a fatal error.
+    fn stopping(&self) -> bool {
+        self.draining || self.opts.term.load(Ordering::Relaxed) || self.tally.fatal.is_some()
+    }
+
+    /// On a stop request or a fatal error: starts draining and RECALLs the queued (unstarted)
+    /// tasks of every remote worker.
+    fn start_drain_on_stop(&mut self) {
+        let stop_now = self.opts.term.load(Ordering::Relaxed) || self.tally.fatal.is_some();
+        if stop_now && !self.draining {
+            self.draining = true;
+            self.drain_started = Instant::now();
+            self.tally.stopped_by_request = self.tally.fatal.is_none();
+            // Queued (unstarted) tasks come back at once; running ones get the grace period.
+            for (r, h) in self.held.iter().enumerate() {
+                if h.len() > 1 {
+                    self.world
+                        .process_at_rank(r as i32)
+                        .send_with_tag(&[0u8][..], TAG_RECALL);
+                }
+            }
+            (self.opts.on_drain)(
+                self.held.iter().filter(|h| !h.is_empty()).count()
+                    + self.local.as_ref().map_or(0, |l| l.busy.is_some() as usize),
+            );
+        }
+    }
+
+    /// Once the grace period is over (at once after a fatal error): ABORT to every busy remote
+    /// worker and to the local task.
+    fn abort_after_grace(&mut self) {
+        if self.draining
+            && !self.abort_sent
+            && (self.drain_started.elapsed() >= self.opts.grace || self.tally.fatal.is_some())
+        {
+            for (r, h) in self.held.iter().enumerate() {
+                if !h.is_empty() {
+                    self.world
+                        .process_at_rank(r as i32)
+                        .send_with_tag(&[0u8][..], TAG_ABORT);
+                }
+            }
+            if let Some(l) = &self.local {
+                l.abort.store(true, Ordering::Relaxed);
+            }
+            self.abort_sent = true;
+        }
+    }
+
+    /// Handles every pending remote message: READY, or RESULT (which also means ready for
+    /// more). Returns whether there was any.
+    fn serve_remote(&mut self) -> bool {
+        let mut active = false;
+        while let Some((msg, status)) = self.world.any_process().immediate_matched_probe() {
+            active = true;
+            let src = status.source_rank() as usize;
+            let (bytes, _) = (msg, status).matched_receive_vec::<u8>();
+            if status.tag() == TAG_RESULT {
+                self.take_result(src, decode(&bytes));
+            }
+            self.refill(src);
+        }
+        active
+    }
+
+    /// A remote worker's report: the row is no longer held there; counted and passed on.
+    fn take_result(&mut self, src: usize, rep: Report) {
+        if let Some(k) = self.held[src].iter().position(|a| a.row == rep.row) {
+            self.held[src].remove(k);
+        }
+        if rep.outcome == Outcome::Interrupted && !self.draining {
+            // A worker stopped on its own signal: stop the whole sweep.
+            self.opts.term.store(true, Ordering::Relaxed);
+        }
+        self.record(&rep);
+    }
+
+    /// Tops remote rank `src` up to [`PREFETCH`] tasks; sends STOP once it holds none and none
+    /// are left to give it.
+    fn refill(&mut self, src: usize) {
+        let stop = self.stopping();
+        while self.held[src].len() < PREFETCH {
+            match self.queue.next(stop) {
+                Some(a) => {
+                    self.world
+                        .process_at_rank(src as i32)
+                        .send_with_tag(&encode(&a)[..], TAG_TASK);
+                    self.held[src].push_back(a);
+                }
+                None => break,
+            }
+        }
+        if self.held[src].is_empty() && !self.stopped[src] {
+            self.world
+                .process_at_rank(src as i32)
+                .send_with_tag(&[0u8][..], TAG_STOP);
+            self.stopped[src] = true;
+            self.remote_stopped += 1;
+        }
+    }
+
+    /// The local worker: stores its finished task, then hands it the next one. Returns whether
+    /// anything happened.
+    fn serve_local(&mut self) -> bool {
+        let mut active = false;
+        let Some(l) = self.local.as_mut() else {
+            return false;
+        };
+        if let Ok((a, out, wall)) = l.rx.try_recv() {
+            active = true;
+            l.busy = None;
+            let outcome = self.store.store(a.row, a.attempt, out, wall);
+            if outcome == Outcome::Interrupted && !self.draining {
+                self.opts.term.store(true, Ordering::Relaxed);
+            }
+            self.record(&Report {
+                row: a.row,
+                outcome,
+                wall_seconds: wall,
+            });
+        }
+        let stop = self.stopping();
+        let l = self.local.as_mut().expect("the local worker exists");
+        if l.busy.is_none() {
+            if let Some(a) = self.queue.next(stop) {
+                self.store.start(a.row, a.attempt);
+                l.busy = Some(a);
+                l.tx.send(a).expect("local worker alive");
+                active = true;
+            }
+        }
+        active
+    }
+
+    /// Whether the loop is over: every remote rank got STOP, the local worker is idle, and
+    /// nothing is left to hand out (or draining).
+    fn all_stopped(&self) -> bool {
+        let local_idle = self.local.as_ref().is_none_or(|l| l.busy.is_none());
+        let nothing_left = self.queue.rows.is_empty() || self.draining;
+        self.remote_stopped == self.size - 1 && local_idle && nothing_left
+    }
+
+    /// Joins the local worker thread; the rows never handed out count as not started.
+    fn finish(mut self) -> Tally {
+        if let Some(mut l) = self.local.take() {
+            drop(l.tx);
+            if let Some(h) = l.handle.take() {
+                let _ = h.join();
+            }
+        }
+        self.tally.not_started += self.queue.rows.len();
+        self.tally
+    }
 }
 
 /// Runs a worker (rank ≥ 1) until the master says STOP. It holds up to [`PREFETCH`] tasks and
