@@ -100,7 +100,6 @@ pub fn layout_for(job: &LoadedJob, shard: Option<(u64, u64)>) -> Layout {
     )
 }
 
-/// Provenance of a new file of this job.
 /// The physics warnings of a job (`Config::physics_warnings` over its ξ values).
 pub fn job_warnings(job: &LoadedJob) -> Vec<String> {
     let mut xis: Vec<f64> = job.tasks.iter().filter_map(|t| t.xi).collect();
@@ -109,6 +108,7 @@ pub fn job_warnings(job: &LoadedJob) -> Vec<String> {
     job.config.physics_warnings(&xis)
 }
 
+/// Provenance of a new file of this job (or of one shard of it).
 pub fn provenance_for(job: &LoadedJob, shard: Option<(u64, u64)>, created: String) -> Provenance {
     Provenance {
         kind: if shard.is_some() {
