@@ -113,13 +113,8 @@ fn run_from(
     out: &Path,
 ) -> memsweep::store::SweepFile {
     run_ok(
-        memsweep()
+        tiny_run("aqs")
             .args([
-                "run",
-                "--config",
-                "tests/configs/tiny.toml",
-                "--protocol",
-                "aqs",
                 "--amplitude",
                 &t.amplitude.to_string(),
                 "--seed",

@@ -114,19 +114,8 @@ fn stale_locks_and_orphans_are_taken_over() {
     std::fs::write(&orphan, b"half a file").unwrap();
     std::fs::write(&alive, b"being written").unwrap();
     let o = run_ok(
-        memsweep()
-            .args([
-                "run",
-                "--config",
-                "tests/configs/tiny.toml",
-                "--protocol",
-                "aqs",
-                "--amplitude",
-                "0.001",
-                "--seed",
-                "0",
-                "-o",
-            ])
+        tiny_run("aqs")
+            .args(["--amplitude", "0.001", "--seed", "0", "-o"])
             .arg(&out),
     );
     let err = String::from_utf8_lossy(&o.stderr);
@@ -190,19 +179,8 @@ fn read_with_every_command(d: &Path, f: &Path) -> Vec<(&'static str, Option<i32>
         ),
         run(
             "run --initial",
-            memsweep()
-                .args([
-                    "run",
-                    "--config",
-                    "tests/configs/tiny.toml",
-                    "--protocol",
-                    "aqs",
-                    "--amplitude",
-                    "0.001",
-                    "--seed",
-                    "0",
-                    "--initial",
-                ])
+            tiny_run("aqs")
+                .args(["--amplitude", "0.001", "--seed", "0", "--initial"])
                 .arg(f)
                 .args(["--initial-row", "0", "-o"])
                 .arg(&from_state),

@@ -80,13 +80,8 @@ fn run_json_summary_and_file_agree() {
     let d = tempfile::tempdir().unwrap();
     let out = d.path().join("t.h5");
     let o = run_ok(
-        memsweep()
+        tiny_run("aqrd")
             .args([
-                "run",
-                "--config",
-                "tests/configs/tiny.toml",
-                "--protocol",
-                "aqrd",
                 "--xi",
                 "2",
                 "--amplitude",
@@ -147,17 +142,8 @@ fn run_json_summary_and_file_agree() {
     );
     // The output is never overwritten without --force.
     let before = std::fs::read(&out).unwrap();
-    let o = memsweep()
-        .args([
-            "run",
-            "--config",
-            "tests/configs/tiny.toml",
-            "--protocol",
-            "aqs",
-            "--amplitude",
-            "0.001",
-            "-o",
-        ])
+    let o = tiny_run("aqs")
+        .args(["--amplitude", "0.001", "-o"])
         .arg(&out)
         .output()
         .unwrap();
@@ -178,18 +164,8 @@ fn initial_state_from_text_and_from_h5() {
     std::fs::write(&txt, to_text(&p, "reference packing N = 64")).unwrap();
     let out = d.path().join("a.h5");
     let o = run_ok(
-        memsweep()
-            .args([
-                "run",
-                "--config",
-                "tests/configs/tiny.toml",
-                "--protocol",
-                "aqs",
-                "--amplitude",
-                "0.001",
-                "--json",
-                "--initial",
-            ])
+        tiny_run("aqs")
+            .args(["--amplitude", "0.001", "--json", "--initial"])
             .arg(&txt)
             .arg("-o")
             .arg(&out),
@@ -202,20 +178,8 @@ fn initial_state_from_text_and_from_h5() {
     // From the .h5 just written.
     let out2 = d.path().join("b.h5");
     let o = run_ok(
-        memsweep()
-            .args([
-                "run",
-                "--config",
-                "tests/configs/tiny.toml",
-                "--protocol",
-                "aqrd",
-                "--xi",
-                "2",
-                "--amplitude",
-                "0.001",
-                "--json",
-                "--initial",
-            ])
+        tiny_run("aqrd")
+            .args(["--xi", "2", "--amplitude", "0.001", "--json", "--initial"])
             .arg(&out)
             .arg("-o")
             .arg(&out2),
@@ -231,17 +195,8 @@ fn initial_state_from_text_and_from_h5() {
     // A text file of the wrong size is refused with exit code 2.
     let bad = d.path().join("bad.txt");
     std::fs::write(&bad, "N 3\nL 5\n0 0 0.5\n1 1 0.5\n").unwrap();
-    let o = memsweep()
-        .args([
-            "run",
-            "--config",
-            "tests/configs/tiny.toml",
-            "--protocol",
-            "aqs",
-            "--amplitude",
-            "0.001",
-            "--initial",
-        ])
+    let o = tiny_run("aqs")
+        .args(["--amplitude", "0.001", "--initial"])
         .arg(&bad)
         .arg("-o")
         .arg(d.path().join("c.h5"))

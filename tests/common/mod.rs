@@ -78,6 +78,19 @@ pub fn memsweep() -> std::process::Command {
     c
 }
 
+/// `memsweep run --config tests/configs/tiny.toml --protocol PROTOCOL`; the caller adds the rest.
+pub fn tiny_run(protocol: &str) -> std::process::Command {
+    let mut c = memsweep();
+    c.args([
+        "run",
+        "--config",
+        "tests/configs/tiny.toml",
+        "--protocol",
+        protocol,
+    ]);
+    c
+}
+
 /// Wall-clock limit of every `mpirun` a test starts: a deadlock fails the test (mpirun kills the
 /// job and exits non-zero) instead of hanging CI. The longest MPI test takes well under a minute.
 pub const MPIRUN_TIMEOUT_S: u32 = 600;
