@@ -129,9 +129,49 @@ fn read_u64(file: &File, name: &str) -> u64 {
         .unwrap_or(0)
 }
 
+/// The sizes the checks below measure datasets against: T (`cycles`), N (`n`) and the number
+/// of task rows (the length of `/tasks/id`).
+#[derive(Clone, Copy)]
+struct Dims {
+    t: usize,
+    n: usize,
+    rows: usize,
+}
+
 /// The whole check (module doc). `path` names the file in messages. Called after the format
 /// and version attributes were found to be memsweep's.
 pub fn check(file: &File, path: &str) -> Result<(), StoreError> {
+    let (t, n) = root_attrs(file, path)?;
+    let rows = task_rows(file, path)?;
+    let dims = Dims { t, n, rows };
+    task_columns(file, path, rows)?;
+    let k = task_codes(file, path)?;
+    summaries(file, path, &dims)?;
+    let curve_total = curve_datasets(file, path)?;
+    let drop_total = drop_datasets(file, path)?;
+    let record_curve = read_u64(file, "record_curve") == 1;
+    for slots in [
+        Slots {
+            offset: "curve_offset",
+            length: "curve_length",
+            total: curve_total,
+            what: "curves",
+        },
+        Slots {
+            offset: "drop_offset",
+            length: "drop_capacity",
+            total: drop_total,
+            what: "drops",
+        },
+    ] {
+        check_slots(file, path, &slots, &k, &dims, record_curve)?;
+    }
+    snapshots(file, path, &dims)
+}
+
+/// Checks the root attributes' presence and types, the 0/1 flags and T, N ≥ 1; returns
+/// (T, N).
+fn root_attrs(file: &File, path: &str) -> Result<(usize, usize), StoreError> {
     for &a in STRING_ATTRS {
         attr::<VarLenUnicode>(file, path, a)?;
     }
@@ -158,7 +198,11 @@ pub fn check(file: &File, path: &str) -> Result<(), StoreError> {
             format!("is not a valid memsweep sweep file: attributes cycles = {t} and n = {n}, expected ≥ 1"),
         ));
     }
-    // The task table fixes the number of rows.
+    Ok((t, n))
+}
+
+/// The number of rows, fixed by the task table's `/tasks/id`.
+fn task_rows(file: &File, path: &str) -> Result<usize, StoreError> {
     let rows = file.dataset("tasks/id").map(|d| d.shape()).map_err(|_| {
         refuse(
             path,
@@ -171,6 +215,11 @@ pub fn check(file: &File, path: &str) -> Result<(), StoreError> {
             format!("is not a valid memsweep sweep file: dataset /tasks/id has shape {rows:?}, expected [rows]"),
         ));
     };
+    Ok(rows)
+}
+
+/// Checks every `/tasks` column's element type and its length `rows`.
+fn task_columns(file: &File, path: &str, rows: usize) -> Result<(), StoreError> {
     for &c in TASK_U64 {
         dataset::<u64>(file, path, &format!("tasks/{c}"), &[rows])?;
     }
@@ -181,11 +230,19 @@ pub fn check(file: &File, path: &str) -> Result<(), StoreError> {
     dataset::<u32>(file, path, "tasks/attempts", &[rows])?;
     dataset::<f64>(file, path, "tasks/wall_seconds", &[rows])?;
     dataset::<FixedUnicode<ERROR_BYTES>>(file, path, "tasks/error", &[rows])?;
-    let col = |name: &str| -> Result<Vec<u64>, StoreError> {
-        file.dataset(&format!("tasks/{name}"))
-            .and_then(|d| d.read_raw::<u64>())
-            .map_err(|e| refuse(path, format!("dataset /tasks/{name} cannot be read: {e}")))
-    };
+    Ok(())
+}
+
+/// Reads the u64 column `/tasks/<name>` (its type and shape already checked).
+fn task_col(file: &File, path: &str, name: &str) -> Result<Vec<u64>, StoreError> {
+    file.dataset(&format!("tasks/{name}"))
+        .and_then(|d| d.read_raw::<u64>())
+        .map_err(|e| refuse(path, format!("dataset /tasks/{name} cannot be read: {e}")))
+}
+
+/// Checks the status and protocol codes and the steps per amplitude K (1 … 1e8) of every
+/// row; returns K per row.
+fn task_codes(file: &File, path: &str) -> Result<Vec<u64>, StoreError> {
     let codes = |name: &str| -> Result<Vec<u8>, StoreError> {
         file.dataset(&format!("tasks/{name}"))
             .and_then(|d| d.read_raw::<u8>())
@@ -202,7 +259,7 @@ pub fn check(file: &File, path: &str) -> Result<(), StoreError> {
             ));
         }
     }
-    let k = col("steps_per_amplitude")?;
+    let k = task_col(file, path, "steps_per_amplitude")?;
     if let Some(r) = k.iter().position(|&k| k == 0 || k > 100_000_000) {
         return Err(refuse(
             path,
@@ -212,6 +269,12 @@ pub fn check(file: &File, path: &str) -> Result<(), StoreError> {
             ),
         ));
     }
+    Ok(k)
+}
+
+/// Checks the `/summary` columns and the [rows, T] per-cycle datasets.
+fn summaries(file: &File, path: &str, dims: &Dims) -> Result<(), StoreError> {
+    let rows = dims.rows;
     for &f in FLOAT_FIELDS.iter().map(|f| &f.name) {
         dataset::<f64>(file, path, &format!("summary/{f}"), &[rows])?;
     }
@@ -219,10 +282,13 @@ pub fn check(file: &File, path: &str) -> Result<(), StoreError> {
         dataset::<u64>(file, path, &format!("summary/{f}"), &[rows])?;
     }
     for name in PER_CYCLE {
-        dataset::<f64>(file, path, name, &[rows, t])?;
+        dataset::<f64>(file, path, name, &[rows, dims.t])?;
     }
-    // Curve and drop slots: every task's slot inside its dataset, slots in row order without
-    // overlap (the layout the writer makes).
+    Ok(())
+}
+
+/// Checks the `/curves` datasets, all of the length of `/curves/strain`; returns that length.
+fn curve_datasets(file: &File, path: &str) -> Result<usize, StoreError> {
     let curve_len = file.dataset("curves/strain").map(|d| d.shape()).ok();
     let curve_total = match curve_len.as_deref() {
         Some([c]) => *c,
@@ -237,6 +303,11 @@ pub fn check(file: &File, path: &str) -> Result<(), StoreError> {
         dataset::<f64>(file, path, &format!("curves/{c}"), &[curve_total])?;
     }
     dataset::<u32>(file, path, "curves/iterations", &[curve_total])?;
+    Ok(curve_total)
+}
+
+/// Checks the `/drops` datasets, all of the length of `/drops/size`; returns that length.
+fn drop_datasets(file: &File, path: &str) -> Result<usize, StoreError> {
     let drop_total = match file.dataset("drops/size").map(|d| d.shape()).ok().as_deref() {
         Some([d]) => *d,
         _ => {
@@ -249,54 +320,88 @@ pub fn check(file: &File, path: &str) -> Result<(), StoreError> {
     dataset::<u32>(file, path, "drops/step", &[drop_total])?;
     dataset::<f64>(file, path, "drops/strain", &[drop_total])?;
     dataset::<f64>(file, path, "drops/size", &[drop_total])?;
-    let record_curve = read_u64(file, "record_curve") == 1;
-    for (offset, length, total, what) in [
-        ("curve_offset", "curve_length", curve_total, "curves"),
-        ("drop_offset", "drop_capacity", drop_total, "drops"),
-    ] {
-        let (o, l) = (col(offset)?, col(length)?);
-        let mut end = 0u64;
-        for r in 0..rows {
-            let want_len = if what == "curves" {
-                if record_curve {
-                    1 + k[r] * (1 + 4 * t as u64)
-                } else {
-                    0
-                }
+    Ok(drop_total)
+}
+
+/// One flat dataset group's slot columns: `/tasks/<offset>` and `/tasks/<length>` index into
+/// `/<what>`, of `total` entries.
+#[derive(Clone, Copy)]
+struct Slots {
+    offset: &'static str,
+    length: &'static str,
+    total: usize,
+    what: &'static str,
+}
+
+/// Curve and drop slots: every task's slot inside its dataset, slots in row order without
+/// overlap (the layout the writer makes), each of the length K and T fix.
+fn check_slots(
+    file: &File,
+    path: &str,
+    slots: &Slots,
+    k: &[u64],
+    dims: &Dims,
+    record_curve: bool,
+) -> Result<(), StoreError> {
+    let Slots {
+        offset,
+        length,
+        total,
+        what,
+    } = *slots;
+    let t = dims.t;
+    let (o, l) = (task_col(file, path, offset)?, task_col(file, path, length)?);
+    let mut end = 0u64;
+    for r in 0..dims.rows {
+        let want_len = if what == "curves" {
+            if record_curve {
+                1 + k[r] * (1 + 4 * t as u64)
             } else {
-                4 * k[r]
-            };
-            let bad = if l[r] != want_len {
-                Some(format!(
-                    "/tasks/{length}[{r}] = {}, expected {want_len} for K = {} and T = {t}",
-                    l[r], k[r]
-                ))
-            } else if o[r] != end {
-                Some(format!("/tasks/{offset}[{r}] = {}, expected {end}", o[r]))
-            } else if o[r].checked_add(l[r]).is_none_or(|e| e > total as u64) {
-                Some(format!(
-                    "/tasks/{offset}[{r}] + {length} = {} + {} exceeds /{what}, of length {total}",
-                    o[r], l[r]
-                ))
-            } else {
-                None
-            };
-            if let Some(b) = bad {
-                return Err(refuse(
-                    path,
-                    format!("is not a valid memsweep sweep file: {b}"),
-                ));
+                0
             }
-            end = o[r] + l[r];
-        }
-        if end != total as u64 {
+        } else {
+            4 * k[r]
+        };
+        let bad = if l[r] != want_len {
+            Some(format!(
+                "/tasks/{length}[{r}] = {}, expected {want_len} for K = {} and T = {t}",
+                l[r], k[r]
+            ))
+        } else if o[r] != end {
+            Some(format!("/tasks/{offset}[{r}] = {}, expected {end}", o[r]))
+        } else if o[r].checked_add(l[r]).is_none_or(|e| e > total as u64) {
+            Some(format!(
+                "/tasks/{offset}[{r}] + {length} = {} + {} exceeds /{what}, of length {total}",
+                o[r], l[r]
+            ))
+        } else {
+            None
+        };
+        if let Some(b) = bad {
             return Err(refuse(
                 path,
-                format!("is not a valid memsweep sweep file: /{what} has {total} entries, the task slots {end}"),
+                format!("is not a valid memsweep sweep file: {b}"),
             ));
         }
+        end = o[r] + l[r];
     }
-    let snap_rows = if record_snapshots == 1 { rows } else { 0 };
+    if end != total as u64 {
+        return Err(refuse(
+            path,
+            format!("is not a valid memsweep sweep file: /{what} has {total} entries, the task slots {end}"),
+        ));
+    }
+    Ok(())
+}
+
+/// Checks the snapshot datasets: `rows` rows when snapshots are recorded, none otherwise.
+fn snapshots(file: &File, path: &str, dims: &Dims) -> Result<(), StoreError> {
+    let Dims { t, n, rows } = *dims;
+    let snap_rows = if read_u64(file, "record_snapshots") == 1 {
+        rows
+    } else {
+        0
+    };
     dataset::<f64>(file, path, "snapshots/initial", &[snap_rows, n, 2])?;
     dataset::<f64>(file, path, "snapshots/positions", &[snap_rows, t + 1, n, 2])?;
     dataset::<f64>(file, path, "snapshots/radius", &[snap_rows, n])?;
