@@ -310,10 +310,195 @@ fn check_range(
     ))
 }
 
+impl System {
+    /// The `[system]` checks of [`Config::validate`]: N, φ and α.
+    fn validate(&self, source: &str) -> Result<(), InputError> {
+        let s = self;
+        if s.n < 4 || !s.n.is_multiple_of(2) || s.n > MAX_PARTICLES {
+            return Err(err(
+                source,
+                "[system] n",
+                format!(
+                    "must be an even integer in [4, {MAX_PARTICLES}] (got {})",
+                    s.n
+                ),
+            ));
+        }
+        check_range(source, "[system] phi", s.phi, 0.0, 1.0, true, true)?;
+        check_range(source, "[system] alpha", s.alpha, 1.0, 10.0, true, false)?;
+        Ok(())
+    }
+}
+
+impl Minimizer {
+    /// The `[minimizer]` checks of [`Config::validate`]: FIRE, the removed `warm_start`, the
+    /// polish.
+    fn validate(&self, source: &str) -> Result<(), InputError> {
+        let m = self;
+        check_range(source, "[minimizer] ftol", m.ftol, 0.0, 1.0, true, true)?;
+        if m.max_iterations == 0 {
+            return Err(err(
+                source,
+                "[minimizer] max_iterations",
+                "must be ≥ 1 (got 0)".into(),
+            ));
+        }
+        self.validate_time_steps(source)?;
+        check_range(source, "[minimizer] f_inc", m.f_inc, 1.0, 2.0, true, false)?;
+        check_range(source, "[minimizer] f_dec", m.f_dec, 0.0, 1.0, true, true)?;
+        check_range(source, "[minimizer] alpha0", m.alpha0, 0.0, 1.0, true, true)?;
+        check_range(
+            source,
+            "[minimizer] f_alpha",
+            m.f_alpha,
+            0.0,
+            1.0,
+            true,
+            false,
+        )?;
+        if m.warm_start.is_some() {
+            return Err(err(
+                source,
+                "[minimizer] warm_start",
+                "was removed: it restarted each step from the last step's relaxation and, at a \
+                 reversal after a plastic event, undid the event; delete the key and use \
+                 `continuation = true` (branch continuation with per-step checks)"
+                    .into(),
+            ));
+        }
+        check_range(
+            source,
+            "[minimizer] polish_below",
+            m.polish_below,
+            0.0,
+            1.0,
+            false,
+            true,
+        )?;
+        check_range(
+            source,
+            "[minimizer] polish_forcing",
+            m.polish_forcing,
+            0.0,
+            1e12,
+            false,
+            false,
+        )?;
+        Ok(())
+    }
+
+    /// The time steps: dt0, dt_max ≥ dt0, dt_min ≤ dt0, and N_delay.
+    fn validate_time_steps(&self, source: &str) -> Result<(), InputError> {
+        let m = self;
+        check_range(source, "[minimizer] dt0", m.dt0, 0.0, 10.0, true, false)?;
+        check_range(
+            source,
+            "[minimizer] dt_max",
+            m.dt_max,
+            m.dt0,
+            10.0,
+            false,
+            false,
+        )
+        .map_err(|e| InputError {
+            message: format!("{} (dt_max must be ≥ dt0 = {})", e.message, m.dt0),
+            ..e
+        })?;
+        check_range(
+            source,
+            "[minimizer] dt_min",
+            m.dt_min,
+            0.0,
+            m.dt0,
+            false,
+            false,
+        )
+        .map_err(|e| InputError {
+            message: format!("{} (dt_min must be ≤ dt0 = {})", e.message, m.dt0),
+            ..e
+        })?;
+        if m.n_delay > 10_000 {
+            return Err(err(
+                source,
+                "[minimizer] n_delay",
+                format!("must be in [0, 10000] (got {})", m.n_delay),
+            ));
+        }
+        Ok(())
+    }
+}
+
+impl Drive {
+    /// The `[drive]` checks of [`Config::validate`]: step sizes, cycles, field grid.
+    fn validate(&self, source: &str) -> Result<(), InputError> {
+        let d = self;
+        check_range(
+            source,
+            "[drive] strain_step",
+            d.strain_step,
+            0.0,
+            0.01,
+            true,
+            false,
+        )?;
+        check_range(
+            source,
+            "[drive] displacement_step",
+            d.displacement_step,
+            0.0,
+            0.01,
+            true,
+            false,
+        )?;
+        if d.cycles == 0 || d.cycles > 10_000 {
+            return Err(err(
+                source,
+                "[drive] cycles",
+                format!("must be in [1, 10000] (got {})", d.cycles),
+            ));
+        }
+        if d.field_grid != 0 && !(4..=4096).contains(&d.field_grid) {
+            return Err(err(
+                source,
+                "[drive] field_grid",
+                format!(
+                    "must be 0 (M = round(L)) or in [4, 4096] (got {})",
+                    d.field_grid
+                ),
+            ));
+        }
+        Ok(())
+    }
+}
+
+impl Moduli {
+    /// The `[moduli]` checks of [`Config::validate`]: CG tolerance and budget.
+    fn validate(&self, source: &str) -> Result<(), InputError> {
+        let mo = self;
+        check_range(
+            source,
+            "[moduli] cg_rtol",
+            mo.cg_rtol,
+            0.0,
+            1e-3,
+            true,
+            false,
+        )?;
+        if mo.cg_max_iterations == 0 {
+            return Err(err(
+                source,
+                "[moduli] cg_max_iterations",
+                "must be ≥ 1 (got 0)".into(),
+            ));
+        }
+        Ok(())
+    }
+}
+
 impl Config {
     /// Parses TOML text; `source` names it in errors (a path or "embedded ...").
     pub fn from_toml_str(text: &str, source: &str) -> Result<Config, InputError> {
-        let config: Config = toml::from_str(text).map_err(|e| toml_error(source, text, &e))?;
+        let config: Config = from_toml(source, text)?;
         config.validate(source)?;
         Ok(config)
     }
@@ -399,19 +584,7 @@ impl Config {
 
     /// Checks every value against its allowed range.
     pub fn validate(&self, source: &str) -> Result<(), InputError> {
-        let s = &self.system;
-        if s.n < 4 || !s.n.is_multiple_of(2) || s.n > MAX_PARTICLES {
-            return Err(err(
-                source,
-                "[system] n",
-                format!(
-                    "must be an even integer in [4, {MAX_PARTICLES}] (got {})",
-                    s.n
-                ),
-            ));
-        }
-        check_range(source, "[system] phi", s.phi, 0.0, 1.0, true, true)?;
-        check_range(source, "[system] alpha", s.alpha, 1.0, 10.0, true, false)?;
+        self.system.validate(source)?;
         check_range(
             source,
             "[neighbors] skin",
@@ -421,89 +594,7 @@ impl Config {
             true,
             false,
         )?;
-        let m = &self.minimizer;
-        check_range(source, "[minimizer] ftol", m.ftol, 0.0, 1.0, true, true)?;
-        if m.max_iterations == 0 {
-            return Err(err(
-                source,
-                "[minimizer] max_iterations",
-                "must be ≥ 1 (got 0)".into(),
-            ));
-        }
-        check_range(source, "[minimizer] dt0", m.dt0, 0.0, 10.0, true, false)?;
-        check_range(
-            source,
-            "[minimizer] dt_max",
-            m.dt_max,
-            m.dt0,
-            10.0,
-            false,
-            false,
-        )
-        .map_err(|e| InputError {
-            message: format!("{} (dt_max must be ≥ dt0 = {})", e.message, m.dt0),
-            ..e
-        })?;
-        check_range(
-            source,
-            "[minimizer] dt_min",
-            m.dt_min,
-            0.0,
-            m.dt0,
-            false,
-            false,
-        )
-        .map_err(|e| InputError {
-            message: format!("{} (dt_min must be ≤ dt0 = {})", e.message, m.dt0),
-            ..e
-        })?;
-        if m.n_delay > 10_000 {
-            return Err(err(
-                source,
-                "[minimizer] n_delay",
-                format!("must be in [0, 10000] (got {})", m.n_delay),
-            ));
-        }
-        check_range(source, "[minimizer] f_inc", m.f_inc, 1.0, 2.0, true, false)?;
-        check_range(source, "[minimizer] f_dec", m.f_dec, 0.0, 1.0, true, true)?;
-        check_range(source, "[minimizer] alpha0", m.alpha0, 0.0, 1.0, true, true)?;
-        check_range(
-            source,
-            "[minimizer] f_alpha",
-            m.f_alpha,
-            0.0,
-            1.0,
-            true,
-            false,
-        )?;
-        if m.warm_start.is_some() {
-            return Err(err(
-                source,
-                "[minimizer] warm_start",
-                "was removed: it restarted each step from the last step's relaxation and, at a \
-                 reversal after a plastic event, undid the event; delete the key and use \
-                 `continuation = true` (branch continuation with per-step checks)"
-                    .into(),
-            ));
-        }
-        check_range(
-            source,
-            "[minimizer] polish_below",
-            m.polish_below,
-            0.0,
-            1.0,
-            false,
-            true,
-        )?;
-        check_range(
-            source,
-            "[minimizer] polish_forcing",
-            m.polish_forcing,
-            0.0,
-            1e12,
-            false,
-            false,
-        )?;
+        self.minimizer.validate(source)?;
         if self.quench.max_iterations == 0 {
             return Err(err(
                 source,
@@ -511,59 +602,8 @@ impl Config {
                 "must be ≥ 1 (got 0)".into(),
             ));
         }
-        let d = &self.drive;
-        check_range(
-            source,
-            "[drive] strain_step",
-            d.strain_step,
-            0.0,
-            0.01,
-            true,
-            false,
-        )?;
-        check_range(
-            source,
-            "[drive] displacement_step",
-            d.displacement_step,
-            0.0,
-            0.01,
-            true,
-            false,
-        )?;
-        if d.cycles == 0 || d.cycles > 10_000 {
-            return Err(err(
-                source,
-                "[drive] cycles",
-                format!("must be in [1, 10000] (got {})", d.cycles),
-            ));
-        }
-        if d.field_grid != 0 && !(4..=4096).contains(&d.field_grid) {
-            return Err(err(
-                source,
-                "[drive] field_grid",
-                format!(
-                    "must be 0 (M = round(L)) or in [4, 4096] (got {})",
-                    d.field_grid
-                ),
-            ));
-        }
-        let mo = &self.moduli;
-        check_range(
-            source,
-            "[moduli] cg_rtol",
-            mo.cg_rtol,
-            0.0,
-            1e-3,
-            true,
-            false,
-        )?;
-        if mo.cg_max_iterations == 0 {
-            return Err(err(
-                source,
-                "[moduli] cg_max_iterations",
-                "must be ≥ 1 (got 0)".into(),
-            ));
-        }
+        self.drive.validate(source)?;
+        self.moduli.validate(source)?;
         if let Some(t) = self.record.drop_threshold {
             check_range(source, "[record] drop_threshold", t, 0.0, 1.0, false, false)?;
         }
@@ -627,28 +667,68 @@ pub fn read_text(path: &Path) -> Result<String, InputError> {
     }
 }
 
-/// Turns a toml/serde error into one paragraph that names the file, the key (`[section] key`,
-/// found from the error's position in `text`), what is allowed and the line and column, e.g.
-/// `x.toml: [system] n must be a non-negative integer (got string "64") (line 2, column 5)`.
-pub fn toml_error(source: &str, text: &str, e: &toml::de::Error) -> InputError {
+/// Deserializes a config or job from its TOML `text`; `source` names it in errors. The error
+/// names the key by its path in the document (`serde_path_to_error`) and the line and column
+/// from the toml error's span (`toml_error`; syntax errors: `syntax_error`).
+pub fn from_toml<T: serde::de::DeserializeOwned>(
+    source: &str,
+    text: &str,
+) -> Result<T, InputError> {
+    let de = toml::Deserializer::parse(text).map_err(|e| syntax_error(source, text, &e))?;
+    serde_path_to_error::deserialize(de).map_err(|e| toml_error(source, text, &e))
+}
+
+/// Where in a text a toml error is: the line and column (1-based) of its span's start and the
+/// byte range of that line.
+struct TextPosition {
+    line_no: usize,
+    column: usize,
+    line: std::ops::Range<usize>,
+}
+
+impl TextPosition {
+    fn of(text: &str, start: usize) -> TextPosition {
+        let mut at = start.min(text.len());
+        while !text.is_char_boundary(at) {
+            at -= 1;
+        }
+        let before = &text[..at];
+        let line_no = before.matches('\n').count() + 1;
+        let line_start = before.rfind('\n').map_or(0, |i| i + 1);
+        let line_end = text[line_start..]
+            .find('\n')
+            .map_or(text.len(), |i| line_start + i);
+        let column = before[line_start..].chars().count() + 1;
+        TextPosition {
+            line_no,
+            column,
+            line: line_start..line_end,
+        }
+    }
+
+    /// "(line L, column C)", the end of every positioned message.
+    fn words(&self) -> String {
+        format!("(line {}, column {})", self.line_no, self.column)
+    }
+}
+
+/// Turns a TOML syntax error (the document does not parse) into one paragraph that names the
+/// file and the line and column: a key given twice is named (`[section] key`, the table
+/// header at or above it and the key of its line), other errors keep toml's own words, e.g.
+/// `x.toml: is not valid TOML: unclosed table, expected `]` (line 2, column 8)`.
+fn syntax_error(source: &str, text: &str, e: &toml::de::Error) -> InputError {
     let msg = e.message().trim().replace('\n', " ");
     let Some(span) = e.span() else {
         return InputError::whole(source, msg);
     };
-    let mut at = span.start.min(text.len());
-    while !text.is_char_boundary(at) {
-        at -= 1;
+    let pos = TextPosition::of(text, span.start);
+    let where_ = pos.words();
+    if msg != "duplicate key" {
+        return InputError::whole(source, format!("is not valid TOML: {msg} {where_}"));
     }
-    let before = &text[..at];
-    let line_no = before.matches('\n').count() + 1;
-    let line_start = before.rfind('\n').map_or(0, |i| i + 1);
-    let line_end = text[line_start..]
-        .find('\n')
-        .map_or(text.len(), |i| line_start + i);
-    let column = before[line_start..].chars().count() + 1;
-    let line = text[line_start..line_end].trim();
-    // The table the error is in: the last `[header]` line at or above it.
-    let section = text[..line_end]
+    let line = text[pos.line.clone()].trim();
+    // The table the key is in: the last `[header]` line at or above it.
+    let section = text[..pos.line.end]
         .lines()
         .rev()
         .map(str::trim)
@@ -658,26 +738,106 @@ pub fn toml_error(source: &str, text: &str, e: &toml::de::Error) -> InputError {
         .split_once('=')
         .filter(|_| !line.starts_with('['))
         .map(|(k, _)| k.trim().trim_matches('"').to_string());
-    let key = match (&section, &line_key) {
+    let key = match (section, line_key) {
         (Some(s), Some(k)) => format!("{s} {k}"),
-        (None, Some(k)) => k.clone(),
-        (Some(s), None) => s.clone(),
+        (None, Some(k)) => k,
+        (Some(s), None) => s,
         (None, None) => String::new(),
     };
-    let where_ = format!("(line {line_no}, column {column})");
+    InputError::new(source, key, format!("is given twice {where_}"))
+}
+
+/// One step of the path to a key: a table's key or a list's index.
+enum KeyStep<'a> {
+    Key(&'a str),
+    Index(usize),
+}
+
+/// The steps of a `serde_path_to_error` path.
+fn key_steps(path: &serde_path_to_error::Path) -> Vec<KeyStep<'_>> {
+    path.iter()
+        .map(|segment| match segment {
+            serde_path_to_error::Segment::Seq { index } => KeyStep::Index(*index),
+            serde_path_to_error::Segment::Map { key } => KeyStep::Key(key),
+            serde_path_to_error::Segment::Enum { variant } => KeyStep::Key(variant),
+            serde_path_to_error::Segment::Unknown => KeyStep::Key("?"),
+        })
+        .collect()
+}
+
+/// A key as TOML writes it: bare where it may be (letters, digits, `_`, `-`), quoted otherwise
+/// (an empty key, one with a dot or a space).
+fn toml_key(k: &str) -> String {
+    let bare = !k.is_empty()
+        && k.chars()
+            .all(|c| c.is_alphanumeric() || c == '_' || c == '-');
+    if bare {
+        k.to_string()
+    } else {
+        format!("{k:?}")
+    }
+}
+
+/// A key path as messages write it: `[section] key`, `[aqrd] exclude[0].xi`; a top-level key
+/// alone is `[name]` where the document makes it a section (a table, or a list of tables),
+/// plain `name` otherwise.
+fn key_name(steps: &[KeyStep], doc: Option<&toml::Table>) -> String {
+    let mut rest = String::new();
+    for step in steps.iter().skip(1) {
+        match step {
+            KeyStep::Key(k) if rest.is_empty() => rest += &toml_key(k),
+            KeyStep::Key(k) => rest += &format!(".{}", toml_key(k)),
+            KeyStep::Index(i) => rest += &format!("[{i}]"),
+        }
+    }
+    let first = match steps.first() {
+        None => return rest,
+        Some(KeyStep::Index(i)) => return format!("[{i}]{rest}"),
+        Some(KeyStep::Key(k)) => *k,
+    };
+    let section = |v: &toml::Value| match v {
+        toml::Value::Table(_) => true,
+        toml::Value::Array(a) => !a.is_empty() && a.iter().all(toml::Value::is_table),
+        _ => false,
+    };
+    let shown = toml_key(first);
+    if !rest.is_empty() {
+        format!("[{shown}] {rest}")
+    } else if doc.and_then(|d| d.get(first)).is_some_and(section) {
+        format!("[{shown}]")
+    } else {
+        shown
+    }
+}
+
+/// Turns a toml/serde deserialization error into one paragraph that names the file, the key
+/// (`[section] key`, from the error's path in the document), what is allowed and the line and
+/// column (from the toml error's span), e.g.
+/// `x.toml: [system] n must be a non-negative integer (got string "64") (line 2, column 5)`.
+/// serde's description of the error is reworded where it is one of the known kinds (unknown
+/// key, wrong type or value, missing key) and kept as it is otherwise.
+fn toml_error(
+    source: &str,
+    text: &str,
+    e: &serde_path_to_error::Error<toml::de::Error>,
+) -> InputError {
+    let inner = e.inner();
+    let msg = inner.message().trim().replace('\n', " ");
+    let doc = text.parse::<toml::Table>().ok();
+    let mut steps = key_steps(e.path());
+    let key = key_name(&steps, doc.as_ref());
+    let Some(span) = inner.span() else {
+        return InputError::new(source, key, msg);
+    };
+    let where_ = TextPosition::of(text, span.start).words();
     let message = if let Some(rest) = msg.strip_prefix("unknown field ") {
         // "`nn`, expected one of `n`, `phi`" / "`foo`, expected `xi` or `amplitudes`"
-        let (field, allowed) = rest.split_once(", expected ").unwrap_or((rest, ""));
+        let allowed = rest.split_once(", expected ").map_or("", |(_, a)| a);
         let allowed = allowed.trim_start_matches("one of ");
-        let what = if line_key.as_deref() == Some(field.trim_matches('`')) || line_key.is_none() {
-            "is not a known key".to_string()
-        } else {
-            format!("has an unknown key {field}")
-        };
         if allowed.is_empty() {
-            format!("{what} {where_}")
+            format!("is not a known key {where_}")
         } else {
-            format!("{what}; allowed: {allowed} {where_}")
+            format!("is not a known key; allowed: {allowed} {where_}")
         }
     } else if let Some((got, want)) = msg
         .strip_prefix("invalid type: ")
@@ -685,18 +845,15 @@ pub fn toml_error(source: &str, text: &str, e: &toml::de::Error) -> InputError {
         .and_then(|r| r.split_once(", expected "))
     {
         format!("must be {} (got {got}) {where_}", expected_in_words(want))
-    } else if msg == "duplicate key" {
-        format!("is given twice {where_}")
     } else if let Some(field) = msg.strip_prefix("missing field ") {
-        let field = field.trim_matches('`');
-        let key = match &section {
-            Some(s) if at > 0 => format!("{s} {field}"),
-            _ => field.to_string(),
-        };
+        // The path leads to the table that lacks the key; serde names the key.
+        steps.push(KeyStep::Key(field.trim_matches('`')));
+        let key = key_name(&steps, doc.as_ref());
         return InputError::new(source, key, format!("is required but missing {where_}"));
+    } else if key.is_empty() {
+        format!("is not valid TOML: {msg} {where_}")
     } else {
-        // Syntax errors: toml's own words with the position.
-        return InputError::whole(source, format!("is not valid TOML: {msg} {where_}"));
+        format!("is not valid: {msg} {where_}")
     };
     InputError::new(source, key, message)
 }
@@ -711,5 +868,85 @@ fn expected_in_words(want: &str) -> String {
         "a sequence" => "a list [...]".into(),
         w if w.starts_with("struct ") || w == "a map" => "a table".into(),
         w => w.into(),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::sweep::job::Job;
+
+    /// (key, message) of the error a config text gets.
+    fn config_error(text: &str) -> (String, String) {
+        let e = Config::from_toml_str(text, "x.toml").expect_err("refused");
+        (e.key, e.message)
+    }
+
+    /// (key, message) of the error a job text gets.
+    fn job_error(text: &str) -> (String, String) {
+        let e = Job::parse(text, "j.toml").expect_err("refused");
+        (e.key, e.message)
+    }
+
+    const JOB_HEAD: &str = "config = \"x\"\n[seeds]\nfirst = 0\ncount = 1\n";
+
+    #[test]
+    fn config_errors_name_the_key_by_its_path() {
+        let (key, message) = config_error("[minimizer]\nfoo = 1\n");
+        assert_eq!(key, "[minimizer] foo");
+        assert!(message.starts_with("is not a known key; allowed: `ftol`"));
+        assert!(message.ends_with("(line 2, column 1)"), "{message}");
+        // The same key in an inline table or as a dotted key.
+        assert_eq!(config_error("system = { nn = 1 }\n").0, "[system] nn");
+        assert_eq!(config_error("system.nn = 1\n").0, "[system] nn");
+        // A section, and a top-level key that is not one.
+        assert_eq!(config_error("[sytem]\nn = 64\n").0, "[sytem]");
+        let (key, message) = config_error("system = 5\n");
+        assert_eq!(key, "system");
+        assert_eq!(
+            message,
+            "must be a table (got integer `5`) (line 1, column 10)"
+        );
+        let (key, message) = config_error("[system]\nn = \"64\"\n");
+        assert_eq!(key, "[system] n");
+        assert_eq!(
+            message,
+            "must be a non-negative integer (got string \"64\") (line 2, column 5)"
+        );
+    }
+
+    #[test]
+    fn syntax_errors_give_the_position() {
+        let (key, message) = config_error("[system]\nphi = 0.9\nphi = 0.8\n");
+        assert_eq!(key, "[system] phi");
+        assert_eq!(message, "is given twice (line 3, column 1)");
+        let (key, message) = config_error("[system\n");
+        assert_eq!(key, "");
+        assert!(message.starts_with("is not valid TOML: "), "{message}");
+        assert!(message.ends_with("(line 1, column 8)"), "{message}");
+    }
+
+    #[test]
+    fn job_errors_name_entries_of_lists() {
+        let (key, message) = job_error(&format!(
+            "{JOB_HEAD}[aqrd]\nxi = [1.0]\namplitudes = [0.001]\n[[aqrd.exclude]]\nxi = 1.0\nfoo = 2\n"
+        ));
+        assert_eq!(key, "[aqrd] exclude[0].foo");
+        assert_eq!(
+            message,
+            "is not a known key; allowed: `xi` or `amplitudes` (line 10, column 1)"
+        );
+        let (key, message) = job_error(&format!(
+            "{JOB_HEAD}[aqrd]\nxi = [1.0]\namplitudes = [0.001]\nexclude = [{{ xi = 1.0 }}]\n"
+        ));
+        assert_eq!(key, "[aqrd] exclude[0].amplitudes");
+        assert!(message.starts_with("is required but missing"), "{message}");
+        let (key, _) = job_error(&format!("{JOB_HEAD}[aqs]\namplitudes = [0.001, \"a\"]\n"));
+        assert_eq!(key, "[aqs] amplitudes[1]");
+        assert_eq!(job_error("config = \"x\"\n").0, "seeds");
+        assert_eq!(
+            job_error("config = \"x\"\n[seeds]\nfirst = 0\n").0,
+            "[seeds] count"
+        );
     }
 }

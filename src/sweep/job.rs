@@ -22,7 +22,7 @@
 //! exclude = [{ xi = 1.0, amplitudes = [0.15] }]
 //! ```
 
-use crate::config::{read_text, toml_error, Config};
+use crate::config::{from_toml, read_text, Config};
 use crate::drive::Schedule;
 use crate::error::InputError;
 use crate::simulate::{Protocol, Task};
@@ -156,7 +156,7 @@ fn check_list(source: &str, key: &str, values: &[f64], what: &str) -> Result<(),
 impl Job {
     /// Parses the TOML text of a job (no cross-checks with the config yet).
     pub fn parse(text: &str, source: &str) -> Result<Job, InputError> {
-        toml::from_str(text).map_err(|e| toml_error(source, text, &e))
+        from_toml(source, text)
     }
 
     /// Canonical text (every key spelled out), hashed to recognise a job on resume.
