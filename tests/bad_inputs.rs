@@ -354,53 +354,61 @@ fn cli_workspace() -> tempfile::TempDir {
     d
 }
 
-#[test]
-fn bad_command_lines_and_outputs_are_refused() {
-    let d = cli_workspace();
-    let run = |extra: &[&str]| -> Vec<String> {
-        let mut v = s(&[
-            "run",
-            "--config",
-            "tests/configs/tiny.toml",
-            "--protocol",
-            "aqs",
-            "-q",
-        ]);
-        if !extra.iter().any(|a| a.starts_with("--amplitude")) {
-            v.extend(s(&["--amplitude", "0.001"]));
-        }
-        v.extend(s(extra));
-        if !extra.contains(&"-o") {
-            v.extend(s(&["-o", "out.h5"]));
-        }
-        v
-    };
-    let run_aqrd = |extra: &[&str]| -> Vec<String> {
-        let mut v = s(&[
-            "run",
-            "--config",
-            "tests/configs/tiny.toml",
-            "--protocol",
-            "aqrd",
-            "--amplitude",
-            "0.001",
-            "-q",
-            "-o",
-            "out.h5",
-        ]);
-        v.extend(s(extra));
-        v
-    };
-    let sweep = |extra: &[&str]| -> Vec<String> {
-        let mut v = s(&["sweep", "two.toml", "-q"]);
-        v.extend(s(extra));
-        if !extra.contains(&"-o") {
-            v.extend(s(&["-o", "out.h5"]));
-        }
-        v
-    };
-    // (name, arguments, stderr substring, file that must be named or "").
-    let mut cases: Vec<(&str, Vec<String>, &str, &str)> = vec![
+/// A command-line case: (name, arguments, stderr substring, file that must be named or "").
+type Case = (&'static str, Vec<String>, &'static str, &'static str);
+
+/// `memsweep run` of the tiny AQS task with `extra` (an --amplitude and -o of its own replace
+/// the defaults 0.001 and out.h5).
+fn run(extra: &[&str]) -> Vec<String> {
+    let mut v = s(&[
+        "run",
+        "--config",
+        "tests/configs/tiny.toml",
+        "--protocol",
+        "aqs",
+        "-q",
+    ]);
+    if !extra.iter().any(|a| a.starts_with("--amplitude")) {
+        v.extend(s(&["--amplitude", "0.001"]));
+    }
+    v.extend(s(extra));
+    if !extra.contains(&"-o") {
+        v.extend(s(&["-o", "out.h5"]));
+    }
+    v
+}
+
+/// `memsweep run` of the tiny AQRD task with `extra`.
+fn run_aqrd(extra: &[&str]) -> Vec<String> {
+    let mut v = s(&[
+        "run",
+        "--config",
+        "tests/configs/tiny.toml",
+        "--protocol",
+        "aqrd",
+        "--amplitude",
+        "0.001",
+        "-q",
+        "-o",
+        "out.h5",
+    ]);
+    v.extend(s(extra));
+    v
+}
+
+/// `memsweep sweep two.toml` with `extra` (-o out.h5 unless given).
+fn sweep(extra: &[&str]) -> Vec<String> {
+    let mut v = s(&["sweep", "two.toml", "-q"]);
+    v.extend(s(extra));
+    if !extra.contains(&"-o") {
+        v.extend(s(&["-o", "out.h5"]));
+    }
+    v
+}
+
+/// `memsweep run` arguments out of range or of the wrong type.
+fn run_argument_cases() -> Vec<Case> {
+    vec![
         (
             "run without --protocol",
             s(&["run", "--amplitude", "0.001", "-o", "out.h5"]),
@@ -479,6 +487,12 @@ fn bad_command_lines_and_outputs_are_refused() {
             "invalid value '18446744073709551616' for '--seed <SEED>'",
             "",
         ),
+    ]
+}
+
+/// `memsweep run` with a config or output that cannot be used.
+fn run_file_cases() -> Vec<Case> {
+    vec![
         (
             "run --config missing",
             s(&["run", "--config", "nope.toml", "--protocol", "aqs", "--amplitude", "0.001", "-o", "out.h5"]),
@@ -509,6 +523,12 @@ fn bad_command_lines_and_outputs_are_refused() {
             "adir: -o is a directory; give a file name",
             "",
         ),
+    ]
+}
+
+/// `memsweep run --initial` with states that cannot be used.
+fn run_initial_cases() -> Vec<Case> {
+    vec![
         (
             "run --initial missing",
             run(&["--initial", "nope.txt"]),
@@ -557,6 +577,12 @@ fn bad_command_lines_and_outputs_are_refused() {
             "other_box.txt: L is 9 (φ = 0.918",
             "",
         ),
+    ]
+}
+
+/// `memsweep sweep` with a missing job or bad --shard/--grace.
+fn sweep_argument_cases() -> Vec<Case> {
+    vec![
         (
             "sweep of a missing job",
             s(&["sweep", "nope.toml", "-o", "out.h5"]),
@@ -599,6 +625,12 @@ fn bad_command_lines_and_outputs_are_refused() {
             "--grace must be ≥ 0 seconds (got NaN)",
             "",
         ),
+    ]
+}
+
+/// `memsweep sweep -o` a file it must not resume or cannot write.
+fn sweep_output_cases() -> Vec<Case> {
+    vec![
         (
             "sweep -o a file of another job that it cannot grow into",
             s(&["sweep", "elsewhere.toml", "-q", "-o", "other.h5"]),
@@ -647,6 +679,12 @@ fn bad_command_lines_and_outputs_are_refused() {
             "nodir/out.h5: -o cannot be written: directory 'nodir' does not exist",
             "",
         ),
+    ]
+}
+
+/// status, merge, plan and the command line itself.
+fn other_command_cases() -> Vec<Case> {
+    vec![
         (
             "status of a missing file",
             s(&["status", "nope.h5"]),
@@ -701,7 +739,21 @@ fn bad_command_lines_and_outputs_are_refused() {
             "unexpected argument '--frobnicate' found",
             "",
         ),
-    ];
+    ]
+}
+
+#[test]
+fn bad_command_lines_and_outputs_are_refused() {
+    let d = cli_workspace();
+    let mut cases: Vec<Case> = [
+        run_argument_cases(),
+        run_file_cases(),
+        run_initial_cases(),
+        sweep_argument_cases(),
+        sweep_output_cases(),
+        other_command_cases(),
+    ]
+    .concat();
     // A file that exists but cannot be read: only testable without root (root reads anything).
     // SAFETY: geteuid has no preconditions.
     let root = unsafe { libc::geteuid() } == 0;

@@ -31,6 +31,20 @@ fn job(d: &Path, name: &str, config: &str, body: &str) -> PathBuf {
 const SMALL: &str = "[seeds]\nfirst = 0\ncount = 2\n[aqs]\namplitudes = [0.001]\n";
 const LARGE: &str = "[seeds]\nfirst = 0\ncount = 3\n[aqs]\namplitudes = [0.003, 0.001]\n[aqrd]\nxi = [1.0]\namplitudes = [0.001]\n";
 
+/// `memsweep sweep JOB -o OUT`, which must be refused as a user error (exit code 2); its stderr.
+fn refused_sweep(job: &Path, out: &Path) -> String {
+    let o = memsweep()
+        .arg("sweep")
+        .arg(job)
+        .arg("-o")
+        .arg(out)
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr).to_string();
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    err
+}
+
 #[test]
 fn a_study_grown_in_two_steps_equals_the_one_step_sweep() {
     let d = scratch("two-steps");
@@ -87,15 +101,7 @@ fn growth_is_refused_where_it_would_change_or_lose_results() {
         format!("name = \"other\"\nconfig = {cfg:?}\njob_seed = 5\n{LARGE}"),
     )
     .unwrap();
-    let o = memsweep()
-        .arg("sweep")
-        .arg(&other)
-        .arg("-o")
-        .arg(&out)
-        .output()
-        .unwrap();
-    let err = String::from_utf8_lossy(&o.stderr);
-    assert_eq!(o.status.code(), Some(2), "{err}");
+    let err = refused_sweep(&other, &out);
     assert!(err.contains("[minimizer] ftol: 1e-11 → 1e-12"), "{err}");
     // A job without one of the finished tasks (seed 1).
     let fewer = job(
@@ -104,15 +110,7 @@ fn growth_is_refused_where_it_would_change_or_lose_results() {
         "tests/configs/tiny.toml",
         "[seeds]\nfirst = 0\ncount = 1\n[aqs]\namplitudes = [0.001, 0.003]\n",
     );
-    let o = memsweep()
-        .arg("sweep")
-        .arg(&fewer)
-        .arg("-o")
-        .arg(&out)
-        .output()
-        .unwrap();
-    let err = String::from_utf8_lossy(&o.stderr);
-    assert_eq!(o.status.code(), Some(2), "{err}");
+    let err = refused_sweep(&fewer, &out);
     assert!(
         err.contains("1 finished task(s) of the file are not tasks of this job"),
         "{err}"
