@@ -15,7 +15,7 @@ What it does, in order:
    table is exact at its nodes and a cubic spline in r² between them.
 3. Measures how far that table is from exact Hertz (docs/physics.md §2, ε = 1 − r/σᵢⱼ,
    V = ε^2.5/2.5, |f| = ε^1.5/σᵢⱼ): `pair_write` through LAMMPS's own interpolation on a grid of
-   points that falls between the table's nodes, over the overlaps ε that the run's contacts
+   points that falls between the table's nodes (its values printed to 15 digits), over the overlaps ε that the run's contacts
    actually have; and per particle, max_i |F_i(LAMMPS) − F_i(exact)| on the start and end states
    (an independent numpy evaluation with memsweep's Lees-Edwards minimum image, §3).
 4. Does not minimize the start state: it reports max_i |F_i| of it under the table (`run 0`).
@@ -329,10 +329,13 @@ min_style fire
             if os.path.exists(fn):
                 os.remove(fn)
             # a grid in r that does not line up with the nodes (odd count, r-uniform)
-            lmp.command(f"pair_write {i} {j} {a.check_points} r {R(sig * (1 - 1.2 * eps_hi))} "
-                        f"{sig!r} {fn} CHECK")
+            lo = float(sig * (1 - 1.2 * eps_hi))
+            lmp.command(f"pair_write {i} {j} {a.check_points} r {R(lo)} {sig!r} {fn} CHECK")
             w = np.loadtxt(fn, skiprows=5)
-            r, v, fr = w[:, 1], w[:, 2], w[:, 3]
+            v, fr = w[:, 2], w[:, 3]
+            # the grid as pair_write computes it (r = lo + k·dr), not its 15-digit print of r
+            r = lo + (sig - lo) / (a.check_points - 1) * np.arange(a.check_points)
+            assert np.abs(r - w[:, 1]).max() < 1e-14 * sig
             eps = 1.0 - r / sig
             m = eps > 0
             eps, v, fr = eps[m], v[m], fr[m]
