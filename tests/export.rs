@@ -223,3 +223,54 @@ fn xyz_states_round_trip_through_initial() {
     let text = std::fs::read_to_string(ex.join(format!("task_{}.xyz", aqrd.id))).unwrap();
     assert_xyz_pattern_is_the_tasks(&text, aqrd, f.layout.cycles + 1);
 }
+
+/// `plan --calibrate`: a sweep file prices its own job at exactly its tasks' wall time (Σ over
+/// tasks of steps × Σ wall / Σ steps of the task's group = Σ wall); a task of an amplitude the
+/// file lacks takes the nearest amplitude of its ξ on a log scale; a file of another N is
+/// refused, naming the file and the option.
+#[test]
+fn plan_calibrated_on_a_sweep_prices_tasks_by_their_groups_wall_time() {
+    use memsweep::commands::plan::{plan_calibrated, Calibration};
+    let d = scratch("calibrate");
+    let h5 = sweep(&d);
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let f = memsweep::store::SweepFile::open_read(&h5).unwrap();
+    let wall = f.wall_seconds().unwrap();
+    let cal = Calibration::from_file(&h5, 64).unwrap();
+    assert_eq!(cal.rows, f.layout.rows());
+    let own = memsweep::sweep::job::LoadedJob::load(&root.join("tests/jobs/tiny.toml")).unwrap();
+    let p = plan_calibrated(&own, &cal).unwrap();
+    let total: f64 = wall.iter().sum();
+    assert!(
+        (p.core_hours * 3600.0 - total).abs() <= 1e-12 * total,
+        "{} h vs {total} s",
+        p.core_hours
+    );
+    // AQS at 0.002 (not in the file): priced at 0.003's cost per step (|ln 1.5| < |ln 2|).
+    let job = d.join("other.toml");
+    std::fs::write(
+        &job,
+        format!(
+            "name = \"other\"\nconfig = \"{}\"\njob_seed = 7\n[seeds]\nfirst = 0\ncount = 2\n[aqs]\namplitudes = [0.002]\n",
+            root.join("tests/configs/tiny.toml").display()
+        ),
+    )
+    .unwrap();
+    let other = memsweep::sweep::job::LoadedJob::load(&job).unwrap();
+    let rows: Vec<usize> = (0..f.layout.rows())
+        .filter(|&r| f.layout.tasks[r].xi.is_none() && f.layout.tasks[r].amplitude == 0.003)
+        .collect();
+    let ms = 1000.0 * rows.iter().map(|&r| wall[r]).sum::<f64>()
+        / rows.iter().map(|&r| f.layout.steps(r) as f64).sum::<f64>();
+    let want = other.total_steps() as f64 * ms / 3.6e6;
+    let got = plan_calibrated(&other, &cal).unwrap().core_hours;
+    assert!((got - want).abs() <= 1e-12 * want, "{got} vs {want}");
+    let e = Calibration::from_file(&h5, 128)
+        .err()
+        .expect("another N")
+        .to_string();
+    assert!(
+        e.contains("tiny.h5") && e.contains("--calibrate") && e.contains("N = 64"),
+        "{e}"
+    );
+}

@@ -1,7 +1,9 @@
 //! `memsweep plan JOB`: task count, total quasistatic steps and the estimated core-hours, from
-//! a cost per step measured on this machine (`--measure`) or the recorded one.
+//! a cost per step measured on this machine (`--measure`), the whole-task costs of an earlier
+//! sweep file of the same N (`--calibrate FILE.h5`), or the recorded one.
 
 use super::CommandError;
+use crate::error::InputError;
 use crate::simulate::Protocol;
 use crate::sweep::job::LoadedJob;
 use std::fmt::Write as _;
@@ -47,33 +49,40 @@ pub struct PlanReport {
     pub text: String,
 }
 
-/// Builds the plan; `cost` is the cost of one step at this job's N (measured), or None for the
-/// recorded one. Core-hours = Σ over tasks of (steps × cost per step of its protocol).
 /// Arguments of `memsweep plan`.
 #[derive(Debug, Clone, clap::Args)]
 pub struct PlanArgs {
     /// Job file; default: the embedded quick job.
     pub job: Option<std::path::PathBuf>,
     /// Measure the cost per step on this machine (a short run at the job's N).
-    #[arg(long)]
+    #[arg(long, conflicts_with = "calibrate")]
     pub measure: bool,
+    /// Price each task by the wall time per step of the finished tasks of an earlier sweep file
+    /// of the job's N (whole tasks: quench, plastic events and moduli included), matched by
+    /// protocol, ξ and amplitude.
+    #[arg(long, value_name = "FILE.h5")]
+    pub calibrate: Option<std::path::PathBuf>,
 }
 
 /// `memsweep plan`: loads the job, measures if asked, prints the plan.
 pub fn cli(args: &PlanArgs) -> Result<(), CommandError> {
     let job = crate::commands::sweep::load_job(args.job.as_deref())?;
-    let (cost, source) = match args.measure {
-        true => {
-            let (m, s) = measure(&job)?;
-            (Some(m), s)
-        }
-        false => (None, String::new()),
+    let report = if let Some(file) = &args.calibrate {
+        let cal = Calibration::from_file(file, job.config.system.n)?;
+        plan_calibrated(&job, &cal)?
+    } else if args.measure {
+        let (m, s) = measure(&job)?;
+        plan(&job, Some(m), &s)?
+    } else {
+        plan(&job, None, "")?
     };
-    print!("{}", plan(&job, cost, &source)?.text);
+    print!("{}", report.text);
     Ok(())
 }
 
 /// The plan of a job: tasks, steps, estimated core-hours, output size and memory per task.
+/// `cost` is the cost of one step at this job's N (measured), or None for the recorded one.
+/// Core-hours = Σ over tasks of (steps × cost per step of its protocol).
 pub fn plan(
     job: &LoadedJob,
     cost: Option<StepCost>,
@@ -87,11 +96,71 @@ pub fn plan(
             format!("recorded {RECORDED_US_PER_PARTICLE_AQS_STEP} / {RECORDED_US_PER_PARTICLE_AQRD_STEP} µs per particle per AQS / AQRD step, scaled linearly to N = {n}; run with --measure for this machine"),
         ),
     };
-    let core_hours = (0..job.tasks.len())
-        .map(|i| job.steps(i) as f64 * cost.of(job.tasks[i].protocol))
-        .sum::<f64>()
-        / 1000.0
-        / 3600.0;
+    let ms: Vec<f64> = job.tasks.iter().map(|t| cost.of(t.protocol)).collect();
+    Ok(plan_text(
+        job,
+        &ms,
+        &how,
+        "+ one quench and two moduli per task",
+    ))
+}
+
+/// The plan priced by [`Calibration`]: each task at the wall time per step of its match.
+pub fn plan_calibrated(job: &LoadedJob, cal: &Calibration) -> Result<PlanReport, CommandError> {
+    let mut ms = Vec::with_capacity(job.tasks.len());
+    let mut exact = 0usize;
+    for t in &job.tasks {
+        let (c, is_exact) = cal.ms_per_step(t).ok_or_else(|| {
+            InputError::new(
+                cal.path.clone(),
+                "--calibrate",
+                format!(
+                    "has no finished {} task to price the job's {} tasks by; calibrate on a sweep that ran both protocols",
+                    t.protocol.name().to_uppercase(),
+                    t.protocol.name().to_uppercase()
+                ),
+            )
+        })?;
+        exact += usize::from(is_exact);
+        ms.push(c);
+    }
+    let how = format!(
+        "calibrated on {}: wall time per step of its {} finished tasks; {exact} of the job's {} tasks matched by protocol, ξ and amplitude, the others by the nearest amplitude of their ξ (log scale) or their protocol's mean",
+        cal.path,
+        cal.rows,
+        job.tasks.len()
+    );
+    Ok(plan_text(
+        job,
+        &ms,
+        &how,
+        "whole tasks: quench and moduli included",
+    ))
+}
+
+/// The plan's text and figures from the cost per step `ms[i]` of each task.
+fn plan_text(job: &LoadedJob, ms: &[f64], how: &str, extra: &str) -> PlanReport {
+    let n = job.config.system.n;
+    let task_ms: Vec<f64> = (0..job.tasks.len())
+        .map(|i| job.steps(i) as f64 * ms[i])
+        .collect();
+    let core_hours = task_ms.iter().sum::<f64>() / 1000.0 / 3600.0;
+    let mean_of = |p: Protocol| {
+        let (mut t, mut st) = (0.0, 0u64);
+        for i in (0..job.tasks.len()).filter(|&i| job.tasks[i].protocol == p) {
+            t += task_ms[i];
+            st += job.steps(i);
+        }
+        if st == 0 {
+            0.0
+        } else {
+            t / st as f64
+        }
+    };
+    let cost = StepCost {
+        aqs_ms: mean_of(Protocol::Aqs),
+        aqrd_ms: mean_of(Protocol::Aqrd),
+    };
     let steps = job.total_steps();
     let mut s = String::new();
     let aqs = job
@@ -125,23 +194,131 @@ pub fn plan(
         "  cost per step: AQS {:.2} ms, AQRD {:.2} ms ({how})",
         cost.aqs_ms, cost.aqrd_ms
     );
-    let _ = writeln!(
-        s,
-        "  estimated: {core_hours:.1} core-hours (+ one quench and two moduli per task)"
-    );
+    let _ = writeln!(s, "  estimated: {core_hours:.1} core-hours ({extra})");
     let _ = writeln!(
         s,
         "  output: {:.2} GB",
         crate::commands::sweep::layout_for(job, None).bytes() as f64 / 1e9
     );
     write_memory(&mut s, job);
-    Ok(PlanReport {
+    PlanReport {
         tasks: job.tasks.len(),
         steps,
         core_hours,
         cost,
         text: s,
-    })
+    }
+}
+
+/// Whole-task costs from an earlier sweep file: per (protocol, ξ, amplitude) group of its done
+/// rows, Σ wall seconds and Σ quasistatic steps. A file of another N is refused (the cost per
+/// step grows faster than N: BENCHMARKS.md, "Cost versus N").
+pub struct Calibration {
+    /// The file, as given.
+    pub path: String,
+    /// Done rows used.
+    pub rows: usize,
+    groups: Vec<CalibrationGroup>,
+}
+
+struct CalibrationGroup {
+    protocol: Protocol,
+    xi: Option<f64>,
+    amplitude: f64,
+    seconds: f64,
+    steps: f64,
+}
+
+impl Calibration {
+    /// Reads the done rows of `path`, which must hold N = `n`.
+    pub fn from_file(path: &std::path::Path, n: usize) -> Result<Calibration, CommandError> {
+        let name = path.display().to_string();
+        let file = crate::store::SweepFile::open_read(path)?;
+        if file.layout.n != n {
+            return Err(InputError::new(
+                name,
+                "--calibrate",
+                format!(
+                    "holds N = {}, the job has N = {n}; calibrate on a sweep of the job's N",
+                    file.layout.n
+                ),
+            )
+            .into());
+        }
+        let (status, wall) = (file.statuses()?, file.wall_seconds()?);
+        let mut groups: Vec<CalibrationGroup> = Vec::new();
+        let mut rows = 0;
+        for r in (0..status.len()).filter(|&r| status[r] == crate::store::Status::Done) {
+            let t = &file.layout.tasks[r];
+            if !wall[r].is_finite() {
+                continue;
+            }
+            rows += 1;
+            let same = |g: &CalibrationGroup| {
+                g.protocol == t.protocol
+                    && g.xi.map(f64::to_bits) == t.xi.map(f64::to_bits)
+                    && g.amplitude.to_bits() == t.amplitude.to_bits()
+            };
+            let steps = file.layout.steps(r) as f64;
+            match groups.iter_mut().find(|g| same(g)) {
+                Some(g) => {
+                    g.seconds += wall[r];
+                    g.steps += steps;
+                }
+                None => groups.push(CalibrationGroup {
+                    protocol: t.protocol,
+                    xi: t.xi,
+                    amplitude: t.amplitude,
+                    seconds: wall[r],
+                    steps,
+                }),
+            }
+        }
+        if rows == 0 {
+            return Err(InputError::new(
+                name,
+                "--calibrate",
+                "has no finished task to calibrate on",
+            )
+            .into());
+        }
+        Ok(Calibration {
+            path: name,
+            rows,
+            groups,
+        })
+    }
+
+    /// ms per step for task `t`, and whether it matched a group exactly: the group of the same
+    /// protocol, ξ and amplitude; else, of the groups of its protocol and ξ, the one of the
+    /// nearest amplitude on a log scale; else the mean over its protocol (Σ seconds / Σ steps).
+    /// None if the file has no finished task of the protocol.
+    pub fn ms_per_step(&self, t: &crate::simulate::Task) -> Option<(f64, bool)> {
+        let ms = |g: &CalibrationGroup| 1000.0 * g.seconds / g.steps;
+        let of_xi: Vec<&CalibrationGroup> = self
+            .groups
+            .iter()
+            .filter(|g| {
+                g.protocol == t.protocol && g.xi.map(f64::to_bits) == t.xi.map(f64::to_bits)
+            })
+            .collect();
+        if let Some(g) = of_xi
+            .iter()
+            .find(|g| g.amplitude.to_bits() == t.amplitude.to_bits())
+        {
+            return Some((ms(g), true));
+        }
+        let dist = |g: &&&CalibrationGroup| (g.amplitude / t.amplitude).ln().abs();
+        if let Some(g) = of_xi.iter().min_by(|a, b| dist(a).total_cmp(&dist(b))) {
+            return Some((ms(g), false));
+        }
+        let (sec, st) = self
+            .groups
+            .iter()
+            .filter(|g| g.protocol == t.protocol)
+            .fold((0.0, 0.0), |(a, b), g| (a + g.seconds, b + g.steps));
+        (st > 0.0).then(|| (1000.0 * sec / st, false))
+    }
 }
 
 /// The memory line: what the largest task needs, and whether this machine has it.
