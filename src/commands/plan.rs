@@ -8,13 +8,15 @@ use crate::simulate::Protocol;
 use crate::sweep::job::LoadedJob;
 use std::fmt::Write as _;
 
-/// Recorded cost of one AQS step per particle, in microseconds, on one core of the reference
-/// machine (2-core Debian 12 VM; `configs/paper.toml`: N = 2048, φ = 0.95, ftol = 1e-12, warm
-/// start + Newton polish from 1e-5 with the lagged-factor CG). Source: the median of three
-/// `memsweep plan jobs/paper.toml --measure` (BENCHMARKS.md, "plan"). Used without `--measure`.
-pub const RECORDED_US_PER_PARTICLE_AQS_STEP: f64 = 2.97;
-/// The same for one AQRD step (ξ = 1, the job's first ξ; the same source).
-pub const RECORDED_US_PER_PARTICLE_AQRD_STEP: f64 = 2.26;
+/// Recorded cost of one AQS step per particle, in microseconds, on one core of the development
+/// machine (2-core Debian 12 VM, shared): the median task of the validation sweep
+/// (`jobs/validation.toml`, N = 2048, `configs/paper.toml` presets: branch continuation, FIRE
+/// and the Newton polish, invariant checks on), 9.4 ms per step over whole tasks, divided by
+/// N (docs/validation.md). Scaled linearly in N, which underestimates other N (the cost grows as
+/// N^1.9: BENCHMARKS.md, "Cost versus N"). Used without `--measure` or `--calibrate`.
+pub const RECORDED_US_PER_PARTICLE_AQS_STEP: f64 = 4.59;
+/// The same for one AQRD step: 11.0 ms per step in the median AQRD task of the validation sweep.
+pub const RECORDED_US_PER_PARTICLE_AQRD_STEP: f64 = 5.37;
 
 /// Cost of one quasistatic step at a job's N, per protocol, in milliseconds.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -93,7 +95,7 @@ pub fn plan(
         Some(c) => (c, source.to_string()),
         None => (
             StepCost::recorded(n),
-            format!("recorded {RECORDED_US_PER_PARTICLE_AQS_STEP} / {RECORDED_US_PER_PARTICLE_AQRD_STEP} µs per particle per AQS / AQRD step, scaled linearly to N = {n}; run with --measure for this machine"),
+            format!("recorded {RECORDED_US_PER_PARTICLE_AQS_STEP} / {RECORDED_US_PER_PARTICLE_AQRD_STEP} µs per particle per AQS / AQRD step, the validation sweep's median tasks, scaled linearly to N = {n}; run with --measure or --calibrate for this machine"),
         ),
     };
     let ms: Vec<f64> = job.tasks.iter().map(|t| cost.of(t.protocol)).collect();
