@@ -145,31 +145,33 @@ pub fn task_from_args(args: &RunArgs, config: &Config) -> Result<Task, InputErro
     })
 }
 
-/// Reads `--initial`: a memsweep .h5 file (a row's initial state or snapshot t) or the
-/// plain-text format of `model::snapshot`.
+/// Reads `--initial`: a memsweep .h5 file (a row's initial state or snapshot t), extended XYZ,
+/// or the plain-text format of `model::snapshot`. A text file is read once, for both the format
+/// test and the parse; an .h5 file only through HDF5.
 pub fn load_initial(
     path: &Path,
     snapshot: Option<&str>,
     row: Option<usize>,
 ) -> Result<Packing, CommandError> {
     let shown = path.display().to_string();
-    let is_h5 = is_hdf5_file(path, &shown)?;
-    let is_xyz = !is_h5 && is_extended_xyz(path);
-    if is_xyz {
-        return load_xyz_initial(path, snapshot, row, &shown);
+    if is_hdf5_file(path, &shown)? {
+        return load_h5_initial(path, snapshot.unwrap_or("initial"), row.unwrap_or(0), shown);
     }
-    if !is_h5 {
-        return load_text_initial(path, snapshot, row, &shown);
+    let text = crate::config::read_text(path);
+    if text.as_deref().is_ok_and(is_extended_xyz) {
+        load_xyz_initial(text, snapshot, row, &shown)
+    } else {
+        load_text_initial(text, snapshot, row, &shown)
     }
-    let snapshot = snapshot.unwrap_or("initial");
-    let row = row.unwrap_or(0);
-    load_h5_initial(path, snapshot, row, shown)
 }
 
-/// Whether `path` starts with the HDF5 signature; a missing or unreadable file is an input error.
+/// Whether `path` starts with the HDF5 signature (only its first 8 bytes are read); a missing
+/// or unreadable file is an input error.
 fn is_hdf5_file(path: &Path, shown: &str) -> Result<bool, CommandError> {
-    let is_h5 = std::fs::read(path)
-        .map(|b| b.starts_with(b"\x89HDF\r\n\x1a\n"))
+    use std::io::Read as _;
+    let mut head = Vec::with_capacity(8);
+    std::fs::File::open(path)
+        .and_then(|f| f.take(8).read_to_end(&mut head))
         .map_err(|e| {
             InputError::whole(
                 shown.to_string(),
@@ -180,21 +182,20 @@ fn is_hdf5_file(path: &Path, shown: &str) -> Result<bool, CommandError> {
                 },
             )
         })?;
-    Ok(is_h5)
+    Ok(head == b"\x89HDF\r\n\x1a\n")
 }
 
-/// Whether `path` looks like extended XYZ: a particle count, then a line with `Lattice=`.
-fn is_extended_xyz(path: &Path) -> bool {
-    std::fs::read_to_string(path).is_ok_and(|t| {
-        let mut l = t.lines();
-        l.next().is_some_and(|a| a.trim().parse::<usize>().is_ok())
-            && l.next().is_some_and(|b| b.contains("Lattice="))
-    })
+/// Whether `text` looks like extended XYZ: a particle count, then a line with `Lattice=`.
+fn is_extended_xyz(text: &str) -> bool {
+    let mut l = text.lines();
+    l.next().is_some_and(|a| a.trim().parse::<usize>().is_ok())
+        && l.next().is_some_and(|b| b.contains("Lattice="))
 }
 
-/// Reads an extended-XYZ `--initial`: its initial frame or snapshot t (`--initial-snapshot`).
+/// An extended-XYZ `--initial` (its text as read): its initial frame or snapshot t
+/// (`--initial-snapshot`).
 fn load_xyz_initial(
-    path: &Path,
+    text: Result<String, InputError>,
     snapshot: Option<&str>,
     row: Option<usize>,
     shown: &str,
@@ -212,17 +213,17 @@ fn load_xyz_initial(
         Some("initial") => Some("initial".to_string()),
         Some(t) => Some(format!("snapshot_{t}")),
     };
-    let text = crate::config::read_text(path)?;
     Ok(crate::model::xyz::parse_xyz(
-        &text,
+        &text?,
         which.as_deref(),
         shown,
     )?)
 }
 
-/// Reads a plain-text `--initial` (`model::snapshot`), refusing the .h5-only options.
+/// A plain-text `--initial` (`model::snapshot`; its text as read), refusing the .h5-only
+/// options.
 fn load_text_initial(
-    path: &Path,
+    text: Result<String, InputError>,
     snapshot: Option<&str>,
     row: Option<usize>,
     shown: &str,
@@ -241,8 +242,7 @@ fn load_text_initial(
             .into());
         }
     }
-    let text = crate::config::read_text(path)?;
-    Ok(parse_text(&text, shown)?)
+    Ok(parse_text(&text?, shown)?)
 }
 
 /// Reads an .h5 `--initial`: row `row`'s initial state or its snapshot `snapshot` (a cycle
