@@ -109,6 +109,20 @@ counts() {
     sed -n 's/^tasks: .* done \([0-9]*\), failed \([0-9]*\), running \([0-9]*\), pending \([0-9]*\).*/\1 \2 \3 \4/p'
 }
 done_at_least() { local c; c=$(counts "$1"); [[ -n $c ]] && (( ${c%% *} >= $2 )); }
+# Like done_at_least, and keeps a tally of the polls for a failure message: $polls, $poll_errors
+# (`memsweep status` could not read the file) and the last such error in $poll_error.
+polls=0 poll_errors=0 poll_error=
+done_at_least_tally() {
+  local out c
+  polls=$((polls + 1))
+  if out=$("$MEMSWEEP" status "$1" 2>&1); then
+    c=$(sed -n 's/^tasks: .* done \([0-9]*\),.*/\1/p' <<<"$out")
+    [[ -n $c ]] && ((c >= $2))
+  else
+    poll_errors=$((poll_errors + 1)) poll_error=$(tail -n 1 <<<"$out")
+    return 1
+  fi
+}
 identical() {  # identical NAME A B
   local out
   if out=$("$compare" "$2" "$3" 2>&1); then pass "$1" "bit-identical to $(basename "$3")"; else fail "$1" "$out"; fi
@@ -150,14 +164,32 @@ identical "tiny/sweep.sbatch mpirun -n 2" mpirun.h5 ref.h5
 # --- 2. pre-emption -----------------------------------------------------------------------
 # preempt NAME HOW LAUNCHER: HOW = usr1-batch | term-ranks | cancel
 preempt() {
-  local name=$1 how=$2 launcher=$3 out=$1.h5 id c0 c1 t0 dt st log
+  local name=$1 how=$2 launcher=$3 out=$1.h5 id c0 c1 t0 dt st log attempt p0
   say "pre-emption $name: $launcher, $how"
-  JOB=$term OUT=$out MEMSWEEP_LAUNCHER=$launcher submit -n 2 "$repo/slurm/sweep.sbatch"
-  id=$job_id log=memsweep-$job_id.out
-  if ! wait_for 60 done_at_least "$out" 3; then
-    fail "$name: got going" "no 3 tasks done within 60 s"; show_log "$log"; return
-  fi
-  c0=$(counts "$out")
+  # The check needs the signal to land while tasks are still pending: if the poll first sees the
+  # file when (almost) everything is done (a slow poll on a loaded machine; the whole run takes
+  # ~5 s), a drain cannot be observed. That attempt is cancelled, its file removed, and the run
+  # submitted again (3 attempts at most); no attempt is judged on a late signal.
+  for attempt in 1 2 3; do
+    polls=0 poll_errors=0 poll_error=
+    JOB=$term OUT=$out MEMSWEEP_LAUNCHER=$launcher submit -n 2 "$repo/slurm/sweep.sbatch"
+    id=$job_id log=memsweep-$job_id.out
+    if ! wait_for 60 done_at_least_tally "$out" 3; then
+      fail "$name: got going" "no 3 tasks done within 60 s ($polls polls, $poll_errors unreadable${poll_error:+: $poll_error})"
+      show_log "$log"; return
+    fi
+    c0=$(counts "$out")
+    read -r _ _ _ p0 <<<"${c0:-x x x 0}"
+    ((p0 >= 4)) && break
+    say "attempt $attempt: first seen at '$c0' (done failed running pending) after $polls polls ($poll_errors unreadable${poll_error:+: $poll_error}); too late to signal, again"
+    scancel "$id"
+    wait_for 30 is_final "$id" || true
+    rm -f "$out"
+    if ((attempt == 3)); then
+      fail "$name: signal while tasks pend" "3 attempts, the file first seen when too few tasks were left"
+      return
+    fi
+  done
   t0=$SECONDS
   case $how in
     usr1-batch) scancel --batch --signal=USR1 "$id" ;;
@@ -216,10 +248,25 @@ preempt term-srun-term term-ranks srun
 preempt term-srun-cancel cancel srun
 
 say "pre-emption term-array: 2 shards + merge, SIGUSR1 to shard 0"
-ids=$("$repo/slurm/submit-array.sh" "$term" tarr 2 2>/dev/null)
-read -r tarr_id tmerge_id <<<"$ids"
-jobs_submitted+=("$tarr_id" "$tmerge_id")
-if wait_for 60 done_at_least tarr.0.h5 2; then
+# As in preempt: an attempt whose shard 0 is first seen with fewer than 4 tasks pending is
+# cancelled (both jobs) and submitted again, 3 attempts at most.
+for attempt in 1 2 3; do
+  polls=0 poll_errors=0 poll_error=
+  ids=$("$repo/slurm/submit-array.sh" "$term" tarr 2 2>/dev/null)
+  read -r tarr_id tmerge_id <<<"$ids"
+  jobs_submitted+=("$tarr_id" "$tmerge_id")
+  started=0
+  wait_for 60 done_at_least_tally tarr.0.h5 2 && started=1
+  c0=$(counts tarr.0.h5)
+  read -r _ _ _ p0 <<<"${c0:-x x x 0}"
+  ((started == 0 || p0 >= 4)) && break
+  say "attempt $attempt: shard 0 first seen at '$c0' after $polls polls ($poll_errors unreadable${poll_error:+: $poll_error}); too late to signal, again"
+  scancel "$tarr_id" "$tmerge_id"
+  wait_for 30 is_final "$tarr_id" || true
+  wait_for 30 is_final "$tmerge_id" || true
+  rm -f tarr.*.h5 tarr.h5
+done
+if ((started)); then
   t0=$SECONDS
   scancel --batch --signal=USR1 "${tarr_id}_0"
   if wait_for 30 is_pending "${tarr_id}_0"; then
@@ -233,7 +280,7 @@ if wait_for 60 done_at_least tarr.0.h5 2; then
     fail "term-array: shard 0 drained and requeued itself" "state $(jstate "${tarr_id}_0")"
   fi
 else
-  fail "term-array: got going" "no 2 tasks done in shard 0 within 60 s"
+  fail "term-array: got going" "no 2 tasks done in shard 0 within 60 s ($polls polls, $poll_errors unreadable${poll_error:+: $poll_error})"
 fi
 if wait_for 120 is_final "$tmerge_id" && [[ $(jstate "$tmerge_id") == COMPLETED ]]; then
   pass "term-array: merge ran after the rerun" "shard 0 restarts $(jfield "${tarr_id}_0" Restarts)"
