@@ -24,7 +24,17 @@ fn main() {
         let refreshed = d.fire.factor_cache.factorizations > f0;
         match r.method {
             Method::Continuation => cont.push((ms, refreshed, r.iterations)),
-            _ => fire.push((ms, r.iterations)),
+            _ => {
+                if std::env::var_os("STEP_COSTS_VERBOSE").is_some() {
+                    eprintln!(
+                        "FIRE step {s}: {ms:.2} ms, {} evaluations, {} Hessian products, {} factorizations",
+                        r.iterations,
+                        r.hessian_products,
+                        d.fire.factor_cache.factorizations - f0
+                    );
+                }
+                fire.push((ms, r.iterations))
+            }
         }
     }
     let med = |mut v: Vec<f64>| {

@@ -329,7 +329,7 @@ impl<'a> Preconditioner<'a> {
         }
         self.bf.apply(b, z);
         if self.bf.has_rattlers {
-            let contacts = ff.contacts(p);
+            let contacts = ff.contacts_touching(p, &self.rattler);
             let blocks = rattler_blocks(ff.potential, &contacts, &self.rattler);
             complete_step(&blocks, fx, fy, self.constraint, z);
         }

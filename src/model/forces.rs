@@ -116,6 +116,19 @@ impl ForceField {
 
     /// All contacts (ε > 0), in list order (i ascending).
     pub fn contacts(&mut self, p: &Packing) -> Vec<Contact> {
+        self.contacts_where(p, |_, _| true)
+    }
+
+    /// The contacts with at least one particle marked in `mask` (length N), in the order of
+    /// [`ForceField::contacts`]: the same values as filtering that list, without the distance
+    /// of every other pair (the corrector needs the rattlers' contacts at every iteration).
+    pub fn contacts_touching(&mut self, p: &Packing, mask: &[bool]) -> Vec<Contact> {
+        assert_eq!(mask.len(), p.n(), "one mask entry per particle");
+        self.contacts_where(p, |i, j| mask[i] || mask[j])
+    }
+
+    /// The contacts of the listed pairs (i, j) for which `keep(i, j)`, in list order.
+    fn contacts_where(&mut self, p: &Packing, keep: impl Fn(usize, usize) -> bool) -> Vec<Contact> {
         self.list.ensure(p);
         let l = &self.list;
         let g = p.strain;
@@ -123,6 +136,9 @@ impl ForceField {
         for i in 0..p.n() {
             for k in l.start()[i] as usize..l.start()[i + 1] as usize {
                 let j = l.partner()[k] as usize;
+                if !keep(i, j) {
+                    continue;
+                }
                 let dsx = p.sx[j] - p.sx[i] + l.shift()[k][0];
                 let dsy = p.sy[j] - p.sy[i] + l.shift()[k][1];
                 let dx = dsx + g * dsy;
@@ -507,6 +523,49 @@ mod tests {
                     assert_eq!(ev.contacts, rev.contacts, "{build} {law:?} n {n}");
                 }
             }
+        }
+    }
+
+    /// `contacts_touching` is `contacts` filtered to the pairs with a marked particle: the same
+    /// contacts, bit for bit, in the same order (the rattler blocks sum them in that order),
+    /// for an empty, a sparse and a full mask of a sheared random packing.
+    #[test]
+    fn contacts_touching_is_the_filtered_contact_list() {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
+        let n = 300;
+        let l = box_length(n, 0.92);
+        let p = Packing {
+            box_l: l,
+            strain: 0.21,
+            sx: (0..n).map(|_| rng.random::<f64>() * l).collect(),
+            sy: (0..n).map(|_| rng.random::<f64>() * l).collect(),
+            radius: Packing::bidisperse_radii(n),
+        };
+        let mut ff = ForceField::new(Potential::Hertz, 0.25);
+        let all = ff.contacts(&p);
+        assert!(all.len() > n, "{} contacts: too few to test", all.len());
+        let key = |c: &Contact| {
+            (
+                c.i,
+                c.j,
+                c.dx.to_bits(),
+                c.dy.to_bits(),
+                c.r.to_bits(),
+                c.sigma.to_bits(),
+            )
+        };
+        for mask in [
+            vec![false; n],
+            (0..n).map(|i| i % 7 == 3).collect::<Vec<_>>(),
+            vec![true; n],
+        ] {
+            let want: Vec<_> = all
+                .iter()
+                .filter(|c| mask[c.i] || mask[c.j])
+                .map(key)
+                .collect();
+            let got: Vec<_> = ff.contacts_touching(&p, &mask).iter().map(key).collect();
+            assert_eq!(got, want);
         }
     }
 }
