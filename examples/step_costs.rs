@@ -1,3 +1,9 @@
+//! Where the time of the 200 AQS steps of `memsweep bench` goes (the standard state, ftol 1e-13):
+//! the steps accepted by continuation with and without a renewal of the factor, and the FIRE
+//! steps (plastic events), with their medians (BENCHMARKS.md). `STEP_COSTS_VERBOSE=1` prints
+//! each FIRE step's time, force evaluations, Hessian products and factorizations.
+//!
+//!     cargo build --release --example step_costs && taskset -c 1 target/release/examples/step_costs
 use memsweep::drive::step::{Method, Mode};
 use memsweep::drive::Driver;
 use memsweep::simulate::initial_state;
