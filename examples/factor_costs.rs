@@ -18,29 +18,46 @@ fn main() {
     let reps = 20;
     let t = Instant::now();
     let mut contacts = Vec::new();
-    for _ in 0..reps { contacts = ff.contacts(&p); }
+    for _ in 0..reps {
+        contacts = ff.contacts(&p);
+    }
     let t_contacts = t.elapsed().as_secs_f64() / reps as f64;
     let n = p.n();
     let t = Instant::now();
     let mut r = Vec::new();
-    for _ in 0..reps { r = rattlers(n, &contacts); }
+    for _ in 0..reps {
+        r = rattlers(n, &contacts);
+    }
     let t_r = t.elapsed().as_secs_f64() / reps as f64;
     let t = Instant::now();
     let mut h = None;
-    for _ in 0..reps { h = Some(Hessian::new(ff.potential, n, &contacts, &r)); }
+    for _ in 0..reps {
+        h = Some(Hessian::new(ff.potential, n, &contacts, &r));
+    }
     let t_h = t.elapsed().as_secs_f64() / reps as f64;
     let h = h.unwrap();
     let t = Instant::now();
-    for _ in 0..reps { std::hint::black_box(HessianFactor::new(&h, &p)); }
+    for _ in 0..reps {
+        std::hint::black_box(HessianFactor::new(&h, &p));
+    }
     let t_f = t.elapsed().as_secs_f64() / reps as f64;
     let mut adjacency = vec![Vec::new(); n];
-    for c in &contacts { if c.i != c.j { adjacency[c.i].push(c.j); adjacency[c.j].push(c.i); } }
+    for c in &contacts {
+        if c.i != c.j {
+            adjacency[c.i].push(c.j);
+            adjacency[c.j].push(c.i);
+        }
+    }
     let t = Instant::now();
     let mut ord = Vec::new();
-    for _ in 0..reps { ord = nested_dissection(&p.real_positions_wrapped(), &adjacency); }
+    for _ in 0..reps {
+        ord = nested_dissection(&p.real_positions_wrapped(), &adjacency);
+    }
     let t_nd = t.elapsed().as_secs_f64() / reps as f64;
     let t = Instant::now();
-    for _ in 0..reps { std::hint::black_box(HessianFactor::with_order(&h, &p, &ord)); }
+    for _ in 0..reps {
+        std::hint::black_box(HessianFactor::with_order(&h, &p, &ord));
+    }
     let t_fo = t.elapsed().as_secs_f64() / reps as f64;
     println!("ms: contacts {:.3}, rattlers {:.3}, Hessian::new {:.3}, factor {:.3} (nested dissection {:.3}, factor with the order given {:.3})",
         t_contacts*1e3, t_r*1e3, t_h*1e3, t_f*1e3, t_nd*1e3, t_fo*1e3);
