@@ -303,6 +303,27 @@ fn b2_sub(a: B2, b: B2) -> B2 {
     [a[0] - b[0], a[1] - b[1], a[2] - b[2], a[3] - b[3]]
 }
 
+/// y_r ← y_r − L_ri y_i for the blocks (r, L_ri) of one column of L: the inner loop of the
+/// factorization, [`b2_sub`]`(y_r, `[`b2_mul`]`(L_ri, y_i))` in lane form. Entry t of the
+/// product is a·b + a'·b' with (a, a') = (L₀₀, L₀₁) for t < 2 and (L₁₀, L₁₁) for t ≥ 2, and
+/// (b, b') = (y₀ₜ, y₁ₜ) column t mod 2 of y_i: one 4-wide multiply of the broadcast pairs
+/// [L₀₀, L₀₀, L₁₀, L₁₀] · [y₀₀, y₀₁, y₀₀, y₀₁], one of [L₀₁, L₀₁, L₁₁, L₁₁] · [y₁₀, y₁₁, y₁₀,
+/// y₁₁], an add and a subtract per block — the same IEEE operations on the same operands as the
+/// block form, so the same bits (unit test), vectorized under AVX2.
+#[inline(always)]
+fn column_update(rows: &[u32], vals: &[B2], yi: B2, y: &mut [B2]) {
+    let bl = [yi[0], yi[1], yi[0], yi[1]];
+    let bh = [yi[2], yi[3], yi[2], yi[3]];
+    for (&r, a) in rows.iter().zip(vals) {
+        let yr = &mut y[r as usize];
+        let ae = [a[0], a[0], a[2], a[2]];
+        let ao = [a[1], a[1], a[3], a[3]];
+        for t in 0..4 {
+            yr[t] -= ae[t] * bl[t] + ao[t] * bh[t];
+        }
+    }
+}
+
 /// The factor's pieces in the form [`HessianFactor::from_block_columns`] takes, with the
 /// inertia of D.
 struct BlockFactor {
@@ -435,10 +456,7 @@ fn block_ldl_body(
             let yi = y[i];
             y[i] = [0.0; 4];
             let (p0, p1) = (lp[i], lp[i] + lnz[i]);
-            for p in p0..p1 {
-                let r = li[p] as usize;
-                y[r] = b2_sub(y[r], b2_mul(lx[p], yi));
-            }
+            column_update(&li[p0..p1], &lx[p0..p1], yi, &mut y);
             // L_ki = y_iᵀ D_i⁻¹ (D_i symmetric), D_k −= L_ki y_i.
             let lki = b2_mul(b2_transpose(yi), dinv_b[i]);
             dk = b2_sub(dk, b2_mul(lki, yi));
@@ -737,6 +755,50 @@ mod tests {
     /// definite matrix, shifted as the factorization shifts it): L (stored in f32: ≤ 1e-6 of
     /// max|L|, single-precision rounding 6e-8 with margin) and D (f64: 1e-9 relative, rounding
     /// in a different operation order on a well-conditioned matrix).
+    /// The lane form of the factorization's inner loop gives the bits of the block form
+    /// `y_r = b2_sub(y_r, b2_mul(L_ri, y_i))` (the one it replaced, 7cda151), in the AVX2 build
+    /// (where the CPU has it) and the baseline, on random blocks of distinct rows, columns of 0 to 37 blocks,
+    /// and magnitudes over 12 decades.
+    #[test]
+    fn column_update_is_bit_identical_to_the_block_form() {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(23);
+        #[cfg(target_arch = "x86_64")]
+        #[target_feature(enable = "avx2")]
+        fn update_avx2(rows: &[u32], vals: &[B2], yi: B2, y: &mut [B2]) {
+            column_update(rows, vals, yi, y)
+        }
+        let mut value = || {
+            let m: f64 = rng.random::<f64>() * 12.0 - 6.0;
+            (rng.random::<f64>() - 0.5) * 10f64.powf(m)
+        };
+        for len in [0usize, 1, 3, 8, 37] {
+            let nb = 40;
+            let y0: Vec<B2> = (0..nb)
+                .map(|_| [value(), value(), value(), value()])
+                .collect();
+            let vals: Vec<B2> = (0..len)
+                .map(|_| [value(), value(), value(), value()])
+                .collect();
+            let rows: Vec<u32> = (0..len).map(|k| ((k * 7) % nb) as u32).collect();
+            let yi = [value(), value(), value(), value()];
+            let mut want = y0.clone();
+            for (&r, &a) in rows.iter().zip(&vals) {
+                want[r as usize] = b2_sub(want[r as usize], b2_mul(a, yi));
+            }
+            let bits = |y: &[B2]| y.iter().flatten().map(|v| v.to_bits()).collect::<Vec<_>>();
+            let mut got = y0.clone();
+            column_update(&rows, &vals, yi, &mut got);
+            assert_eq!(bits(&got), bits(&want), "baseline, {len} blocks");
+            #[cfg(target_arch = "x86_64")]
+            if std::arch::is_x86_feature_detected!("avx2") {
+                let mut got = y0.clone();
+                // SAFETY: the CPU supports AVX2 (checked above).
+                unsafe { update_avx2(&rows, &vals, yi, &mut got) };
+                assert_eq!(bits(&got), bits(&want), "AVX2, {len} blocks");
+            }
+        }
+    }
+
     #[test]
     fn block_ldl_matches_scalar_sprs_ldl() {
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
