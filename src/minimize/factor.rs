@@ -749,16 +749,10 @@ mod tests {
         dense
     }
 
-    /// The block LDLᵀ against an independent implementation, `sprs-ldl`'s scalar LDL (Tim
-    /// Davis's algorithm on the 2N × 2N CSC matrix), in the same random particle order, on a
-    /// periodic triangular spring network with random stiffnesses (a Hessian-like positive
-    /// definite matrix, shifted as the factorization shifts it): L (stored in f32: ≤ 1e-6 of
-    /// max|L|, single-precision rounding 6e-8 with margin) and D (f64: 1e-9 relative, rounding
-    /// in a different operation order on a well-conditioned matrix).
     /// The lane form of the factorization's inner loop gives the bits of the block form
     /// `y_r = b2_sub(y_r, b2_mul(L_ri, y_i))` (the one it replaced, 7cda151), in the AVX2 build
-    /// (where the CPU has it) and the baseline, on random blocks of distinct rows, columns of 0 to 37 blocks,
-    /// and magnitudes over 12 decades.
+    /// (where the CPU has it) and the baseline: random blocks over 12 decades of magnitude,
+    /// columns of 0 to 37 blocks in distinct rows.
     #[test]
     fn column_update_is_bit_identical_to_the_block_form() {
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(23);
@@ -799,6 +793,12 @@ mod tests {
         }
     }
 
+    /// The block LDLᵀ against an independent implementation, `sprs-ldl`'s scalar LDL (Tim
+    /// Davis's algorithm on the 2N × 2N CSC matrix), in the same random particle order, on a
+    /// periodic triangular spring network with random stiffnesses (a Hessian-like positive
+    /// definite matrix, shifted as the factorization shifts it): L (stored in f32: ≤ 1e-6 of
+    /// max|L|, single-precision rounding 6e-8 with margin) and D (f64: 1e-9 relative, rounding
+    /// in a different operation order on a well-conditioned matrix).
     #[test]
     fn block_ldl_matches_scalar_sprs_ldl() {
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
