@@ -51,6 +51,10 @@ fn main() {
     let refr: Vec<f64> = cont.iter().filter(|x| x.1).map(|x| x.0).collect();
     println!("continuation steps: {} ({} without a refactorization: median {:.2} ms, {} with one: median {:.2} ms), evaluations median {}", cont.len(), plain.len(), med(plain.clone()), refr.len(), if refr.is_empty() {0.0} else {med(refr.clone())}, { let mut e: Vec<u64> = cont.iter().map(|x| x.2).collect(); e.sort(); e[e.len()/2] });
     println!(
+        "branch ends cross-checked by FIRE: {}, of which another minimum: {}",
+        d.counts.branch_checks, d.counts.branch_diverted
+    );
+    println!(
         "FIRE steps: {} median {:.2} ms, total {:.0} ms of {:.0}",
         fire.len(),
         med(fire.iter().map(|x| x.0).collect()),

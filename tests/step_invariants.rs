@@ -9,7 +9,9 @@
 //! * the reversal case: the pre-avalanche state, still a local minimum at the reversed strain,
 //!   is rejected by the energy balance although the minimum check alone would accept it;
 //! * the inertia of `BranchFactor` (Sylvester, with Haynsworth's correction for the AQRD
-//!   constraint) equals the dense count of negative modes on indefinite Hessians.
+//!   constraint) equals the dense count of negative modes on indefinite Hessians;
+//! * at the end of a branch, where the affine state has left the branch's basin one step before
+//!   the branch ends, the presets take the stress drop where plain FIRE takes it.
 
 mod common;
 use common::*;
@@ -546,4 +548,49 @@ fn a_limit_cycle_with_a_rattler_repeats_to_the_floor() {
         r.msd
     );
     assert_eq!((r.lock.period, r.lock.cycle), (1, 2.0));
+}
+
+/// The end of a branch (docs/physics.md §12): on the seed-0 ramp of the small preset (job seed
+/// 2026), step 190 (γ = 0.0190) is one where the branch's minimum still exists (the
+/// continuation alone lands there, σ = 1.150e-4) but its barrier is below the energy of the
+/// affine step, so plain FIRE from the affine state takes the stress drop (σ = 4.593e-5). The
+/// presets must take it there too: σ equal to plain FIRE's from the same state to 1e-9 (the
+/// two minima differ by 7e-5; the same minimum reached by two minimizers agrees to ~1e-12 at
+/// ftol 1e-12), the step diverted by the guard, and the state a minimum by the dense spectrum.
+#[test]
+fn the_presets_take_a_drop_where_plain_fire_takes_it() {
+    let c = config("configs/small.toml");
+    let (p0, _) = initial_state(&c, 2026, 0, None).expect("initial state");
+    let mode = Mode::Aqs {
+        strain_step: 1e-4,
+        strain_offset: 0.0,
+    };
+    let mut d = Driver::from_config(&c, p0, mode);
+    d.relax(None).expect("relax");
+    for s in 1..190 {
+        d.step_to(s, None).expect("step");
+    }
+    let mut plain = d.clone();
+    plain.options.continuation = false;
+    plain.fire.params.polish_below = 0.0;
+    let reference = plain.step_to(190, None).expect("plain FIRE step");
+    let r = d.step_to(190, None).expect("presets step");
+    assert!(
+        (r.stress - reference.stress).abs() < 1e-9,
+        "presets σ = {:e}, plain FIRE σ = {:e}",
+        r.stress,
+        reference.stress
+    );
+    assert!(
+        reference.stress < 6e-5,
+        "plain FIRE should take the drop here (σ = {:e})",
+        reference.stress
+    );
+    assert_eq!(d.counts.branch_diverted, 1, "{:?}", d.counts);
+    let (ev, mean_diag) = dense_relaxation_spectrum(&d.packing, None);
+    assert!(
+        ev[0] > -1e-8 * mean_diag,
+        "lowest relaxation eigenvalue {:e} (mean stiffness {mean_diag:e})",
+        ev[0]
+    );
 }

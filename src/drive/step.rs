@@ -32,6 +32,18 @@
 //!
 //! A step that violates either is redone from x_a by plain FIRE (no polish, no continuation) and
 //! counted (`steps_redone`); if plain FIRE violates too, the task fails naming the step.
+//!
+//! **The end of a branch** (docs/physics.md §12). A step's minimum is the one whose basin
+//! contains x_a. Just before a saddle-node at γ_c the branch's minimum still exists, but its
+//! barrier vanishes as (γ_c − γ)^{3/2}. Once it is below the energy that the affine step puts
+//! in, the gradient flow and plain FIRE from x_a leave the basin one step before the branch
+//! ends. The continuation, whose first step is the tangent, and a Newton polish from
+//! max|F| < 1e-5 both land on the branch's minimum instead. So the driver tracks the softest
+//! mode of the accepted states: a few preconditioned inverse iterations with the kept factor at
+//! every step, and its curvature vᵀHv. A saddle-node shows as that curvature falling, as
+//! √(γ_c − γ). A continued step whose curvature falls below [`SOFTENING_RATIO`] of the previous
+//! step's is cross-checked by plain FIRE from x_a. FIRE's result is taken if it is another
+//! minimum (counted in `branch_diverted`); otherwise the continued state stands.
 
 use super::field::Pattern;
 use crate::config::Config;
@@ -128,6 +140,11 @@ pub struct StepCounts {
     pub redone: u64,
     /// Steps accepted from the branch continuation.
     pub continued: u64,
+    /// Continued steps cross-checked by FIRE from the affine state because the branch's softest
+    /// mode softened fast (a saddle-node ahead: module doc, "The end of a branch").
+    pub branch_checks: u64,
+    /// Of those, the steps where FIRE reached another minimum, whose result was taken.
+    pub branch_diverted: u64,
 }
 
 /// A packing being driven.
@@ -146,7 +163,20 @@ pub struct Driver {
     /// The non-affine change of the reduced positions in the last step and its increment, kept
     /// only when that step was accepted by continuation (elastic: the secant predictor).
     last_elastic: Option<(Vec<f64>, Vec<f64>, i64)>,
+    /// The tracked softest mode of the accepted states (interleaved, unit norm) and its
+    /// curvature at the last accepted state (module doc, "The end of a branch").
+    soft: Option<(Vec<f64>, f64)>,
 }
+
+/// A continued step is cross-checked by FIRE when the curvature of the softest mode falls below
+/// this fraction of the previous step's: near a saddle-node at γ_c it falls as √(γ_c − γ), so
+/// the last steps before γ_c fall by this much or more.
+pub const SOFTENING_RATIO: f64 = 0.8;
+/// Two states are the same minimum if no particle is farther apart than this (real units;
+/// distinct minima of a step differ by the non-affine displacement of an event, ≳ 1e-3).
+pub const SAME_MINIMUM: f64 = 1e-6;
+/// Preconditioned inverse iterations per step that track the softest mode.
+const SOFT_MODE_ITERATIONS: usize = 2;
 
 /// A candidate state of a step, before its checks.
 struct Candidate {
@@ -171,6 +201,7 @@ impl Driver {
             energy: None,
             affine: (Vec::new(), Vec::new()),
             last_elastic: None,
+            soft: None,
         }
     }
 
@@ -282,8 +313,18 @@ impl Driver {
         let delta = position - self.position;
         self.drive_affinely(position, delta);
         let (candidate, affine_energy) = self.relax_candidate(delta, stop)?;
+        let (candidate, curvature) = self.guard_branch_end(candidate, stop)?;
         let work = affine_energy - previous_energy;
         let accepted = self.accept(candidate, affine_energy, stop)?;
+        if self.options.continuation {
+            let c = match curvature {
+                Some(c) if accepted.method == Method::Continuation => Some(c),
+                _ => self.soft_curvature(),
+            };
+            if let (Some(c), Some(soft)) = (c, self.soft.as_mut()) {
+                soft.1 = c;
+            }
+        }
         self.keep_elastic(&accepted, delta);
         self.energy = Some(accepted.stats.evaluation.energy);
         Ok(self.record(&accepted.stats, work, accepted.method))
@@ -589,6 +630,119 @@ impl Driver {
                 "{first}; redone with plain FIRE, which {second}"
             ))),
         }
+    }
+
+    /// The end of a branch (module doc): for a continued candidate, the curvature of the
+    /// tracked softest mode at its state; if it fell below [`SOFTENING_RATIO`] of the previous
+    /// step's, FIRE from the affine state decides: its result replaces the candidate if it is
+    /// another minimum. Returns the candidate and, if it is the continued one, its curvature.
+    fn guard_branch_end(
+        &mut self,
+        candidate: Candidate,
+        stop: Option<&AtomicBool>,
+    ) -> Result<(Candidate, Option<f64>), StepFailure> {
+        if candidate.method != Method::Continuation {
+            return Ok((candidate, None));
+        }
+        let previous = self.soft.as_ref().map(|s| s.1);
+        let curvature = self.soft_curvature();
+        let (Some(c), Some(p)) = (curvature, previous) else {
+            return Ok((candidate, curvature));
+        };
+        let softening = c < SOFTENING_RATIO * p; // false for NaN
+        if !softening {
+            return Ok((candidate, curvature));
+        }
+        self.counts.branch_checks += 1;
+        let kept = (self.packing.sx.clone(), self.packing.sy.clone());
+        let rattler = {
+            let contacts = self.ff.contacts(&self.packing);
+            crate::model::structure::rattlers(self.packing.n(), &contacts)
+        };
+        // Plain FIRE: a Newton polish from max|F| < 1e-5 lands on the branch's minimum too
+        // (module doc).
+        self.restore_affine();
+        let saved = self.fire.params;
+        self.fire.params.polish_below = 0.0;
+        let stats = self.minimize(stop);
+        self.fire.params = saved;
+        if stats.termination != Termination::Converged {
+            return Err(StepFailure::Minimization(stats));
+        }
+        if self.distance_to(&kept, &rattler) < SAME_MINIMUM {
+            self.packing.sx.copy_from_slice(&kept.0);
+            self.packing.sy.copy_from_slice(&kept.1);
+            return Ok((candidate, curvature));
+        }
+        self.counts.branch_diverted += 1;
+        let fire = Candidate {
+            stats,
+            method: Method::Fire,
+            needs_factor: true,
+        };
+        Ok((fire, None))
+    }
+
+    /// max_i |Δrᵢ| (real units) over the non-rattlers between the packing and the reduced
+    /// positions `other` (a rattler's position in its cage is not determined by the minimum).
+    fn distance_to(&self, other: &(Vec<f64>, Vec<f64>), rattler: &[bool]) -> f64 {
+        let g = self.packing.strain;
+        let p = &self.packing;
+        crate::model::sums::sticky_max((0..p.n()).filter(|&i| !rattler[i]).map(|i| {
+            let dy = p.sy[i] - other.1[i];
+            let dx = p.sx[i] - other.0[i] + g * dy;
+            dx * dx + dy * dy
+        }))
+        .sqrt()
+    }
+
+    /// Updates the tracked softest mode v at the current state by [`SOFT_MODE_ITERATIONS`]
+    /// preconditioned inverse iterations, v ← v − C (H v − ρ v) with ρ = vᵀHv and C the kept
+    /// factor's inverse (on the relaxation space), and returns its curvature vᵀHv there; None
+    /// without a factor. The start vector is a fixed pseudo-random one (deterministic).
+    fn soft_curvature(&mut self) -> Option<f64> {
+        let bf = self.fire.factor_cache.factor()?;
+        let n = self.packing.n();
+        let contacts = self.ff.contacts(&self.packing);
+        let rattler = crate::model::structure::rattlers(n, &contacts);
+        let mut h = crate::model::hessian::Hessian::new(self.ff.potential, n, &contacts, &rattler);
+        if let Some((cx, cy)) = constraint_of(&self.mode) {
+            h = h.with_direction(cx, cy);
+        }
+        let (v, _) = self.soft.get_or_insert_with(|| {
+            use rand::{RngExt, SeedableRng};
+            let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(0x50f7);
+            (
+                (0..2 * n).map(|_| rng.random::<f64>() - 0.5).collect(),
+                f64::NAN,
+            )
+        });
+        let (mut hv, mut z) = (vec![0.0; 2 * n], vec![0.0; 2 * n]);
+        let unit = |v: &mut Vec<f64>, h: &crate::model::hessian::Hessian| {
+            h.project(v);
+            let norm = crate::model::sums::dot(v, v).sqrt();
+            if norm > 0.0 && norm.is_finite() {
+                v.iter_mut().for_each(|x| *x /= norm);
+            }
+        };
+        for _ in 0..SOFT_MODE_ITERATIONS {
+            unit(v, &h);
+            h.apply(v, &mut hv);
+            h.project(&mut hv);
+            let rho = crate::model::sums::dot(v, &hv);
+            for k in 0..2 * n {
+                hv[k] -= rho * v[k];
+            }
+            bf.apply(&hv, &mut z);
+            for k in 0..2 * n {
+                v[k] -= z[k];
+            }
+        }
+        unit(v, &h);
+        h.apply(v, &mut hv);
+        h.project(&mut hv);
+        let c = crate::model::sums::dot(v, &hv);
+        c.is_finite().then_some(c)
     }
 
     /// Current position in units of the step.
