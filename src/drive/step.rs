@@ -669,17 +669,22 @@ impl Driver {
         if stats.termination != Termination::Converged {
             return Err(StepFailure::Minimization(stats));
         }
+        // Either way the step's cost includes both relaxations.
+        let evaluations = candidate.stats.iterations + stats.iterations;
         if self.distance_to(&kept, &rattler) < SAME_MINIMUM {
             self.packing.sx.copy_from_slice(&kept.0);
             self.packing.sy.copy_from_slice(&kept.1);
-            return Ok((candidate, curvature));
+            let mut kept = candidate;
+            kept.stats.iterations = evaluations;
+            return Ok((kept, curvature));
         }
         self.counts.branch_diverted += 1;
-        let fire = Candidate {
+        let mut fire = Candidate {
             stats,
             method: Method::Fire,
             needs_factor: true,
         };
+        fire.stats.iterations = evaluations;
         Ok((fire, None))
     }
 
