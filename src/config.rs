@@ -149,8 +149,9 @@ pub struct Minimizer {
     /// redone with plain FIRE, and if that violates too the task fails. On by default.
     pub check_invariants: bool,
     /// Newton–CG polish once max|F| falls below this value (0 = off, plain FIRE to ftol).
-    /// The polish converges to the same minimum FIRE is heading for (it only starts inside the
-    /// basin); see BENCHMARKS.md for the equivalence study.
+    /// Usually the polish converges to the minimum FIRE is heading for. Near a saddle-node it
+    /// can stop in a shallower minimum that FIRE would have left (docs/physics.md §12, "The
+    /// end of a branch"); see BENCHMARKS.md for the equivalence study.
     pub polish_below: f64,
     /// Inexact-Newton forcing η of the polish: each Newton step's CG stops at the relative
     /// residual max(0.1 ftol/max|F|, η max|F|) (0 = off: the first term only).
