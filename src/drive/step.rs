@@ -611,14 +611,7 @@ impl Driver {
         first: &str,
     ) -> Result<Candidate, StepFailure> {
         self.counts.redone += 1;
-        self.restore_affine();
-        let saved = self.fire.params;
-        self.fire.params.polish_below = 0.0;
-        let stats = self.minimize(stop);
-        self.fire.params = saved;
-        if stats.termination != Termination::Converged {
-            return Err(StepFailure::Minimization(stats));
-        }
+        let stats = self.plain_fire_from_affine(stop)?;
         let c = Candidate {
             stats,
             method: Method::Redone,
@@ -661,14 +654,7 @@ impl Driver {
         };
         // Plain FIRE: a Newton polish from max|F| < 1e-5 lands on the branch's minimum too
         // (module doc).
-        self.restore_affine();
-        let saved = self.fire.params;
-        self.fire.params.polish_below = 0.0;
-        let stats = self.minimize(stop);
-        self.fire.params = saved;
-        if stats.termination != Termination::Converged {
-            return Err(StepFailure::Minimization(stats));
-        }
+        let stats = self.plain_fire_from_affine(stop)?;
         // Either way the step's cost includes both relaxations.
         let evaluations = candidate.stats.iterations + stats.iterations;
         if self.distance_to(&kept, &rattler) < SAME_MINIMUM {
@@ -748,6 +734,22 @@ impl Driver {
         h.project(&mut hv);
         let c = crate::model::sums::dot(v, &hv);
         c.is_finite().then_some(c)
+    }
+
+    /// Plain FIRE (no polish) from the affine state x_a: the reference relaxation of a step.
+    fn plain_fire_from_affine(
+        &mut self,
+        stop: Option<&AtomicBool>,
+    ) -> Result<FireStats, StepFailure> {
+        self.restore_affine();
+        let saved = self.fire.params;
+        self.fire.params.polish_below = 0.0;
+        let stats = self.minimize(stop);
+        self.fire.params = saved;
+        if stats.termination != Termination::Converged {
+            return Err(StepFailure::Minimization(stats));
+        }
+        Ok(stats)
     }
 
     /// Current position in units of the step.
