@@ -49,8 +49,8 @@ use super::field::Pattern;
 use crate::config::Config;
 use crate::error::{SimError, Termination};
 use crate::minimize::branch::{
-    chord, project_force, BranchFactor, Chord, ChordStop, Reach, CHORD_REFRESH_ITERATIONS,
-    DISPLACEMENT_FACTOR,
+    chord, displacement2_where, project_force, state_hessian, BranchFactor, Chord, ChordStop,
+    Reach, CHORD_REFRESH_ITERATIONS, DISPLACEMENT_FACTOR,
 };
 use crate::minimize::newton::FactorCache;
 use crate::minimize::{Fire, FireStats, Residual};
@@ -313,17 +313,12 @@ impl Driver {
         let delta = position - self.position;
         self.drive_affinely(position, delta);
         let (candidate, affine_energy) = self.relax_candidate(delta, stop)?;
-        let (candidate, curvature) = self.guard_branch_end(candidate, stop)?;
+        let (candidate, tracked) = self.guard_branch_end(candidate, stop)?;
         let work = affine_energy - previous_energy;
         let accepted = self.accept(candidate, affine_energy, stop)?;
-        if self.options.continuation {
-            let c = match curvature {
-                Some(c) if accepted.method == Method::Continuation => Some(c),
-                _ => self.soft_curvature(),
-            };
-            if let (Some(c), Some(soft)) = (c, self.soft.as_mut()) {
-                soft.1 = c;
-            }
+        if self.options.continuation && !(tracked && accepted.method == Method::Continuation) {
+            // The recorded curvature must be the accepted state's.
+            self.soft_curvature();
         }
         self.keep_elastic(&accepted, delta);
         self.energy = Some(accepted.stats.evaluation.energy);
@@ -628,23 +623,24 @@ impl Driver {
     /// The end of a branch (module doc): for a continued candidate, the curvature of the
     /// tracked softest mode at its state; if it fell below [`SOFTENING_RATIO`] of the previous
     /// step's, FIRE from the affine state decides: its result replaces the candidate if it is
-    /// another minimum. Returns the candidate and, if it is the continued one, its curvature.
+    /// another minimum. Returns the candidate and whether the recorded curvature is its state's.
     fn guard_branch_end(
         &mut self,
         candidate: Candidate,
         stop: Option<&AtomicBool>,
-    ) -> Result<(Candidate, Option<f64>), StepFailure> {
+    ) -> Result<(Candidate, bool), StepFailure> {
         if candidate.method != Method::Continuation {
-            return Ok((candidate, None));
+            return Ok((candidate, false));
         }
         let previous = self.soft.as_ref().map(|s| s.1);
         let curvature = self.soft_curvature();
+        let tracked = curvature.is_some();
         let (Some(c), Some(p)) = (curvature, previous) else {
-            return Ok((candidate, curvature));
+            return Ok((candidate, tracked));
         };
         let softening = c < SOFTENING_RATIO * p; // false for NaN
         if !softening {
-            return Ok((candidate, curvature));
+            return Ok((candidate, tracked));
         }
         self.counts.branch_checks += 1;
         let kept = (self.packing.sx.clone(), self.packing.sy.clone());
@@ -662,7 +658,7 @@ impl Driver {
             self.packing.sy.copy_from_slice(&kept.1);
             let mut kept = candidate;
             kept.stats.iterations = evaluations;
-            return Ok((kept, curvature));
+            return Ok((kept, true));
         }
         self.counts.branch_diverted += 1;
         let mut fire = Candidate {
@@ -671,36 +667,24 @@ impl Driver {
             needs_factor: true,
         };
         fire.stats.iterations = evaluations;
-        Ok((fire, None))
+        Ok((fire, false))
     }
 
     /// max_i |Δrᵢ| (real units) over the non-rattlers between the packing and the reduced
     /// positions `other` (a rattler's position in its cage is not determined by the minimum).
     fn distance_to(&self, other: &(Vec<f64>, Vec<f64>), rattler: &[bool]) -> f64 {
-        let g = self.packing.strain;
-        let p = &self.packing;
-        crate::model::sums::sticky_max((0..p.n()).filter(|&i| !rattler[i]).map(|i| {
-            let dy = p.sy[i] - other.1[i];
-            let dx = p.sx[i] - other.0[i] + g * dy;
-            dx * dx + dy * dy
-        }))
-        .sqrt()
+        displacement2_where(&self.packing, other, |i| !rattler[i]).sqrt()
     }
 
     /// Updates the tracked softest mode v at the current state by [`SOFT_MODE_ITERATIONS`]
     /// preconditioned inverse iterations, v ← v − C (H v − ρ v) with ρ = vᵀHv and C the kept
-    /// factor's inverse (on the relaxation space), and returns its curvature vᵀHv there; None
-    /// without a factor. The start vector is a fixed pseudo-random one (deterministic).
+    /// factor's inverse (on the relaxation space), and records and returns its curvature vᵀHv
+    /// there; None without a factor (or if not finite: the recorded one stays). The start vector is a fixed pseudo-random one (deterministic).
     fn soft_curvature(&mut self) -> Option<f64> {
         let bf = self.fire.factor_cache.factor()?;
         let n = self.packing.n();
-        let contacts = self.ff.contacts(&self.packing);
-        let rattler = crate::model::structure::rattlers(n, &contacts);
-        let mut h = crate::model::hessian::Hessian::new(self.ff.potential, n, &contacts, &rattler);
-        if let Some((cx, cy)) = constraint_of(&self.mode) {
-            h = h.with_direction(cx, cy);
-        }
-        let (v, _) = self.soft.get_or_insert_with(|| {
+        let (h, _, _) = state_hessian(&self.packing, &mut self.ff, constraint_of(&self.mode));
+        let (v, curvature) = self.soft.get_or_insert_with(|| {
             use rand::{RngExt, SeedableRng};
             let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(0x50f7);
             (
@@ -733,6 +717,9 @@ impl Driver {
         h.apply(v, &mut hv);
         h.project(&mut hv);
         let c = crate::model::sums::dot(v, &hv);
+        if c.is_finite() {
+            *curvature = c;
+        }
         c.is_finite().then_some(c)
     }
 

@@ -89,12 +89,7 @@ impl BranchFactor {
         ff: &mut ForceField,
         constraint: Option<(&[f64], &[f64])>,
     ) -> Option<BranchFactor> {
-        let contacts = ff.contacts(p);
-        let rattler = rattlers(p.n(), &contacts);
-        let mut h = Hessian::new(ff.potential, p.n(), &contacts, &rattler);
-        if let Some((cx, cy)) = constraint {
-            h = h.with_direction(cx, cy);
-        }
+        let (h, _, rattler) = state_hessian(p, ff, constraint);
         BranchFactor::new(h, p, &rattler)
     }
 
@@ -141,6 +136,22 @@ impl BranchFactor {
         }
         self.h.project(z);
     }
+}
+
+/// The Hessian of `p` on its relaxation space: the rattlers of its current contacts removed,
+/// and ⊥ `constraint` for AQRD; with those contacts and the rattler mask.
+pub fn state_hessian(
+    p: &Packing,
+    ff: &mut ForceField,
+    constraint: Option<(&[f64], &[f64])>,
+) -> (Hessian, Vec<crate::model::Contact>, Vec<bool>) {
+    let contacts = ff.contacts(p);
+    let rattler = rattlers(p.n(), &contacts);
+    let mut h = Hessian::new(ff.potential, p.n(), &contacts, &rattler);
+    if let Some((cx, cy)) = constraint {
+        h = h.with_direction(cx, cy);
+    }
+    (h, contacts, rattler)
 }
 
 /// Why the corrector stopped.
@@ -464,10 +475,19 @@ fn secant_search(
 /// max_i |Δrᵢ|² of `p` from the reduced positions `origin`, in real coordinates: Δy = Δs_y,
 /// Δx = Δs_x + γΔs_y.
 fn displacement2(p: &Packing, origin: &(Vec<f64>, Vec<f64>)) -> f64 {
+    displacement2_where(p, origin, |_| true)
+}
+
+/// [`displacement2`] over the particles i with `keep(i)`.
+pub(crate) fn displacement2_where(
+    p: &Packing,
+    origin: &(Vec<f64>, Vec<f64>),
+    keep: impl Fn(usize) -> bool,
+) -> f64 {
     let n = p.n();
     let (start_x, start_y) = (&origin.0, &origin.1);
     let g = p.strain;
-    crate::model::sums::sticky_max((0..n).map(|i| {
+    crate::model::sums::sticky_max((0..n).filter(|&i| keep(i)).map(|i| {
         let dy = p.sy[i] - start_y[i];
         let dx = p.sx[i] - start_x[i] + g * dy;
         dx * dx + dy * dy

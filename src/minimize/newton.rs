@@ -26,7 +26,6 @@
 
 use super::branch::{project_force as project, BranchFactor};
 use crate::model::hessian::Hessian;
-use crate::model::structure::rattlers;
 use crate::model::{ForceField, Packing};
 
 /// Newton steps per polish attempt (damped steps near an instability need more than the
@@ -290,12 +289,7 @@ fn newton_step(
 ) -> Option<Vec<f64>> {
     let (fx, fy) = forces;
     let n = p.n();
-    let contacts = ff.contacts(p);
-    let rattler = rattlers(n, &contacts);
-    let mut h = Hessian::new(ff.potential, n, &contacts, &rattler);
-    if let Some((cx, cy)) = constraint {
-        h = h.with_direction(cx, cy);
-    }
+    let (h, contacts, rattler) = super::branch::state_hessian(p, ff, constraint);
     let b: Vec<f64> = (0..n).flat_map(|i| [fx[i], fy[i]]).collect();
     // Aim one step below ftol in the linear part (the quadratic part shrinks with |F|²),
     // or, inexactly, at η |F| when that is looser.

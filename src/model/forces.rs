@@ -340,6 +340,19 @@ mod tests {
     use crate::model::packing::box_length;
     use rand::{RngExt, SeedableRng};
 
+    /// N bidisperse disks at uniformly random positions in the box of packing fraction `phi`,
+    /// sheared to `strain`.
+    fn random_packing(rng: &mut impl rand::Rng, n: usize, phi: f64, strain: f64) -> Packing {
+        let l = box_length(n, phi);
+        Packing {
+            box_l: l,
+            strain,
+            sx: (0..n).map(|_| rng.random::<f64>() * l).collect(),
+            sy: (0..n).map(|_| rng.random::<f64>() * l).collect(),
+            radius: Packing::bidisperse_radii(n),
+        }
+    }
+
     /// The pair law compiled for AVX2, for the comparison below.
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2")]
@@ -485,14 +498,7 @@ mod tests {
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
         let mut scratch = Scratch::default();
         for n in [600usize, 64, 100, 256] {
-            let l = box_length(n, 0.9);
-            let p = Packing {
-                box_l: l,
-                strain: 0.37,
-                sx: (0..n).map(|_| rng.random::<f64>() * l).collect(),
-                sy: (0..n).map(|_| rng.random::<f64>() * l).collect(),
-                radius: Packing::bidisperse_radii(n),
-            };
+            let p = random_packing(&mut rng, n, 0.9, 0.37);
             let mut list = NeighborList::new(0.25);
             list.build(&p);
             assert!(
@@ -533,14 +539,7 @@ mod tests {
     fn contacts_touching_is_the_filtered_contact_list() {
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
         let n = 300;
-        let l = box_length(n, 0.92);
-        let p = Packing {
-            box_l: l,
-            strain: 0.21,
-            sx: (0..n).map(|_| rng.random::<f64>() * l).collect(),
-            sy: (0..n).map(|_| rng.random::<f64>() * l).collect(),
-            radius: Packing::bidisperse_radii(n),
-        };
+        let p = random_packing(&mut rng, n, 0.92, 0.21);
         let mut ff = ForceField::new(Potential::Hertz, 0.25);
         let all = ff.contacts(&p);
         assert!(all.len() > n, "{} contacts: too few to test", all.len());
