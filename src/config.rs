@@ -148,10 +148,11 @@ pub struct Minimizer {
     /// factor) — checked after every Newton polish and every refactorization; a violation is
     /// redone with plain FIRE, and if that violates too the task fails. On by default.
     pub check_invariants: bool,
-    /// Newton–CG polish once max|F| falls below this value (0 = off, plain FIRE to ftol).
-    /// Usually the polish converges to the minimum FIRE is heading for. Near a saddle-node it
-    /// can stop in a shallower minimum that FIRE would have left (docs/physics.md §12, "The
-    /// end of a branch"); see BENCHMARKS.md for the equivalence study.
+    /// Newton–CG polish once max|F| falls below this value (0 = off, plain FIRE to ftol; off in
+    /// the presets). The polish drops the energy FIRE still carries at that point, above the
+    /// minimum Newton converges to; where that is more than a barrier to a lower minimum, FIRE
+    /// would have gone on and the polish ends the avalanche early (docs/physics.md §12, "The
+    /// Newton polish"; BENCHMARKS.md, the equivalence study).
     pub polish_below: f64,
     /// Inexact-Newton forcing η of the polish: each Newton step's CG stops at the relative
     /// residual max(0.1 ftol/max|F|, η max|F|) (0 = off: the first term only).

@@ -11,7 +11,9 @@
 //! * the inertia of `BranchFactor` (Sylvester, with Haynsworth's correction for the AQRD
 //!   constraint) equals the dense count of negative modes on indefinite Hessians;
 //! * at the end of a branch, where the affine state has left the branch's basin one step before
-//!   the branch ends, the presets take the stress drop where plain FIRE takes it.
+//!   the branch ends, the presets take the stress drop where plain FIRE takes it;
+//! * in an avalanche that passes a shallow minimum, the presets (whose plastic steps are plain
+//!   FIRE) end where plain FIRE ends, where a Newton polish would have stopped early.
 
 mod common;
 use common::*;
@@ -533,8 +535,13 @@ fn drops_do_not_depend_on_ftol() {
 /// the rattler's equilibrium is degenerate, and the corrector's rattler steps use its current
 /// contacts, which have no component along the degenerate directions, so its end point does not
 /// depend on the solver's path. This task (N = 256, AQS γmax = 0.03, job seed 2026, seed 4: one
-/// rattler at the end) showed MSD(t, t−1) of 1e-13 … 1e-10 after locking when the rattler's
-/// steps used the stiffness of the factor's older state; plain FIRE: ≤ 3e-21 from cycle 2 on.
+/// rattler at the end) showed MSD(t, t−1) of 1e-13 … 1e-10 in every cycle after locking when the
+/// rattler's steps used the stiffness of the factor's older state; plain FIRE: ≤ 3e-21 from
+/// cycle 2 on. The state that ends a cycle is determined only to about ftol/λ_min along its
+/// softest mode (1e-12 / 2.2e-4 ≈ 4.5e-9, whose square is 2e-17), and a rattler's place in its
+/// cage not at all, so the first cycle after locking may differ by up to that (the presets:
+/// 7.6e-19, the rattler moving 1.4e-8); every later one must repeat to the floor of plain FIRE
+/// (1e-20, ten times the largest of these cycles).
 #[test]
 fn a_limit_cycle_with_a_rattler_repeats_to_the_floor() {
     let c = config("configs/small.toml");
@@ -542,8 +549,9 @@ fn a_limit_cycle_with_a_rattler_repeats_to_the_floor() {
     t.job_seed = 2026;
     let r = memsweep::simulate::simulate(&c, &t).unwrap();
     assert!(r.end.rattlers >= 1, "the case needs a rattler");
+    assert!(r.msd[1] < 2e-17, "MSD(2, 1): {:?}", r.msd);
     assert!(
-        r.msd[1..].iter().all(|&m| m < 1e-20),
+        r.msd[2..].iter().all(|&m| m < 1e-20),
         "MSD after locking: {:?}",
         r.msd
     );
@@ -592,5 +600,61 @@ fn the_presets_take_a_drop_where_plain_fire_takes_it() {
         ev[0] > -1e-8 * mean_diag,
         "lowest relaxation eigenvalue {:e} (mean stiffness {mean_diag:e})",
         ev[0]
+    );
+}
+
+/// The avalanche of step 1610 of an AQRD task of the equivalence study (ξ = 2, ũmax/L = 0.02,
+/// seed 2, job seed 2026, N = 256; BENCHMARKS.md, "The Newton polish ends avalanches early"):
+/// FIRE from the affine state has max|F| < 1e-5 after 28 iterations, 1.8e-5 above a shallow
+/// minimum whose barrier to a lower one is at most 4.7e-6, and goes on over it (σ̃ = 2.832e-4).
+/// A Newton polish started there stops in the shallow minimum (σ̃ = −1.448e-4). The presets must
+/// end where plain FIRE ends: σ̃ equal within 1e-9 (the two minima differ by 4.3e-4; one minimum
+/// reached by two minimizers agrees to ~1e-11 at ftol 1e-12). The same step with the polish
+/// switched on must land elsewhere: otherwise the case no longer tests anything.
+#[test]
+fn the_presets_end_an_avalanche_where_plain_fire_ends_it() {
+    let c = config("configs/small.toml");
+    let task = Task {
+        id: 0,
+        protocol: Protocol::Aqrd,
+        xi: Some(2.0),
+        amplitude: 0.02,
+        seed: 2,
+        job_seed: 2026,
+    };
+    let (p0, _) = initial_state(&c, task.job_seed, task.seed, None).expect("initial state");
+    let mut ff = c.force_field();
+    let pattern = task_pattern(&c, &task, &p0, &mut ff);
+    let mode = Mode::Aqrd {
+        step: c.drive.displacement_step * p0.box_l,
+        pattern,
+    };
+    let schedule = Schedule::new(200, c.drive.cycles);
+    let mut d = Driver::from_config(&c, p0, mode);
+    d.relax(None).expect("relax");
+    for s in 1..1610 {
+        d.step_to(schedule.position(s), None).expect("step");
+    }
+    let target = schedule.position(1610);
+    let mut plain = d.clone();
+    plain.options.continuation = false;
+    plain.fire.params.polish_below = 0.0;
+    let reference = plain.step_to(target, None).expect("plain FIRE step");
+    let mut polished = d.clone();
+    polished.fire.params.polish_below = 1e-5;
+    let early = polished.step_to(target, None).expect("polished step");
+    let r = d.step_to(target, None).expect("presets step");
+    assert_eq!(r.method, Method::Fire, "step 1610 is a plastic step");
+    assert!(
+        (r.stress - reference.stress).abs() < 1e-9,
+        "presets σ̃ = {:e}, plain FIRE σ̃ = {:e}",
+        r.stress,
+        reference.stress
+    );
+    assert!(
+        (early.stress - reference.stress).abs() > 1e-4,
+        "with the polish: σ̃ = {:e}, plain FIRE σ̃ = {:e}",
+        early.stress,
+        reference.stress
     );
 }

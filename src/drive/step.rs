@@ -10,7 +10,8 @@
 //!    of the last verified minimum: the tangent of the current branch, then corrections. It is
 //!    accepted only if it contracts at every iteration (an elastic step on the branch).
 //! 2. Otherwise (a plastic event, or continuation off) FIRE 2.0 from x_a, with the Newton
-//!    polish of `[minimizer] polish_below` inside the new basin.
+//!    polish of `[minimizer] polish_below` where that is on (off in the presets: it can end an
+//!    avalanche early, docs/physics.md §12).
 //!
 //! **What every accepted step satisfies** (`[minimizer] check_invariants`, on by default):
 //! * energy balance: U(k) − U(k−1) ≤ W(k) + τ. The drive moves the packing affinely at fixed

@@ -113,6 +113,11 @@ impl Fire {
         Fire::new(FireParams::from_config(m))
     }
 
+    /// The velocities at the end of the last minimization (FIRE's unit masses).
+    pub fn velocities(&self) -> (&[f64], &[f64]) {
+        (&self.vx, &self.vy)
+    }
+
     pub fn new(params: FireParams) -> Fire {
         Fire {
             params,
