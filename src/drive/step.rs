@@ -35,18 +35,20 @@
 //! counted (`steps_redone`); if plain FIRE violates too, the task fails naming the step.
 //!
 //! **The end of a branch** (docs/physics.md §12). A step's minimum is the one whose basin
-//! contains x_a. Just before a saddle-node at γ_c the branch's minimum still exists, but its
-//! barrier vanishes as (γ_c − γ)^{3/2}. Once it is below the energy that the affine step puts
-//! in, the gradient flow and plain FIRE from x_a leave the basin one step before the branch
-//! ends. The continuation, whose first step is the tangent, and a Newton polish from
-//! max|F| < 1e-5 both land on the branch's minimum instead. So the driver tracks the softest
-//! mode of the accepted states: a few preconditioned inverse iterations with the kept factor at
-//! every step, and its curvature vᵀHv. A saddle-node shows as that curvature falling, as
-//! √(γ_c − γ). A continued step whose curvature falls below [`SOFTENING_RATIO`] of the previous
-//! step's is cross-checked by plain FIRE from x_a. FIRE's result is taken if it is another
-//! minimum (counted in `branch_diverted`); otherwise the continued state stands.
+//! contains x_a. Near the end of a branch its minimum still exists, but the barrier out of it
+//! can be below the energy U(x_a) − U that the affine step puts in: at a saddle-node it
+//! vanishes as (γ_c − γ)^{3/2}, and a branch can also end along a mode that is not the softest,
+//! or at a contact change. The gradient flow and plain FIRE from x_a then leave the basin; the
+//! continuation, whose first step is the tangent, lands on the branch's minimum. So the driver
+//! tracks the lowest modes of the accepted states (`drive::modes`: block preconditioned inverse
+//! iteration with the kept factor, one step per driving step) and probes the energy along each
+//! at the distance where its harmonic energy equals U(x_a) − U. A continued step with a mode
+//! below [`crate::drive::modes::PROBE_RATIO`] of that is cross-checked by plain FIRE from x_a.
+//! FIRE's result is taken if it is another minimum (counted in `branch_diverted`); otherwise
+//! the continued state stands.
 
 use super::field::Pattern;
+use super::modes::SoftModes;
 use crate::config::Config;
 use crate::error::{SimError, Termination};
 use crate::minimize::branch::{
@@ -141,8 +143,8 @@ pub struct StepCounts {
     pub redone: u64,
     /// Steps accepted from the branch continuation.
     pub continued: u64,
-    /// Continued steps cross-checked by FIRE from the affine state because the branch's softest
-    /// mode softened fast (a saddle-node ahead: module doc, "The end of a branch").
+    /// Continued steps cross-checked by FIRE from the affine state because a tracked mode failed
+    /// the budget probe (module doc, "The end of a branch").
     pub branch_checks: u64,
     /// Of those, the steps where FIRE reached another minimum, whose result was taken.
     pub branch_diverted: u64,
@@ -164,20 +166,14 @@ pub struct Driver {
     /// The non-affine change of the reduced positions in the last step and its increment, kept
     /// only when that step was accepted by continuation (elastic: the secant predictor).
     last_elastic: Option<(Vec<f64>, Vec<f64>, i64)>,
-    /// The tracked softest mode of the accepted states (interleaved, unit norm) and its
-    /// curvature at the last accepted state (module doc, "The end of a branch").
-    soft: Option<(Vec<f64>, f64)>,
+    /// The tracked lowest modes of the accepted states and their curvatures at the last
+    /// accepted state (module doc, "The end of a branch"; `drive::modes`).
+    soft: Option<SoftModes>,
 }
 
-/// A continued step is cross-checked by FIRE when the curvature of the softest mode falls below
-/// this fraction of the previous step's: near a saddle-node at γ_c it falls as √(γ_c − γ), so
-/// the last steps before γ_c fall by this much or more.
-pub const SOFTENING_RATIO: f64 = 0.8;
 /// Two states are the same minimum if no particle is farther apart than this (real units;
 /// distinct minima of a step differ by the non-affine displacement of an event, ≳ 1e-3).
 pub const SAME_MINIMUM: f64 = 1e-6;
-/// Preconditioned inverse iterations per step that track the softest mode.
-const SOFT_MODE_ITERATIONS: usize = 2;
 
 /// A candidate state of a step, before its checks.
 struct Candidate {
@@ -314,12 +310,12 @@ impl Driver {
         let delta = position - self.position;
         self.drive_affinely(position, delta);
         let (candidate, affine_energy) = self.relax_candidate(delta, stop)?;
-        let (candidate, tracked) = self.guard_branch_end(candidate, stop)?;
+        let (candidate, tracked) = self.guard_branch_end(candidate, affine_energy, stop)?;
         let work = affine_energy - previous_energy;
         let accepted = self.accept(candidate, affine_energy, stop)?;
         if self.options.continuation && !(tracked && accepted.method == Method::Continuation) {
             // The recorded curvature must be the accepted state's.
-            self.soft_curvature();
+            self.track_modes();
         }
         self.keep_elastic(&accepted, delta);
         self.energy = Some(accepted.stats.evaluation.energy);
@@ -621,27 +617,32 @@ impl Driver {
         }
     }
 
-    /// The end of a branch (module doc): for a continued candidate, the curvature of the
-    /// tracked softest mode at its state; if it fell below [`SOFTENING_RATIO`] of the previous
-    /// step's, FIRE from the affine state decides: its result replaces the candidate if it is
-    /// another minimum. Returns the candidate and whether the recorded curvature is its state's.
+    /// The end of a branch (module doc): for a continued candidate, the tracked modes are
+    /// updated at its state and probed with the energy U(x_a) − U the affine step put in
+    /// (`drive::modes`); if a mode fails the probe, FIRE from the affine state decides: its
+    /// result replaces the candidate if it is another minimum. Returns the candidate and
+    /// whether the tracked modes are its state's.
     fn guard_branch_end(
         &mut self,
-        candidate: Candidate,
+        mut candidate: Candidate,
+        affine_energy: f64,
         stop: Option<&AtomicBool>,
     ) -> Result<(Candidate, bool), StepFailure> {
         if candidate.method != Method::Continuation {
             return Ok((candidate, false));
         }
-        let previous = self.soft.as_ref().map(|s| s.1);
-        let curvature = self.soft_curvature();
-        let tracked = curvature.is_some();
-        let (Some(c), Some(p)) = (curvature, previous) else {
-            return Ok((candidate, tracked));
+        if !self.track_modes() {
+            return Ok((candidate, false));
+        }
+        let Some(modes) = &self.soft else {
+            return Ok((candidate, false));
         };
-        let softening = c < SOFTENING_RATIO * p; // false for NaN
-        if !softening {
-            return Ok((candidate, tracked));
+        let energy = candidate.stats.evaluation.energy;
+        let (failed, evaluations) =
+            modes.probe(&self.packing, &mut self.ff, energy, affine_energy - energy);
+        candidate.stats.iterations += evaluations;
+        if failed.is_none() {
+            return Ok((candidate, true));
         }
         self.counts.branch_checks += 1;
         let kept = (self.packing.sx.clone(), self.packing.sy.clone());
@@ -677,51 +678,16 @@ impl Driver {
         displacement2_where(&self.packing, other, |i| !rattler[i]).sqrt()
     }
 
-    /// Updates the tracked softest mode v at the current state by [`SOFT_MODE_ITERATIONS`]
-    /// preconditioned inverse iterations, v ← v − C (H v − ρ v) with ρ = vᵀHv and C the kept
-    /// factor's inverse (on the relaxation space), and records and returns its curvature vᵀHv
-    /// there; None without a factor (or if not finite: the recorded one stays). The start vector is a fixed pseudo-random one (deterministic).
-    fn soft_curvature(&mut self) -> Option<f64> {
-        let bf = self.fire.factor_cache.factor()?;
+    /// Updates the tracked modes at the current state (`drive::modes`) with the kept factor;
+    /// false without a factor (or if not finite: the recorded modes stay).
+    fn track_modes(&mut self) -> bool {
+        let Some(bf) = self.fire.factor_cache.factor() else {
+            return false;
+        };
         let n = self.packing.n();
         let (h, _, _) = state_hessian(&self.packing, &mut self.ff, constraint_of(&self.mode));
-        let (v, curvature) = self.soft.get_or_insert_with(|| {
-            use rand::{RngExt, SeedableRng};
-            let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(0x50f7);
-            (
-                (0..2 * n).map(|_| rng.random::<f64>() - 0.5).collect(),
-                f64::NAN,
-            )
-        });
-        let (mut hv, mut z) = (vec![0.0; 2 * n], vec![0.0; 2 * n]);
-        let unit = |v: &mut Vec<f64>, h: &crate::model::hessian::Hessian| {
-            h.project(v);
-            let norm = crate::model::sums::dot(v, v).sqrt();
-            if norm > 0.0 && norm.is_finite() {
-                v.iter_mut().for_each(|x| *x /= norm);
-            }
-        };
-        for _ in 0..SOFT_MODE_ITERATIONS {
-            unit(v, &h);
-            h.apply(v, &mut hv);
-            h.project(&mut hv);
-            let rho = crate::model::sums::dot(v, &hv);
-            for k in 0..2 * n {
-                hv[k] -= rho * v[k];
-            }
-            bf.apply(&hv, &mut z);
-            for k in 0..2 * n {
-                v[k] -= z[k];
-            }
-        }
-        unit(v, &h);
-        h.apply(v, &mut hv);
-        h.project(&mut hv);
-        let c = crate::model::sums::dot(v, &hv);
-        if c.is_finite() {
-            *curvature = c;
-        }
-        c.is_finite().then_some(c)
+        let modes = self.soft.get_or_insert_with(|| SoftModes::new(n));
+        modes.update(&h, bf)
     }
 
     /// Plain FIRE (no polish) from the affine state x_a: the reference relaxation of a step.

@@ -406,7 +406,7 @@ impl Directions {
 }
 
 /// Moves `p` by t·d (interleaved, real coordinates; the reduced frame follows).
-fn move_by(p: &mut Packing, t: f64, d: &[f64]) {
+pub(crate) fn move_by(p: &mut Packing, t: f64, d: &[f64]) {
     let n = p.n();
     let g = p.strain;
     for i in 0..n {
