@@ -69,20 +69,22 @@ impl SoftModes {
             h.project(&mut v);
             push_orthonormal(&mut basis, v);
         }
-        let mut hv = vec![0.0; m];
+        let mut products = Vec::with_capacity(2 * basis.len());
         let mut corrections = Vec::with_capacity(basis.len());
         for v in &basis {
+            let mut hv = vec![0.0; m];
             apply(h, v, &mut hv);
             let rho = dot(v, &hv);
             let r: Vec<f64> = hv.iter().zip(v).map(|(a, b)| a - rho * b).collect();
             let mut w = vec![0.0; m];
             bf.apply(&r, &mut w);
             corrections.push(w);
+            products.push(hv);
         }
         for w in corrections {
             push_orthonormal(&mut basis, w);
         }
-        let Some((values, vectors)) = ritz(h, &basis, self.v.len()) else {
+        let Some((values, vectors)) = ritz(h, &basis, products, self.v.len()) else {
             return false;
         };
         self.v = vectors;
@@ -161,21 +163,35 @@ fn push_orthonormal(basis: &mut Vec<Vec<f64>>, mut v: Vec<f64>) {
     }
 }
 
-/// The `k` lowest Ritz pairs of H on the span of the orthonormal `basis` (values ascending);
-/// None if the projected matrix is not finite or the basis has fewer than `k` vectors.
-fn ritz(h: &Hessian, basis: &[Vec<f64>], k: usize) -> Option<(Vec<f64>, Vec<Vec<f64>>)> {
+/// The `k` lowest Ritz pairs of H on the span of the orthonormal `basis` (values ascending),
+/// given the products P H b of its first vectors in `products`; None if the projected matrix is
+/// not finite or the basis has fewer than `k` vectors. The matrix is bᵢᵀ(H bⱼ) for i ≤ j,
+/// mirrored (H is symmetric; its rounding asymmetry, ~1e-16 relative, is far below what the
+/// probe resolves).
+fn ritz(
+    h: &Hessian,
+    basis: &[Vec<f64>],
+    mut products: Vec<Vec<f64>>,
+    k: usize,
+) -> Option<(Vec<f64>, Vec<Vec<f64>>)> {
     let d = basis.len();
     if d < k {
         return None;
     }
     let m = basis[0].len();
-    let mut hb = vec![vec![0.0; m]; d];
-    for (b, out) in basis.iter().zip(hb.iter_mut()) {
-        apply(h, b, out);
+    for b in &basis[products.len()..] {
+        let mut out = vec![0.0; m];
+        apply(h, b, &mut out);
+        products.push(out);
     }
-    let a = nalgebra::DMatrix::from_fn(d, d, |i, j| {
-        0.5 * (dot(&basis[i], &hb[j]) + dot(&basis[j], &hb[i]))
-    });
+    let mut a = nalgebra::DMatrix::<f64>::zeros(d, d);
+    for j in 0..d {
+        for i in 0..=j {
+            let x = dot(&basis[i], &products[j]);
+            a[(i, j)] = x;
+            a[(j, i)] = x;
+        }
+    }
     if a.iter().any(|x| !x.is_finite()) {
         return None;
     }
