@@ -559,6 +559,15 @@ fn a_limit_cycle_with_a_rattler_repeats_to_the_floor() {
     assert_eq!((r.lock.period, r.lock.cycle), (1, 2.0));
 }
 
+/// The step of a copy of `d` to `position` by plain FIRE (no continuation, no polish): the
+/// reference the presets' step is compared with.
+fn plain_fire_step(d: &Driver, position: i64) -> memsweep::drive::StepRecord {
+    let mut plain = d.clone();
+    plain.options.continuation = false;
+    plain.fire.params.polish_below = 0.0;
+    plain.step_to(position, None).expect("plain FIRE step")
+}
+
 /// The end of a branch (docs/physics.md §12): on the seed-0 ramp of the small preset (job seed
 /// 2026), step 190 (γ = 0.0190) is one where the branch's minimum still exists (the
 /// continuation alone lands there, σ = 1.150e-4) but its barrier is below the energy of the
@@ -579,10 +588,7 @@ fn the_presets_take_a_drop_where_plain_fire_takes_it() {
     for s in 1..190 {
         d.step_to(s, None).expect("step");
     }
-    let mut plain = d.clone();
-    plain.options.continuation = false;
-    plain.fire.params.polish_below = 0.0;
-    let reference = plain.step_to(190, None).expect("plain FIRE step");
+    let reference = plain_fire_step(&d, 190);
     let r = d.step_to(190, None).expect("presets step");
     assert!(
         (r.stress - reference.stress).abs() < 1e-9,
@@ -643,10 +649,7 @@ fn equivalence_aqrd_before(seed: u64, step: usize) -> (Driver, i64) {
 #[test]
 fn the_presets_end_an_avalanche_where_plain_fire_ends_it() {
     let (mut d, target) = equivalence_aqrd_before(2, 1610);
-    let mut plain = d.clone();
-    plain.options.continuation = false;
-    plain.fire.params.polish_below = 0.0;
-    let reference = plain.step_to(target, None).expect("plain FIRE step");
+    let reference = plain_fire_step(&d, target);
     let mut polished = d.clone();
     polished.fire.params.polish_below = 1e-5;
     let early = polished.step_to(target, None).expect("polished step");
@@ -676,9 +679,7 @@ fn the_presets_end_an_avalanche_where_plain_fire_ends_it() {
 #[test]
 fn the_presets_take_a_drop_that_the_softest_mode_does_not_show() {
     let (mut d, target) = equivalence_aqrd_before(5, 901);
-    let mut plain = d.clone();
-    plain.options.continuation = false;
-    let reference = plain.step_to(target, None).expect("plain FIRE step");
+    let reference = plain_fire_step(&d, target);
     let diverted = d.counts.branch_diverted;
     let r = d.step_to(target, None).expect("presets step");
     assert!(

@@ -314,7 +314,7 @@ impl Driver {
         let work = affine_energy - previous_energy;
         let accepted = self.accept(candidate, affine_energy, stop)?;
         if self.options.continuation && !(tracked && accepted.method == Method::Continuation) {
-            // The recorded curvature must be the accepted state's.
+            // The tracked modes must be the accepted state's.
             self.track_modes();
         }
         self.keep_elastic(&accepted, delta);
@@ -631,10 +631,7 @@ impl Driver {
         if candidate.method != Method::Continuation {
             return Ok((candidate, false));
         }
-        if !self.track_modes() {
-            return Ok((candidate, false));
-        }
-        let Some(modes) = &self.soft else {
+        let (true, Some(modes)) = (self.track_modes(), &self.soft) else {
             return Ok((candidate, false));
         };
         let energy = candidate.stats.evaluation.energy;
@@ -650,8 +647,8 @@ impl Driver {
             let contacts = self.ff.contacts(&self.packing);
             crate::model::structure::rattlers(self.packing.n(), &contacts)
         };
-        // Plain FIRE: a Newton polish from max|F| < 1e-5 lands on the branch's minimum too
-        // (module doc).
+        // Plain FIRE, whose dynamics are the reference (a Newton polish would land on the
+        // branch's minimum like the continuation).
         let stats = self.plain_fire_from_affine(stop)?;
         // Either way the step's cost includes both relaxations.
         let evaluations = candidate.stats.iterations + stats.iterations;
