@@ -690,3 +690,60 @@ fn the_presets_take_a_drop_that_the_softest_mode_does_not_show() {
     );
     assert_eq!(d.counts.branch_diverted, diverted + 1, "{:?}", d.counts);
 }
+
+/// A minimum held by a contact that the step made (docs/physics.md §12, "The weak-contact
+/// test"): `configs/paper.toml` at N = 8192, AQS γmax = 0.01, seed 0 (job seed 2026), step 186
+/// (γ = 0.0014 on the way back). The continuation lands on a minimum x whose modes are all
+/// stiff (λ_min = 9.3e-5; the 32 lowest pass the budget probe) but whose stability rests on
+/// three contacts that the relaxation from x_a closed (overlaps 2e-5–5e-5): without them its
+/// Hessian is indefinite. Plain FIRE from x_a does not close them and ends in another minimum,
+/// 9.7e-8 lower over a barrier of at most 3.6e-10 (and so do FIRE with dt_max = 0.5 and
+/// ftol = 1e-13: the step is not chaotic). The presets must end there too: σ equal to plain
+/// FIRE's within 1e-9 (the two minima differ by 9.4e-8 in σ; with the end-of-branch tests off
+/// the continuation lands on x), the step diverted after the weak-contact test.
+#[test]
+fn the_presets_end_where_plain_fire_ends_when_a_weak_contact_holds_the_branch() {
+    let mut c = config("configs/paper.toml");
+    c.system.n = 8192;
+    let (p0, _) = initial_state(&c, 2026, 0, None).expect("initial state");
+    let mode = Mode::Aqs {
+        strain_step: 1e-4,
+        strain_offset: 0.0,
+    };
+    let schedule = Schedule::new(100, 1);
+    let mut d = Driver::from_config(&c, p0, mode);
+    d.relax(None).expect("relax");
+    for s in 1..186 {
+        d.step_to(schedule.position(s), None).expect("step");
+    }
+    let reference = plain_fire_step(&d, schedule.position(186));
+    // The continuation alone lands on the other minimum.
+    let mut alone = d.clone();
+    alone.options.guard_branch_end = false;
+    let continued = alone
+        .step_to(schedule.position(186), None)
+        .expect("continued step");
+    assert_eq!(continued.method, Method::Continuation);
+    assert!(
+        (continued.stress - reference.stress).abs() > 5e-8,
+        "the continuation alone: σ = {:e}, plain FIRE σ = {:e}",
+        continued.stress,
+        reference.stress
+    );
+    let (weak, diverted) = (d.counts.weak_contact_checks, d.counts.branch_diverted);
+    let r = d
+        .step_to(schedule.position(186), None)
+        .expect("presets step");
+    assert!(
+        (r.stress - reference.stress).abs() < 1e-9,
+        "presets σ = {:e}, plain FIRE σ = {:e}",
+        r.stress,
+        reference.stress
+    );
+    assert_eq!(
+        (d.counts.weak_contact_checks, d.counts.branch_diverted),
+        (weak + 1, diverted + 1),
+        "{:?}",
+        d.counts
+    );
+}

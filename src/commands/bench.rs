@@ -73,11 +73,14 @@ pub struct BenchReport {
     pub steps_redone_aqs: u64,
     pub steps_continued_aqrd: u64,
     pub steps_redone_aqrd: u64,
-    /// Continued steps cross-checked by plain FIRE at the end of a branch (the budget probe
-    /// failed), and of those the ones where FIRE's minimum was taken, AQS and AQRD runs.
+    /// Continued steps cross-checked by plain FIRE at the end of a branch (the weak-contact test
+    /// or the budget probe failed), of those the ones that failed the weak-contact test, and
+    /// the ones where FIRE's minimum was taken, AQS and AQRD runs.
     pub branch_checks_aqs: u64,
+    pub weak_contact_checks_aqs: u64,
     pub branch_diverted_aqs: u64,
     pub branch_checks_aqrd: u64,
+    pub weak_contact_checks_aqrd: u64,
     pub branch_diverted_aqrd: u64,
     pub polish_below: f64,
     pub polish_forcing: f64,
@@ -164,8 +167,10 @@ pub fn bench(args: &BenchArgs) -> Result<BenchReport, CommandError> {
         steps_continued_aqrd: d2.counts.continued,
         steps_redone_aqrd: d2.counts.redone,
         branch_checks_aqs: d.counts.branch_checks,
+        weak_contact_checks_aqs: d.counts.weak_contact_checks,
         branch_diverted_aqs: d.counts.branch_diverted,
         branch_checks_aqrd: d2.counts.branch_checks,
+        weak_contact_checks_aqrd: d2.counts.weak_contact_checks,
         branch_diverted_aqrd: d2.counts.branch_diverted,
         polish_below: c.minimizer.polish_below,
         polish_forcing: c.minimizer.polish_forcing,
@@ -368,8 +373,8 @@ pub fn print(r: &BenchReport, json_out: bool) {
         println!("{}", json!(r));
     } else {
         println!(
-            "memsweep bench @ {} (N = {}, ftol = {:.0e}, {} steps):\n  force + energy: {:.2} ns/particle (in the run, rebuilds amortized; static {:.2})\n  AQS step: {:.1} force evaluations (+{:.1} Hessian products), {:.2} ms; {} of {} steps by continuation ({} cross-checked by plain FIRE, {} diverted), {} redone, {} factorizations\n  AQRD step: {:.1} force evaluations (+{:.1} Hessian products), {:.2} ms; {} of {} steps by continuation ({} cross-checked, {} diverted), {} redone, {} factorizations\n  exact moduli (μ_AQS, μ_AQRD): {:.3} s, {} CG iterations\n  scheduler: {:.0} tasks/s ({} ranks)",
-            r.commit, r.n, r.ftol, r.steps, r.ns_per_particle_force, r.ns_per_particle_force_static, r.fire_iterations_per_aqs_step, r.hessian_products_per_aqs_step, r.ms_per_aqs_step, r.steps_continued_aqs, r.steps, r.branch_checks_aqs, r.branch_diverted_aqs, r.steps_redone_aqs, r.factorizations_aqs, r.fire_iterations_per_aqrd_step, r.hessian_products_per_aqrd_step, r.ms_per_aqrd_step, r.steps_continued_aqrd, r.steps, r.branch_checks_aqrd, r.branch_diverted_aqrd, r.steps_redone_aqrd, r.factorizations_aqrd, r.seconds_exact_moduli, r.cg_iterations_moduli, r.scheduler_tasks_per_second, r.scheduler_ranks
+            "memsweep bench @ {} (N = {}, ftol = {:.0e}, {} steps):\n  force + energy: {:.2} ns/particle (in the run, rebuilds amortized; static {:.2})\n  AQS step: {:.1} force evaluations (+{:.1} Hessian products), {:.2} ms; {} of {} steps by continuation ({} cross-checked by plain FIRE, {} of them after the weak-contact test, {} diverted), {} redone, {} factorizations\n  AQRD step: {:.1} force evaluations (+{:.1} Hessian products), {:.2} ms; {} of {} steps by continuation ({} cross-checked, {} after the weak-contact test, {} diverted), {} redone, {} factorizations\n  exact moduli (μ_AQS, μ_AQRD): {:.3} s, {} CG iterations\n  scheduler: {:.0} tasks/s ({} ranks)",
+            r.commit, r.n, r.ftol, r.steps, r.ns_per_particle_force, r.ns_per_particle_force_static, r.fire_iterations_per_aqs_step, r.hessian_products_per_aqs_step, r.ms_per_aqs_step, r.steps_continued_aqs, r.steps, r.branch_checks_aqs, r.weak_contact_checks_aqs, r.branch_diverted_aqs, r.steps_redone_aqs, r.factorizations_aqs, r.fire_iterations_per_aqrd_step, r.hessian_products_per_aqrd_step, r.ms_per_aqrd_step, r.steps_continued_aqrd, r.steps, r.branch_checks_aqrd, r.weak_contact_checks_aqrd, r.branch_diverted_aqrd, r.steps_redone_aqrd, r.factorizations_aqrd, r.seconds_exact_moduli, r.cg_iterations_moduli, r.scheduler_tasks_per_second, r.scheduler_ranks
         );
     }
 }

@@ -5,6 +5,7 @@ pub mod cycle;
 pub mod field;
 pub mod modes;
 pub mod step;
+pub mod weak;
 
 pub use cycle::Schedule;
 pub use field::Pattern;

@@ -16,9 +16,10 @@
 //! barrier along v, 2λ³/(3κ²), is below B exactly when that ratio is below
 //! 1 − 2/(3√3) ≈ 0.615 ([`PROBE_RATIO`] = 0.6). Near a saddle-node at γ_c the softest mode's
 //! barrier vanishes as (γ_c − γ)^{3/2} and fails this test once it is below B; a branch that ends
-//! along another low mode, or at a contact that breaks or forms within that distance, shows the
-//! same way. A mode that fails the probe sends the step to the cross-check by plain FIRE. Modes
-//! above the lowest [`TRACKED_MODES`] are not probed.
+//! along another low mode shows the same way. A mode that fails the probe sends the step to the
+//! cross-check by plain FIRE. Modes above the lowest [`TRACKED_MODES`] are not probed, and the
+//! cubic model does not hold across a contact change: a minimum whose stability rests on a
+//! contact that the step made is the weak-contact test's (`drive::weak`).
 
 use crate::minimize::branch::{move_by, BranchFactor};
 use crate::model::hessian::Hessian;
@@ -41,17 +42,29 @@ pub struct SoftModes {
 }
 
 impl SoftModes {
-    /// A block of fixed pseudo-random start vectors for N particles (deterministic).
+    /// A block of [`TRACKED_MODES`] fixed pseudo-random start vectors for N particles
+    /// (deterministic).
     pub fn new(n: usize) -> SoftModes {
+        SoftModes::with_block(n, TRACKED_MODES)
+    }
+
+    /// A block of `k` fixed pseudo-random start vectors for N particles (deterministic; the
+    /// first vectors are those of a smaller block).
+    pub fn with_block(n: usize, k: usize) -> SoftModes {
         use rand::{RngExt, SeedableRng};
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(0x50f7);
-        let v = (0..TRACKED_MODES)
+        let v = (0..k)
             .map(|_| (0..2 * n).map(|_| rng.random::<f64>() - 0.5).collect())
             .collect();
         SoftModes {
             v,
-            curvature: vec![f64::NAN; TRACKED_MODES],
+            curvature: vec![f64::NAN; k],
         }
+    }
+
+    /// The tracked vectors (interleaved real displacements), in the order of [`Self::curvatures`].
+    pub fn vectors(&self) -> &[Vec<f64>] {
+        &self.v
     }
 
     /// The tracked curvatures (Rayleigh quotients at the last update, ascending; NaN before it).
@@ -141,14 +154,14 @@ impl SoftModes {
 }
 
 /// out = P H v on the relaxation space.
-fn apply(h: &Hessian, v: &[f64], out: &mut [f64]) {
+pub(crate) fn apply(h: &Hessian, v: &[f64], out: &mut [f64]) {
     h.apply(v, out);
     h.project(out);
 }
 
 /// Appends `v` to the orthonormal `basis` after Gram–Schmidt against it (twice, for rounding),
 /// unless nothing of it is left (relative norm below 1e-10) or it is not finite.
-fn push_orthonormal(basis: &mut Vec<Vec<f64>>, mut v: Vec<f64>) {
+pub(crate) fn push_orthonormal(basis: &mut Vec<Vec<f64>>, mut v: Vec<f64>) {
     let norm0 = dot(&v, &v).sqrt();
     for _ in 0..2 {
         for b in basis.iter() {
@@ -168,7 +181,7 @@ fn push_orthonormal(basis: &mut Vec<Vec<f64>>, mut v: Vec<f64>) {
 /// not finite or the basis has fewer than `k` vectors. The matrix is bᵢᵀ(H bⱼ) for i ≤ j,
 /// mirrored (H is symmetric; its rounding asymmetry, ~1e-16 relative, is far below what the
 /// probe resolves).
-fn ritz(
+pub(crate) fn ritz(
     h: &Hessian,
     basis: &[Vec<f64>],
     mut products: Vec<Vec<f64>>,

@@ -44,11 +44,14 @@
 //! iteration with the kept factor, one step per driving step) and probes the energy along each
 //! at the distance where its harmonic energy equals U(x_a) − U. A continued step with a mode
 //! below [`crate::drive::modes::PROBE_RATIO`] of that is cross-checked by plain FIRE from x_a.
-//! FIRE's result is taken if it is another minimum (counted in `branch_diverted`); otherwise
-//! the continued state stands.
+//! So is one whose minimum is not a minimum without its weak contacts, those whose overlap is
+//! below twice what the step changed it by (`drive::weak`, counted in `weak_contact_checks`):
+//! its basin is then only as wide as those overlaps. FIRE's result is taken if it is another
+//! minimum (counted in `branch_diverted`); otherwise the continued state stands.
 
 use super::field::Pattern;
 use super::modes::SoftModes;
+use super::weak::weak_contact_test;
 use crate::config::Config;
 use crate::error::{SimError, Termination};
 use crate::minimize::branch::{
@@ -124,6 +127,10 @@ pub enum StepFailure {
 pub struct DriverOptions {
     pub continuation: bool,
     pub check_invariants: bool,
+    /// The tests of "The end of a branch" on continued steps (module doc); on by default and
+    /// not a config key: off only to show, in a test or a diagnostic, where the continuation
+    /// alone would land.
+    pub guard_branch_end: bool,
 }
 
 impl Default for DriverOptions {
@@ -132,6 +139,7 @@ impl Default for DriverOptions {
         DriverOptions {
             continuation: false,
             check_invariants: true,
+            guard_branch_end: true,
         }
     }
 }
@@ -143,9 +151,12 @@ pub struct StepCounts {
     pub redone: u64,
     /// Steps accepted from the branch continuation.
     pub continued: u64,
-    /// Continued steps cross-checked by FIRE from the affine state because a tracked mode failed
-    /// the budget probe (module doc, "The end of a branch").
+    /// Continued steps cross-checked by FIRE from the affine state because they failed the
+    /// weak-contact test or a tracked mode failed the budget probe (module doc, "The end of a
+    /// branch").
     pub branch_checks: u64,
+    /// Of those, the steps that failed the weak-contact test (`drive::weak`).
+    pub weak_contact_checks: u64,
     /// Of those, the steps where FIRE reached another minimum, whose result was taken.
     pub branch_diverted: u64,
 }
@@ -213,6 +224,7 @@ impl Driver {
         d.options = DriverOptions {
             continuation: config.minimizer.continuation,
             check_invariants: config.minimizer.check_invariants,
+            guard_branch_end: true,
         };
         d
     }
@@ -618,35 +630,50 @@ impl Driver {
     }
 
     /// The end of a branch (module doc): for a continued candidate, the tracked modes are
-    /// updated at its state and probed with the energy U(x_a) − U the affine step put in
-    /// (`drive::modes`); if a mode fails the probe, FIRE from the affine state decides: its
-    /// result replaces the candidate if it is another minimum. Returns the candidate and
-    /// whether the tracked modes are its state's.
+    /// updated at its state; the weak-contact test (`drive::weak`) and the probes with the energy
+    /// U(x_a) − U the affine step put in (`drive::modes`) follow. If either fails, FIRE from the
+    /// affine state decides: its result replaces the candidate if it is another minimum.
+    /// Returns the candidate and whether the tracked modes are its state's.
     fn guard_branch_end(
         &mut self,
         mut candidate: Candidate,
         affine_energy: f64,
         stop: Option<&AtomicBool>,
     ) -> Result<(Candidate, bool), StepFailure> {
-        if candidate.method != Method::Continuation {
+        if candidate.method != Method::Continuation || !self.options.guard_branch_end {
             return Ok((candidate, false));
         }
         let (true, Some(modes)) = (self.track_modes(), &self.soft) else {
             return Ok((candidate, false));
         };
-        let energy = candidate.stats.evaluation.energy;
-        let (failed, evaluations) =
-            modes.probe(&self.packing, &mut self.ff, energy, affine_energy - energy);
-        candidate.stats.iterations += evaluations;
-        if failed.is_none() {
-            return Ok((candidate, true));
+        let contacts = self.ff.contacts(&self.packing);
+        let weak = self.fire.factor_cache.factor().and_then(|bf| {
+            weak_contact_test(
+                self.ff.potential,
+                &self.packing,
+                &contacts,
+                (&self.affine.0, &self.affine.1),
+                constraint_of(&self.mode),
+                modes,
+                bf,
+            )
+        });
+        let weak_fails = weak.is_some_and(|w| w.fails());
+        candidate.stats.hessian_products += weak.map_or(0, |w| w.products);
+        if weak_fails {
+            self.counts.weak_contact_checks += 1;
+        } else {
+            let energy = candidate.stats.evaluation.energy;
+            let (failed, evaluations) =
+                modes.probe(&self.packing, &mut self.ff, energy, affine_energy - energy);
+            candidate.stats.iterations += evaluations;
+            if failed.is_none() {
+                return Ok((candidate, true));
+            }
         }
         self.counts.branch_checks += 1;
         let kept = (self.packing.sx.clone(), self.packing.sy.clone());
-        let rattler = {
-            let contacts = self.ff.contacts(&self.packing);
-            crate::model::structure::rattlers(self.packing.n(), &contacts)
-        };
+        let rattler = crate::model::structure::rattlers(self.packing.n(), &contacts);
         // Plain FIRE, whose dynamics are the reference (a Newton polish would land on the
         // branch's minimum like the continuation).
         let stats = self.plain_fire_from_affine(stop)?;
@@ -666,6 +693,7 @@ impl Driver {
             needs_factor: true,
         };
         fire.stats.iterations = evaluations;
+        fire.stats.hessian_products += candidate.stats.hessian_products;
         Ok((fire, false))
     }
 
@@ -701,6 +729,12 @@ impl Driver {
             return Err(StepFailure::Minimization(stats));
         }
         Ok(stats)
+    }
+
+    /// The tracked lowest modes of the last accepted state (`drive::modes`; None before the
+    /// first step by continuation).
+    pub fn tracked_modes(&self) -> Option<&SoftModes> {
+        self.soft.as_ref()
     }
 
     /// Current position in units of the step.
