@@ -174,15 +174,49 @@ mod tests {
     use super::*;
     use crate::model::ForceField;
 
-    /// The inherent state of the test config at N = 64 (seed 1), its force field and contacts.
-    fn minimum() -> (Packing, ForceField, Vec<Contact>) {
+    /// The test config at N = 64.
+    fn tiny() -> crate::config::Config {
         let path = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/configs/tiny.toml");
         let (mut c, _) = crate::config::Config::load(std::path::Path::new(path)).unwrap();
         c.system.n = 64;
+        c
+    }
+
+    /// The inherent state of the test config at N = 64 (seed 1), its force field and contacts.
+    fn minimum() -> (Packing, ForceField, Vec<Contact>) {
+        let c = tiny();
         let (p, _) = crate::simulate::initial_state(&c, 0, 1, None).unwrap();
         let mut ff = c.force_field();
         let contacts = ff.contacts(&p);
         (p, ff, contacts)
+    }
+
+    /// For every single contact left out: the test's lowest Ritz value, the dense lowest
+    /// eigenvalue μ of H′ on its relaxation space (⊥ c for AQRD), and H′'s scale.
+    fn single_removals(constraint: Option<(&[f64], &[f64])>) -> Vec<(f64, f64, WeakContacts)> {
+        let (p, mut ff, contacts) = minimum();
+        let bf = BranchFactor::at(&p, &mut ff, constraint).expect("a factor");
+        let (h, _, _) = crate::minimize::branch::state_hessian(&p, &mut ff, constraint);
+        let mut modes = SoftModes::new(p.n());
+        for _ in 0..30 {
+            modes.update(&h, &bf);
+        }
+        (0..contacts.len())
+            .map(|k| {
+                let mut mask = vec![false; contacts.len()];
+                mask[k] = true;
+                let w =
+                    without_contacts(ff.potential, &p, &contacts, &mask, constraint, &modes, &bf);
+                let kept: Vec<Contact> = contacts
+                    .iter()
+                    .enumerate()
+                    .filter(|&(j, _)| j != k)
+                    .map(|(_, c)| *c)
+                    .collect();
+                let hk = reduced_hessian(ff.potential, p.n(), &kept, constraint);
+                (w.lowest, dense_lowest(&hk, 2 * p.n()), w)
+            })
+            .collect()
     }
 
     /// The lowest eigenvalue of H on its relaxation space (dense, by nalgebra): the projected
@@ -245,46 +279,58 @@ mod tests {
     /// μ. At N = 64, 27 of the 162 contacts leave H′ indefinite.
     #[test]
     fn the_ritz_value_bounds_and_finds_the_lowest_eigenvalue_without_a_contact() {
-        let (p, mut ff, contacts) = minimum();
-        let bf = BranchFactor::at(&p, &mut ff, None).expect("a factor");
-        let (h, _, _) = crate::minimize::branch::state_hessian(&p, &mut ff, None);
-        let mut modes = SoftModes::new(p.n());
-        for _ in 0..30 {
-            modes.update(&h, &bf);
-        }
-        let (mut indefinite, mut checked) = (0, 0);
-        for k in 0..contacts.len() {
-            let mut mask = vec![false; contacts.len()];
-            mask[k] = true;
-            let w = without_contacts(ff.potential, &p, &contacts, &mask, None, &modes, &bf);
-            let kept: Vec<Contact> = contacts
-                .iter()
-                .enumerate()
-                .filter(|&(j, _)| j != k)
-                .map(|(_, c)| *c)
-                .collect();
-            let hk = reduced_hessian(ff.potential, p.n(), &kept, None);
-            let mu = dense_lowest(&hk, 2 * p.n());
-            checked += 1;
+        let results = single_removals(None);
+        let mut indefinite = 0;
+        for (k, &(ritz, mu, w)) in results.iter().enumerate() {
             assert!(
-                w.lowest >= mu - 1e-10 * w.scale,
-                "contact {k}: Ritz {} below the dense {mu}",
-                w.lowest
+                ritz >= mu - 1e-10 * w.scale,
+                "contact {k}: Ritz {ritz} below the dense {mu}"
             );
             if mu < -1e-8 * w.scale {
                 indefinite += 1;
-                assert!(w.fails(), "contact {k}: dense {mu}, Ritz {}", w.lowest);
+                assert!(w.fails(), "contact {k}: dense {mu}, Ritz {ritz}");
                 // O(μ) with μ/λ of the next modes ~ 0.1 here; measured: at most 3.4 %.
                 assert!(
-                    (w.lowest - mu).abs() <= 0.1 * mu.abs(),
-                    "contact {k}: dense {mu}, Ritz {}",
-                    w.lowest
+                    (ritz - mu).abs() <= 0.1 * mu.abs(),
+                    "contact {k}: dense {mu}, Ritz {ritz}"
                 );
             }
         }
+        let checked = results.len();
         assert!(
             checked > 100 && indefinite > 10,
             "{checked} contacts, {indefinite} indefinite"
         );
+    }
+
+    /// The same with an AQRD constraint (the pattern of ξ = 2 on that state): H′ and the
+    /// subspace on the tangent space ⊥ c, the Ritz value an upper bound of the dense lowest
+    /// eigenvalue there, and every removal that leaves H′ indefinite on it found.
+    #[test]
+    fn the_bound_holds_on_the_constraint_surface() {
+        let c = tiny();
+        let (p, mut ff, _) = minimum();
+        let task = crate::simulate::Task {
+            id: 0,
+            protocol: crate::simulate::Protocol::Aqrd,
+            xi: Some(2.0),
+            amplitude: 0.01,
+            seed: 1,
+            job_seed: 0,
+        };
+        let pattern = crate::simulate::task_pattern(&c, &task, &p, &mut ff);
+        let results = single_removals(Some((&pattern.cx, &pattern.cy)));
+        let mut indefinite = 0;
+        for (k, &(ritz, mu, w)) in results.iter().enumerate() {
+            assert!(
+                ritz >= mu - 1e-10 * w.scale,
+                "contact {k}: Ritz {ritz} below the dense {mu}"
+            );
+            if mu < -1e-8 * w.scale {
+                indefinite += 1;
+                assert!(w.fails(), "contact {k}: dense {mu}, Ritz {ritz}");
+            }
+        }
+        assert!(indefinite > 10, "{indefinite} indefinite");
     }
 }
