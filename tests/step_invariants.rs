@@ -747,3 +747,56 @@ fn the_presets_end_where_plain_fire_ends_when_a_weak_contact_holds_the_branch() 
         d.counts
     );
 }
+
+/// The weak-contact test's margin (docs/physics.md §12): `configs/paper.toml` at N = 8192, AQRD
+/// ξ = 3.5, ũmax/L = 0.02, seed 0 (job seed 2026), step 485, where plain FIRE takes a large
+/// event (ΔU = −7.1e-4, against B = 2.4e-6 put in by the affine step; the same at Δt_max = 0.5
+/// and ftol = 1e-13). The continuation alone lands on a minimum (σ̃ = −3.146e-3 against plain
+/// FIRE's −2.944e-3) that stays a minimum without its one contact below ratio 1, but not
+/// without its 4 below ratio 2: one of them (ε = 2.0e-4 at x_a, 1.2e-4 at x) is open in plain
+/// FIRE's minimum. The presets must take the event here: σ̃ equal to plain FIRE's within 1e-9,
+/// after the weak-contact test.
+#[test]
+fn the_presets_take_an_event_that_opens_a_contact_the_step_only_weakened() {
+    let mut c = config("configs/paper.toml");
+    c.system.n = 8192;
+    let task = Task {
+        id: 0,
+        protocol: Protocol::Aqrd,
+        xi: Some(3.5),
+        amplitude: 0.02,
+        seed: 0,
+        job_seed: 2026,
+    };
+    let (p0, _) = initial_state(&c, task.job_seed, task.seed, None).expect("initial state");
+    let mut ff = c.force_field();
+    let pattern = task_pattern(&c, &task, &p0, &mut ff);
+    let step = c.drive.displacement_step * p0.box_l;
+    let schedule = Schedule::new(200, 1);
+    let mut d = Driver::from_config(&c, p0, Mode::Aqrd { pattern, step });
+    d.relax(None).expect("relax");
+    for s in 1..485 {
+        d.step_to(schedule.position(s), None).expect("step");
+    }
+    let target = schedule.position(485);
+    let reference = plain_fire_step(&d, target);
+    let mut alone = d.clone();
+    alone.options.guard_branch_end = false;
+    let continued = alone.step_to(target, None).expect("continued step");
+    assert_eq!(continued.method, Method::Continuation);
+    assert!(
+        (continued.stress - reference.stress).abs() > 1e-4,
+        "the continuation alone: σ̃ = {:e}, plain FIRE σ̃ = {:e}",
+        continued.stress,
+        reference.stress
+    );
+    let weak = d.counts.weak_contact_checks;
+    let r = d.step_to(target, None).expect("presets step");
+    assert!(
+        (r.stress - reference.stress).abs() < 1e-9,
+        "presets σ̃ = {:e}, plain FIRE σ̃ = {:e}",
+        r.stress,
+        reference.stress
+    );
+    assert_eq!(d.counts.weak_contact_checks, weak + 1, "{:?}", d.counts);
+}
