@@ -60,7 +60,7 @@ use crate::minimize::branch::{
 };
 use crate::minimize::newton::FactorCache;
 use crate::minimize::{Fire, FireStats, Residual};
-use crate::model::{ForceField, Packing};
+use crate::model::{Contact, ForceField, Packing};
 use std::sync::atomic::AtomicBool;
 
 /// Relative rounding allowance of the energy balance (module doc).
@@ -643,10 +643,9 @@ impl Driver {
         if candidate.method != Method::Continuation || !self.options.guard_branch_end {
             return Ok((candidate, false));
         }
-        let (true, Some(modes)) = (self.track_modes(), &self.soft) else {
+        let (Some((contacts, rattler)), Some(modes)) = (self.track_modes(), &self.soft) else {
             return Ok((candidate, false));
         };
-        let contacts = self.ff.contacts(&self.packing);
         let weak = self.fire.factor_cache.factor().and_then(|bf| {
             weak_contact_test(
                 self.ff.potential,
@@ -673,7 +672,6 @@ impl Driver {
         }
         self.counts.branch_checks += 1;
         let kept = (self.packing.sx.clone(), self.packing.sy.clone());
-        let rattler = crate::model::structure::rattlers(self.packing.n(), &contacts);
         // Plain FIRE, whose dynamics are the reference (a Newton polish would land on the
         // branch's minimum like the continuation).
         let stats = self.plain_fire_from_affine(stop)?;
@@ -703,16 +701,16 @@ impl Driver {
         displacement2_where(&self.packing, other, |i| !rattler[i]).sqrt()
     }
 
-    /// Updates the tracked modes at the current state (`drive::modes`) with the kept factor;
-    /// false without a factor (or if not finite: the recorded modes stay).
-    fn track_modes(&mut self) -> bool {
-        let Some(bf) = self.fire.factor_cache.factor() else {
-            return false;
-        };
+    /// Updates the tracked modes at the current state (`drive::modes`) with the kept factor and
+    /// returns the state's contacts and rattlers; None without a factor (or if not finite: the
+    /// recorded modes stay).
+    fn track_modes(&mut self) -> Option<(Vec<Contact>, Vec<bool>)> {
+        let bf = self.fire.factor_cache.factor()?;
         let n = self.packing.n();
-        let (h, _, _) = state_hessian(&self.packing, &mut self.ff, constraint_of(&self.mode));
+        let (h, contacts, rattler) =
+            state_hessian(&self.packing, &mut self.ff, constraint_of(&self.mode));
         let modes = self.soft.get_or_insert_with(|| SoftModes::new(n));
-        modes.update(&h, bf)
+        modes.update(&h, bf).then_some((contacts, rattler))
     }
 
     /// Plain FIRE (no polish) from the affine state x_a: the reference relaxation of a step.
