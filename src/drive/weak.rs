@@ -280,15 +280,9 @@ mod tests {
     #[test]
     fn the_ritz_value_bounds_and_finds_the_lowest_eigenvalue_without_a_contact() {
         let results = single_removals(None);
-        let mut indefinite = 0;
+        let indefinite = check_bound(&results);
         for (k, &(ritz, mu, w)) in results.iter().enumerate() {
-            assert!(
-                ritz >= mu - 1e-10 * w.scale,
-                "contact {k}: Ritz {ritz} below the dense {mu}"
-            );
             if mu < -1e-8 * w.scale {
-                indefinite += 1;
-                assert!(w.fails(), "contact {k}: dense {mu}, Ritz {ritz}");
                 // O(μ) with μ/λ of the next modes ~ 0.1 here; measured: at most 3.4 %.
                 assert!(
                     (ritz - mu).abs() <= 0.1 * mu.abs(),
@@ -301,6 +295,24 @@ mod tests {
             checked > 100 && indefinite > 10,
             "{checked} contacts, {indefinite} indefinite"
         );
+    }
+
+    /// The bound of every single removal (Ritz ≥ dense μ, to rounding: 1e-10 of H′'s scale),
+    /// and that every removal leaving H′ indefinite (μ below −1e-8 of the scale) fails the
+    /// test. Returns how many did.
+    fn check_bound(results: &[(f64, f64, WeakContacts)]) -> usize {
+        let mut indefinite = 0;
+        for (k, &(ritz, mu, w)) in results.iter().enumerate() {
+            assert!(
+                ritz >= mu - 1e-10 * w.scale,
+                "contact {k}: Ritz {ritz} below the dense {mu}"
+            );
+            if mu < -1e-8 * w.scale {
+                indefinite += 1;
+                assert!(w.fails(), "contact {k}: dense {mu}, Ritz {ritz}");
+            }
+        }
+        indefinite
     }
 
     /// The same with an AQRD constraint (the pattern of ξ = 2 on that state): H′ and the
@@ -320,17 +332,7 @@ mod tests {
         };
         let pattern = crate::simulate::task_pattern(&c, &task, &p, &mut ff);
         let results = single_removals(Some((&pattern.cx, &pattern.cy)));
-        let mut indefinite = 0;
-        for (k, &(ritz, mu, w)) in results.iter().enumerate() {
-            assert!(
-                ritz >= mu - 1e-10 * w.scale,
-                "contact {k}: Ritz {ritz} below the dense {mu}"
-            );
-            if mu < -1e-8 * w.scale {
-                indefinite += 1;
-                assert!(w.fails(), "contact {k}: dense {mu}, Ritz {ritz}");
-            }
-        }
+        let indefinite = check_bound(&results);
         assert!(indefinite > 10, "{indefinite} indefinite");
     }
 }
