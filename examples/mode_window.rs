@@ -22,10 +22,11 @@
 //! the weak-contact test sends to plain FIRE at both steps above, is printed first.
 use memsweep::drive::modes::SoftModes;
 use memsweep::drive::step::Mode;
-use memsweep::drive::weak::without_contacts;
+use memsweep::drive::weak::{overlap_at, reduced_hessian, without_contacts};
 use memsweep::drive::{Driver, Schedule};
 use memsweep::minimize::branch::{state_hessian, BranchFactor};
-use memsweep::model::Packing;
+use memsweep::model::structure::rattlers;
+use memsweep::model::{Contact, Packing};
 use memsweep::simulate::{initial_state, protocol_step, task_pattern, Protocol, Task};
 use memsweep::Config;
 
@@ -57,34 +58,25 @@ fn moved(p: &Packing, v: &[f64], s: f64) -> Packing {
 }
 
 /// The negative modes of the Hessian at `x` without the contacts that are weak against the
-/// step from `xa` (ε(x) < |ε(x) − ε(x_a)|; rattlers recomputed without them): Some(count),
-/// None where that Hessian is singular; and how many contacts were left out.
+/// step from `xa` at ratio 1 (ε(x) < |ε(x) − ε(x_a)|; rattlers recomputed without them), by the
+/// inertia of its factor: Some(count), None where that Hessian is singular; and how many
+/// contacts were left out.
 fn without_weak(
     d: &mut Driver,
     xa: &Packing,
     x: &Packing,
     cons: Option<(&[f64], &[f64])>,
 ) -> (Option<usize>, usize) {
-    use memsweep::model::hessian::Hessian;
     let all = d.ff.contacts(x);
-    let pair = |q: &Packing, i: usize, j: usize, sigma: f64| {
-        let (dx, dy) =
-            memsweep::model::min_image(q.sx[j] - q.sx[i], q.sy[j] - q.sy[i], q.box_l, q.strain);
-        1.0 - (dx + q.strain * dy).hypot(dy) / sigma
-    };
-    let kept: Vec<_> = all
+    let mask = mask_at(xa, &all, 1.0);
+    let kept: Vec<Contact> = all
         .iter()
-        .filter(|c| {
-            let (e, ea) = (c.eps(), pair(xa, c.i, c.j, c.sigma));
-            e >= (e - ea).abs()
-        })
-        .cloned()
+        .zip(&mask)
+        .filter(|(_, &w)| !w)
+        .map(|(c, _)| *c)
         .collect();
-    let rattler = memsweep::model::structure::rattlers(x.n(), &kept);
-    let mut h = Hessian::new(d.ff.potential, x.n(), &kept, &rattler);
-    if let Some((cx, cy)) = cons {
-        h = h.with_direction(cx, cy);
-    }
+    let rattler = rattlers(x.n(), &kept);
+    let h = reduced_hessian(d.ff.potential, x.n(), &kept, cons);
     let bf = BranchFactor::new(h, x, &rattler);
     (bf.map(|b| b.negative_modes()), all.len() - kept.len())
 }
@@ -92,18 +84,12 @@ fn without_weak(
 /// The weak-contact ratios compared: a contact is left out if ε(x) < t |ε(x) − ε(x_a)|.
 const RATIOS: [f64; 4] = [1.0, 2.0, 3.0, 4.0];
 
-/// The contacts of `x` with ε(x) < t |ε(x) − ε(x_a)|.
-fn mask_at(xa: &Packing, contacts: &[memsweep::model::Contact], t: f64) -> Vec<bool> {
+/// The contacts (of x) with ε(x) < t |ε(x) − ε(x_a)|.
+fn mask_at(xa: &Packing, contacts: &[Contact], t: f64) -> Vec<bool> {
     contacts
         .iter()
         .map(|c| {
-            let (dx, dy) = memsweep::model::min_image(
-                xa.sx[c.j] - xa.sx[c.i],
-                xa.sy[c.j] - xa.sy[c.i],
-                xa.box_l,
-                xa.strain,
-            );
-            let ea = 1.0 - (dx + xa.strain * dy).hypot(dy) / c.sigma;
+            let ea = overlap_at(xa, (&xa.sx, &xa.sy), c);
             c.i != c.j && c.eps() < t * (c.eps() - ea).abs()
         })
         .collect()
@@ -175,7 +161,7 @@ fn main() {
     d.relax(None).unwrap();
     // Along the way: the steps by continuation whose accepted minimum has another contact set
     // than the affinely driven state x_a it started from.
-    let key = |c: &memsweep::model::forces::Contact| (c.i.min(c.j), c.i.max(c.j));
+    let key = |c: &Contact| (c.i.min(c.j), c.i.max(c.j));
     let set = |d: &mut Driver, q: &Packing| -> std::collections::BTreeSet<(usize, usize)> {
         d.ff.contacts(q).iter().map(key).collect()
     };
@@ -214,7 +200,6 @@ fn main() {
     let position = schedule.position(target);
     let xa = affine(&d, position);
     let ua = d.ff.evaluate(&xa).energy;
-    let target_before = d.clone();
     let guarded = d.clone().step_to(position, None).unwrap();
     println!(
         "the presets (guarded): σ {:.10e} {:?} ({} evaluations)",
@@ -242,8 +227,8 @@ fn main() {
         println!("tracked block's curvatures: {}", low.join(", "));
     }
     let x = presets.packing.clone();
-    let (neg, weak) = without_weak(&mut target_before.clone(), &xa, &x, cons);
-    println!("at the presets' minimum: {weak} weak contacts; without them {neg:?} negative modes");
+    let (neg, weak) = without_weak(&mut presets, &xa, &x, cons);
+    println!("at the continued minimum: {weak} weak contacts; without them {neg:?} negative modes");
     let contacts = presets.ff.contacts(&x);
     let local = memsweep::drive::weak::weak_contact_test(
         presets.ff.potential,
@@ -340,16 +325,12 @@ fn main() {
     let low: Vec<String> = eps.iter().take(6).map(|e| format!("{e:.2e}")).collect();
     println!("smallest overlaps at x: {}", low.join(", "));
     // The contacts at x that are weakest against this step's change: ε(x)/|ε(x) − ε(x_a)|.
-    let pair = |q: &Packing, i: usize, j: usize, sigma: f64| {
-        let (dx, dy) =
-            memsweep::model::min_image(q.sx[j] - q.sx[i], q.sy[j] - q.sy[i], q.box_l, q.strain);
-        1.0 - (dx + q.strain * dy).hypot(dy) / sigma
-    };
     let mut weak: Vec<(f64, f64, f64, f64, bool)> = cx
         .iter()
         .map(|c| {
-            let (e, ea) = (c.eps(), pair(&xa, c.i, c.j, c.sigma));
-            let ef = pair(&plain.packing, c.i, c.j, c.sigma);
+            let (e, ea) = (c.eps(), overlap_at(&xa, (&xa.sx, &xa.sy), c));
+            let q = &plain.packing;
+            let ef = overlap_at(q, (&q.sx, &q.sy), c);
             (e / (e - ea).abs(), e, ea, ef, sf.contains(&key(c)))
         })
         .collect();

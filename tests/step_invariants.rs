@@ -568,6 +568,31 @@ fn plain_fire_step(d: &Driver, position: i64) -> memsweep::drive::StepRecord {
     plain.step_to(position, None).expect("plain FIRE step")
 }
 
+/// The presets' step `r` ended where plain FIRE's `reference` did: σ (σ̃ for AQRD) equal within
+/// 1e-9 (the two minima of each case test differ by ≥ 9e-8 in σ; the same minimum reached by two
+/// minimizers agrees to ~1e-12 at N = 256 and within 4e-11 at N = 8192, ftol 1e-12).
+fn assert_plain_fire_stress(
+    r: &memsweep::drive::StepRecord,
+    reference: &memsweep::drive::StepRecord,
+) {
+    assert!(
+        (r.stress - reference.stress).abs() < 1e-9,
+        "presets σ = {:e}, plain FIRE σ = {:e}",
+        r.stress,
+        reference.stress
+    );
+}
+
+/// The step of a copy of `d` to `position` with the end-of-branch tests off: where the
+/// continuation alone lands (it must be a continued step).
+fn continuation_alone(d: &Driver, position: i64) -> memsweep::drive::StepRecord {
+    let mut alone = d.clone();
+    alone.options.guard_branch_end = false;
+    let r = alone.step_to(position, None).expect("continued step");
+    assert_eq!(r.method, Method::Continuation);
+    r
+}
+
 /// The end of a branch (docs/physics.md §12): on the seed-0 ramp of the small preset (job seed
 /// 2026), step 190 (γ = 0.0190) is one where the branch's minimum still exists (the
 /// continuation alone lands there, σ = 1.150e-4) but its barrier is below the energy of the
@@ -590,12 +615,7 @@ fn the_presets_take_a_drop_where_plain_fire_takes_it() {
     }
     let reference = plain_fire_step(&d, 190);
     let r = d.step_to(190, None).expect("presets step");
-    assert!(
-        (r.stress - reference.stress).abs() < 1e-9,
-        "presets σ = {:e}, plain FIRE σ = {:e}",
-        r.stress,
-        reference.stress
-    );
+    assert_plain_fire_stress(&r, &reference);
     assert!(
         reference.stress < 6e-5,
         "plain FIRE should take the drop here (σ = {:e})",
@@ -655,12 +675,7 @@ fn the_presets_end_an_avalanche_where_plain_fire_ends_it() {
     let early = polished.step_to(target, None).expect("polished step");
     let r = d.step_to(target, None).expect("presets step");
     assert_eq!(r.method, Method::Fire, "step 1610 is a plastic step");
-    assert!(
-        (r.stress - reference.stress).abs() < 1e-9,
-        "presets σ̃ = {:e}, plain FIRE σ̃ = {:e}",
-        r.stress,
-        reference.stress
-    );
+    assert_plain_fire_stress(&r, &reference);
     assert!(
         (early.stress - reference.stress).abs() > 1e-4,
         "with the polish: σ̃ = {:e}, plain FIRE σ̃ = {:e}",
@@ -682,12 +697,7 @@ fn the_presets_take_a_drop_that_the_softest_mode_does_not_show() {
     let reference = plain_fire_step(&d, target);
     let diverted = d.counts.branch_diverted;
     let r = d.step_to(target, None).expect("presets step");
-    assert!(
-        (r.stress - reference.stress).abs() < 1e-9,
-        "presets σ̃ = {:e}, plain FIRE σ̃ = {:e}",
-        r.stress,
-        reference.stress
-    );
+    assert_plain_fire_stress(&r, &reference);
     assert_eq!(d.counts.branch_diverted, diverted + 1, "{:?}", d.counts);
 }
 
@@ -718,12 +728,7 @@ fn the_presets_end_where_plain_fire_ends_when_a_weak_contact_holds_the_branch() 
     }
     let reference = plain_fire_step(&d, schedule.position(186));
     // The continuation alone lands on the other minimum.
-    let mut alone = d.clone();
-    alone.options.guard_branch_end = false;
-    let continued = alone
-        .step_to(schedule.position(186), None)
-        .expect("continued step");
-    assert_eq!(continued.method, Method::Continuation);
+    let continued = continuation_alone(&d, schedule.position(186));
     assert!(
         (continued.stress - reference.stress).abs() > 5e-8,
         "the continuation alone: σ = {:e}, plain FIRE σ = {:e}",
@@ -734,12 +739,7 @@ fn the_presets_end_where_plain_fire_ends_when_a_weak_contact_holds_the_branch() 
     let r = d
         .step_to(schedule.position(186), None)
         .expect("presets step");
-    assert!(
-        (r.stress - reference.stress).abs() < 1e-9,
-        "presets σ = {:e}, plain FIRE σ = {:e}",
-        r.stress,
-        reference.stress
-    );
+    assert_plain_fire_stress(&r, &reference);
     assert_eq!(
         (d.counts.weak_contact_checks, d.counts.branch_diverted),
         (weak + 1, diverted + 1),
@@ -780,10 +780,7 @@ fn the_presets_take_an_event_that_opens_a_contact_the_step_only_weakened() {
     }
     let target = schedule.position(485);
     let reference = plain_fire_step(&d, target);
-    let mut alone = d.clone();
-    alone.options.guard_branch_end = false;
-    let continued = alone.step_to(target, None).expect("continued step");
-    assert_eq!(continued.method, Method::Continuation);
+    let continued = continuation_alone(&d, target);
     assert!(
         (continued.stress - reference.stress).abs() > 1e-4,
         "the continuation alone: σ̃ = {:e}, plain FIRE σ̃ = {:e}",
@@ -792,11 +789,6 @@ fn the_presets_take_an_event_that_opens_a_contact_the_step_only_weakened() {
     );
     let weak = d.counts.weak_contact_checks;
     let r = d.step_to(target, None).expect("presets step");
-    assert!(
-        (r.stress - reference.stress).abs() < 1e-9,
-        "presets σ̃ = {:e}, plain FIRE σ̃ = {:e}",
-        r.stress,
-        reference.stress
-    );
+    assert_plain_fire_stress(&r, &reference);
     assert_eq!(d.counts.weak_contact_checks, weak + 1, "{:?}", d.counts);
 }

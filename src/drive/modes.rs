@@ -154,7 +154,7 @@ impl SoftModes {
 }
 
 /// out = P H v on the relaxation space.
-pub(crate) fn apply(h: &Hessian, v: &[f64], out: &mut [f64]) {
+fn apply(h: &Hessian, v: &[f64], out: &mut [f64]) {
     h.apply(v, out);
     h.project(out);
 }

@@ -8,8 +8,10 @@
 //! path leaves the straight segment by the order of the step, so it need not close (or keep)
 //! such a contact. The factor 2 covers a path that changes an overlap by up to twice what the
 //! straight relaxation did; with a factor 1 the test missed a contact at 1.44 that FIRE opened
-//! (N = 8192, AQRD ξ = 3.5, ũmax/L = 0.02, seed 0, step 485; BENCHMARKS.md, "N = 8192"). If x is a minimum without its weak contacts too, whether they are there
-//! does not decide where the relaxation ends. If it is not, the basin of x is only as wide as
+//! (N = 8192, AQRD ξ = 3.5, ũmax/L = 0.02, seed 0, step 485; BENCHMARKS.md, "N = 8192").
+//!
+//! If x is a minimum without its weak contacts too, whether they are there does not decide
+//! where the relaxation ends. If it is not, the basin of x is only as wide as
 //! those contacts' overlaps (10⁻⁵–10⁻⁴ of a diameter, against relaxations of 10⁻² per step at
 //! N = 8192), and FIRE can end in another minimum although every mode of x is stiff and the
 //! budget probe (`drive::modes`) passes: at a contact change the energy is not analytic (Hertz:
@@ -62,7 +64,7 @@ impl WeakContacts {
 
 /// The overlap ε = 1 − r/σ of the pair of contact `c` at the reduced positions `s` (same box and
 /// strain as `p`).
-fn overlap_at(p: &Packing, s: (&[f64], &[f64]), c: &Contact) -> f64 {
+pub fn overlap_at(p: &Packing, s: (&[f64], &[f64]), c: &Contact) -> f64 {
     let (dsx, dsy) = min_image(s.0[c.j] - s.0[c.i], s.1[c.j] - s.1[c.i], p.box_l, p.strain);
     1.0 - (dsx + p.strain * dsy).hypot(dsy) / c.sigma
 }
