@@ -9,7 +9,9 @@
 //! s = √(2B/λ), B = U(x_a) − U(x), the share of the relaxation x − x_a in that mode,
 //! ½λ(v·(x − x_a))²/B, and the overlap of the unit vector from x to plain FIRE's minimum with v;
 //! the energy along the straight segment to plain FIRE's minimum and along the line through x_a
-//! and x; the contacts that differ between the two minima and the weakest ones; and plain FIRE's
+//! and x; the contacts that differ between the two minima and the weakest ones; each contact's
+//! overlap against its energy reach √(2B gᵀH⁻¹g) (g = ∇ε; the most a path of energy B in the
+//! harmonic model about x can lower it; one solve per contact); and plain FIRE's
 //! path from x_a (stopped after m iterations). docs/physics.md §12 ("The weak-contact test") and
 //! BENCHMARKS.md ("N = 8192") cite its output:
 //!
@@ -347,6 +349,50 @@ fn main() {
             "  contacts with ε/|Δε| < {t}: {}",
             weak.iter().filter(|w| w.0 < t).count()
         );
+    }
+    // The energy reach of each contact of x: in the harmonic model about x, a path that starts
+    // at rest from x_a and does not gain energy stays in ½δᵀHδ ≤ B, where the overlap can fall
+    // by at most √(2B gᵀH⁻¹g), g = ∇ε = −e/σ (e the normal relative displacement).
+    let mut reach: Vec<(f64, bool, f64)> = cx
+        .iter()
+        .filter(|c| c.i != c.j)
+        .map(|c| {
+            let (nx, ny) = (c.dx / c.r, c.dy / c.r);
+            let mut e = vec![0.0; 2 * n];
+            e[2 * c.i] = -nx;
+            e[2 * c.i + 1] = -ny;
+            e[2 * c.j] += nx;
+            e[2 * c.j + 1] += ny;
+            let mut z = vec![0.0; 2 * n];
+            bf.apply(&e, &mut z);
+            let q = dot(&e, &z) / (c.sigma * c.sigma);
+            let ea = overlap_at(&xa, (&xa.sx, &xa.sy), c);
+            let ratio = c.eps() / (c.eps() - ea).abs();
+            (
+                c.eps() / (2.0 * budget * q).sqrt(),
+                sf.contains(&key(c)),
+                ratio,
+            )
+        })
+        .collect();
+    reach.sort_by(|a, b| a.0.total_cmp(&b.0));
+    let quant: Vec<String> = [0.0, 0.001, 0.01, 0.1, 0.5]
+        .iter()
+        .map(|&f| format!("{f}: {:.3}", reach[(f * reach.len() as f64) as usize].0))
+        .collect();
+    println!(
+        "ε/reach over {} contacts (quantiles): {}",
+        reach.len(),
+        quant.join(", ")
+    );
+    for t in [1.0, 2.0, 4.0] {
+        println!(
+            "  contacts with ε < {t}·reach: {}",
+            reach.iter().filter(|r| r.0 < t).count()
+        );
+    }
+    for r in reach.iter().filter(|r| !r.1) {
+        println!("  opened by FIRE: ε/reach {:.3}, ε/|Δε| {:.3}", r.0, r.2);
     }
     // Plain FIRE with other parameters from the same state: where it ends.
     for (name, dt_max, ftol) in [("dt_max 0.5", 0.5, 1e-12), ("ftol 1e-13", 1.0, 1e-13)] {
