@@ -154,6 +154,14 @@ pub struct TaskResult {
     pub steps_redone: u64,
     /// Driving steps accepted from the branch continuation (`[minimizer] continuation`).
     pub steps_continued: u64,
+    /// Continued steps cross-checked by plain FIRE from the affine state at a possible end of
+    /// the branch (a failed budget probe or weak-contact test, §12). Not stored in the sweep
+    /// file (its format is unchanged); `memsweep run` prints it.
+    pub branch_checks: u64,
+    /// Of those, the steps that failed the weak-contact test.
+    pub weak_contact_checks: u64,
+    /// Of those, the steps where plain FIRE reached another minimum, whose result was taken.
+    pub branch_diverted: u64,
     /// Largest residual max|F| over all steps (projected for AQRD).
     pub max_residual_force: f64,
     /// Per-step curve (empty if `[record] curve = false`).
@@ -600,6 +608,9 @@ fn finish(
         hessian_products: run.hessian_products,
         steps_redone: driver.counts.redone,
         steps_continued: driver.counts.continued,
+        branch_checks: driver.counts.branch_checks,
+        weak_contact_checks: driver.counts.weak_contact_checks,
+        branch_diverted: driver.counts.branch_diverted,
         max_residual_force: run.max_residual,
         curve: if config.record.curve {
             run.curve

@@ -121,9 +121,19 @@ fn run_json_summary_and_file_agree() {
         "fire_iterations",
         "max_residual_force",
         "wall_seconds",
+        "branch_checks",
+        "weak_contact_checks",
+        "branch_diverted",
     ] {
         assert!(v.get(k).is_some(), "key {k} missing");
     }
+    // The guard's counts nest: the steps the weak-contact test sent and the steps taken from
+    // plain FIRE are among those cross-checked, and a cross-checked step that FIRE did not
+    // divert is a continued one.
+    let count = |k: &str| v[k].as_u64().unwrap();
+    assert!(count("weak_contact_checks") <= count("branch_checks"));
+    assert!(count("branch_diverted") <= count("branch_checks"));
+    assert!(count("branch_checks") - count("branch_diverted") <= count("steps_continued"));
     assert_eq!(v["protocol"], "aqrd");
     assert_eq!(v["msd"].as_array().unwrap().len(), 2);
     let f = SweepFile::open_read(&out).unwrap();

@@ -357,6 +357,9 @@ pub fn summary_json(r: &TaskResult, wall_seconds: f64) -> Value {
     for f in INT_FIELDS {
         m.insert(f.name.into(), json!((f.get)(r)));
     }
+    m.insert("branch_checks".into(), json!(r.branch_checks));
+    m.insert("weak_contact_checks".into(), json!(r.weak_contact_checks));
+    m.insert("branch_diverted".into(), json!(r.branch_diverted));
     m.insert("msd".into(), json!(r.msd));
     m.insert("msd2".into(), json!(r.msd2));
     m.insert("wall_seconds".into(), json!(wall_seconds));
@@ -435,8 +438,10 @@ pub fn summary_text(r: &TaskResult, wall_seconds: f64, output: &Path) -> String 
     );
     let steps = r.steps_per_amplitude * (1 + 4 * r.cycles);
     s += &format!(
-        "done: {steps} steps ({} by continuation, {} redone after an invariant violation), {} force evaluations ({:.0}/step), max residual |F| = {:.1e}, {:.1} s → {}",
+        "done: {steps} steps ({} by continuation, of which {} cross-checked by plain FIRE at a possible end of the branch and {} taken from it; {} redone after an invariant violation), {} force evaluations ({:.0}/step), max residual |F| = {:.1e}, {:.1} s → {}",
         r.steps_continued,
+        r.branch_checks,
+        r.branch_diverted,
         r.steps_redone,
         r.fire_iterations,
         r.fire_iterations as f64 / steps as f64,
