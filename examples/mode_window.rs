@@ -353,9 +353,11 @@ fn main() {
     // The energy reach of each contact of x: in the harmonic model about x, a path that starts
     // at rest from x_a and does not gain energy stays in ½δᵀHδ ≤ B, where the overlap can fall
     // by at most √(2B gᵀH⁻¹g), g = ∇ε = −e/σ (e the normal relative displacement).
+    // One solve per contact: skipped with MODE_WINDOW_REACH=0 (at N = 32768, ~85,000 solves).
+    let with_reach = std::env::var("MODE_WINDOW_REACH").map_or(true, |v| v != "0");
     let mut reach: Vec<(f64, bool, f64)> = cx
         .iter()
-        .filter(|c| c.i != c.j)
+        .filter(|c| with_reach && c.i != c.j)
         .map(|c| {
             let (nx, ny) = (c.dx / c.r, c.dy / c.r);
             let mut e = vec![0.0; 2 * n];
@@ -378,7 +380,12 @@ fn main() {
     reach.sort_by(|a, b| a.0.total_cmp(&b.0));
     let quant: Vec<String> = [0.0, 0.001, 0.01, 0.1, 0.5]
         .iter()
-        .map(|&f| format!("{f}: {:.3}", reach[(f * reach.len() as f64) as usize].0))
+        .filter_map(|&f| {
+            reach
+                .get((f * reach.len() as f64) as usize)
+                .map(|r| (f, r.0))
+        })
+        .map(|(f, r)| format!("{f}: {r:.3}"))
         .collect();
     println!(
         "ε/reach over {} contacts (quantiles): {}",

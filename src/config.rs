@@ -525,8 +525,18 @@ impl Config {
     /// correlation lengths `xis`: an exponent α outside the [2, 3] of the harmonic–Hertz family
     /// the study's observables were checked with, and ξ ≥ L/2, where the periodic box cuts the
     /// Gaussian correlator off (the pattern is then dominated by the box's longest mode).
+    ///
+    /// And branch continuation (`[minimizer] continuation`) at N above
+    /// [`CONTINUATION_CHECKED_N`], where it is not known to end every step where plain FIRE
+    /// does (docs/physics.md §12; at N = 32768 it took three events of an AQRD task late).
     pub fn physics_warnings(&self, xis: &[f64]) -> Vec<String> {
         let mut out = Vec::new();
+        if self.minimizer.continuation && self.system.n > CONTINUATION_CHECKED_N {
+            out.push(format!(
+                "[minimizer] continuation = true at N = {}: the continuation's guard ends every step where plain FIRE ends it only as far as checked, N <= {CONTINUATION_CHECKED_N}; at N = 32768 it took 3 plastic events of 1,000 AQRD steps late (docs/physics.md §12). Set continuation = false for plain FIRE's trajectory",
+                self.system.n
+            ));
+        }
         let a = self.system.alpha;
         if !(2.0..=3.0).contains(&a) {
             out.push(format!(
@@ -873,10 +883,35 @@ fn expected_in_words(want: &str) -> String {
     }
 }
 
+/// The largest N at which the presets' branch continuation was checked to give plain FIRE's
+/// trajectory at every step (the equivalence study: BENCHMARKS.md, "N = 8192"); at N = 32768 it
+/// did not ("N = 32768"). Above it [`Config::physics_warnings`] warns.
+pub const CONTINUATION_CHECKED_N: usize = 8192;
+
 #[cfg(test)]
 mod tests {
     use super::*;
     use crate::sweep::job::Job;
+
+    /// The continuation warns above the N where it was checked against plain FIRE, and only
+    /// with continuation on.
+    #[test]
+    fn continuation_beyond_the_checked_n_is_warned_about() {
+        let paper = include_str!("../configs/paper.toml");
+        let mut c = Config::from_toml_str(paper, "paper").unwrap();
+        let warned = |c: &Config| {
+            c.physics_warnings(&[3.5])
+                .iter()
+                .any(|w| w.starts_with("[minimizer] continuation"))
+        };
+        assert!(c.minimizer.continuation && !warned(&c));
+        c.system.n = CONTINUATION_CHECKED_N;
+        assert!(!warned(&c));
+        c.system.n = 4 * CONTINUATION_CHECKED_N;
+        assert!(warned(&c));
+        c.minimizer.continuation = false;
+        assert!(!warned(&c));
+    }
 
     /// (key, message) of the error a config text gets.
     fn config_error(text: &str) -> (String, String) {

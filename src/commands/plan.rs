@@ -203,6 +203,9 @@ fn plan_text(job: &LoadedJob, ms: &[f64], how: &str, extra: &str) -> PlanReport 
         crate::commands::sweep::layout_for(job, None).bytes() as f64 / 1e9
     );
     write_memory(&mut s, job);
+    for w in crate::commands::sweep::job_warnings(job) {
+        let _ = writeln!(s, "  warning: {w}");
+    }
     PlanReport {
         tasks: job.tasks.len(),
         steps,
