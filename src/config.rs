@@ -543,6 +543,13 @@ impl Config {
                 "[system] alpha = {a} lies outside [2, 3] (harmonic to beyond Hertz): the study's conventions were checked for α = 2 and 2.5 only"
             ));
         }
+        if self.minimizer.continuation {
+            if let Some(xi) = xis.iter().copied().find(|&x| x < CONTINUATION_CHECKED_XI) {
+                out.push(format!(
+                    "[minimizer] continuation = true with AQRD at ξ = {xi}: the continuation's guard ends every step where plain FIRE ends it only as far as checked, ξ >= {CONTINUATION_CHECKED_XI}; at ξ = 1 it took plastic events late (N = 2048, ũmax/L = 0.02: 3 steps of 4 tasks of 2 cycles; docs/physics.md §12). Set continuation = false for plain FIRE's trajectory"
+                ));
+            }
+        }
         let half = 0.5 * self.box_length();
         for &xi in xis {
             if xi >= half {
@@ -888,6 +895,11 @@ fn expected_in_words(want: &str) -> String {
 /// did not ("N = 32768"). Above it [`Config::physics_warnings`] warns.
 pub const CONTINUATION_CHECKED_N: usize = 8192;
 
+/// The smallest AQRD correlation length at which the presets' branch continuation was checked
+/// to give plain FIRE's trajectory at every step (ξ = 2, 3.5 and 9.5 in the equivalence study);
+/// at ξ = 1 it did not (BENCHMARKS.md, "ξ = 1"). Below it [`Config::physics_warnings`] warns.
+pub const CONTINUATION_CHECKED_XI: f64 = 2.0;
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -911,6 +923,17 @@ mod tests {
         assert!(warned(&c));
         c.minimizer.continuation = false;
         assert!(!warned(&c));
+        // And below the ξ where it was checked.
+        c.system.n = 2048;
+        c.minimizer.continuation = true;
+        let xi_warned = |c: &Config, xi: f64| {
+            c.physics_warnings(&[xi])
+                .iter()
+                .any(|w| w.starts_with("[minimizer] continuation = true with AQRD"))
+        };
+        assert!(xi_warned(&c, 1.0) && !xi_warned(&c, CONTINUATION_CHECKED_XI));
+        c.minimizer.continuation = false;
+        assert!(!xi_warned(&c, 1.0));
     }
 
     /// (key, message) of the error a config text gets.

@@ -51,6 +51,12 @@ pub struct WeakContacts {
     pub scale: f64,
     /// Hessian products and factor solves made.
     pub products: u64,
+    /// Whether the exact inertia of H′ (an LDLᵀ factorization, Sylvester's law; module doc)
+    /// shows it indefinite or singular; None where the Ritz value already proved it indefinite
+    /// and no factorization was made.
+    pub exact_indefinite: Option<bool>,
+    /// Leaving the weak contacts out makes particles rattlers that were not.
+    pub new_rattlers: bool,
 }
 
 impl WeakContacts {
@@ -58,6 +64,11 @@ impl WeakContacts {
     /// threshold, 1e-12 of the largest diagonal entry of H′, is above the rounding of the Ritz
     /// values (~1e-15 of it) and below any curvature the probe resolves.
     pub fn fails(&self) -> bool {
+        self.ritz_fails() || self.exact_indefinite == Some(true)
+    }
+
+    /// The Ritz value alone proves H′ indefinite.
+    pub fn ritz_fails(&self) -> bool {
         self.lowest < -1e-12 * self.scale
     }
 }
@@ -121,6 +132,7 @@ pub fn without_contacts(
         .filter(|(_, &w)| !w)
         .map(|(c, _)| *c)
         .collect();
+    let rattler = rattlers(n, &kept);
     let h = reduced_hessian(potential, n, &kept, constraint);
     let mut basis: Vec<Vec<f64>> = Vec::new();
     for v in modes.vectors() {
@@ -147,12 +159,29 @@ pub fn without_contacts(
     }
     products += basis.len() as u64;
     let lowest = ritz(&h, &basis, Vec::new(), 1).map_or(f64::NAN, |(values, _)| values[0]);
-    WeakContacts {
+    let scale = h.max_diagonal();
+    let mut out = WeakContacts {
         weak: leave_out.iter().filter(|&&w| w).count(),
         lowest,
-        scale: h.max_diagonal(),
+        scale,
         products,
+        exact_indefinite: None,
+        new_rattlers: rattler.iter().filter(|&&r| r).count()
+            > rattlers(n, contacts).iter().filter(|&&r| r).count(),
+    };
+    if !out.ritz_fails() {
+        // The Ritz value bounds λ_min(H′) from above only: where it is positive, the inertia
+        // of a factorization decides. A singular H′ (a pivot below 1e-13 of the mean) counts
+        // as failing: without its weak contacts x has a zero mode. Where leaving the weak
+        // contacts out makes a new rattler, its remaining contacts stay as springs on its
+        // neighbours and the factor's inertia includes the translations, which those springs'
+        // tension terms can make negative: the check is then conservative (it can fail where
+        // H′ is positive definite on the relaxation space), which costs one plain-FIRE
+        // cross-check and cannot change a result that FIRE would not change.
+        let exact = BranchFactor::new(h, p, &rattler).is_none_or(|f| !f.is_minimum());
+        out.exact_indefinite = Some(exact);
     }
+    out
 }
 
 /// The Hessian of the contacts `kept` on its relaxation space: without the rattlers of `kept`,
@@ -300,8 +329,11 @@ mod tests {
     }
 
     /// The bound of every single removal (Ritz ≥ dense μ, to rounding: 1e-10 of H′'s scale),
-    /// and that every removal leaving H′ indefinite (μ below −1e-8 of the scale) fails the
-    /// test. Returns how many did.
+    /// that every removal leaving H′ indefinite (μ below −1e-8 of the scale) fails the test,
+    /// and that the exact inertia, where it was computed, has the sign of the dense μ (outside
+    /// ±1e-6 of the scale: the factorization's shift resolves 1e-8 of the mean stiffness)
+    /// where the removal makes no new rattler (with one the check is conservative: module
+    /// code). Returns how many removals left H′ indefinite.
     fn check_bound(results: &[(f64, f64, WeakContacts)]) -> usize {
         let mut indefinite = 0;
         for (k, &(ritz, mu, w)) in results.iter().enumerate() {
@@ -313,8 +345,53 @@ mod tests {
                 indefinite += 1;
                 assert!(w.fails(), "contact {k}: dense {mu}, Ritz {ritz}");
             }
+            if let (Some(exact), false) = (w.exact_indefinite, w.new_rattlers) {
+                if mu.abs() > 1e-6 * w.scale {
+                    assert_eq!(exact, mu < 0.0, "contact {k}: dense {mu}, exact {exact}");
+                }
+            }
         }
         indefinite
+    }
+
+    /// With a poor subspace the Ritz value can miss an indefinite H′ (it is only an upper
+    /// bound), and the exact inertia then decides: the kept factor here is that of another
+    /// packing (seed 2) and the tracked modes are not converged, as far from the state as a
+    /// lagged factor can be. Every single removal that leaves H′ indefinite still fails the
+    /// test, and the Ritz value alone misses some of them.
+    #[test]
+    fn the_exact_inertia_decides_where_the_ritz_value_misses() {
+        let c = tiny();
+        let (p, mut ff, contacts) = minimum();
+        let (other, _) = crate::simulate::initial_state(&c, 0, 2, None).unwrap();
+        let bf = BranchFactor::at(&other, &mut c.force_field(), None).expect("a factor");
+        let modes = SoftModes::new(p.n());
+        let (mut indefinite, mut missed) = (0, 0);
+        for k in 0..contacts.len() {
+            let mut mask = vec![false; contacts.len()];
+            mask[k] = true;
+            let w = without_contacts(ff.potential, &p, &contacts, &mask, None, &modes, &bf);
+            let kept: Vec<Contact> = contacts
+                .iter()
+                .enumerate()
+                .filter(|&(j, _)| j != k)
+                .map(|(_, c)| *c)
+                .collect();
+            let mu = dense_lowest(
+                &reduced_hessian(ff.potential, p.n(), &kept, None),
+                2 * p.n(),
+            );
+            if mu < -1e-8 * w.scale {
+                indefinite += 1;
+                assert!(w.fails(), "contact {k}: dense {mu}, Ritz {}", w.lowest);
+                missed += usize::from(!w.ritz_fails());
+            }
+        }
+        let _ = &mut ff;
+        assert!(
+            indefinite > 10 && missed > 0,
+            "{indefinite} indefinite, {missed} missed by Ritz"
+        );
     }
 
     /// The same with an AQRD constraint (the pattern of ξ = 2 on that state): H′ and the
