@@ -24,7 +24,7 @@
 //! the weak-contact test sends to plain FIRE at both steps above, is printed first.
 use memsweep::drive::modes::SoftModes;
 use memsweep::drive::step::Mode;
-use memsweep::drive::weak::{overlap_at, reduced_hessian, without_contacts};
+use memsweep::drive::weak::{overlap_at, reduced_hessian, relative_displacement, without_contacts};
 use memsweep::drive::{Driver, Schedule};
 use memsweep::minimize::branch::{state_hessian, BranchFactor};
 use memsweep::model::structure::rattlers;
@@ -359,12 +359,7 @@ fn main() {
         .iter()
         .filter(|c| with_reach && c.i != c.j)
         .map(|c| {
-            let (nx, ny) = (c.dx / c.r, c.dy / c.r);
-            let mut e = vec![0.0; 2 * n];
-            e[2 * c.i] = -nx;
-            e[2 * c.i + 1] = -ny;
-            e[2 * c.j] += nx;
-            e[2 * c.j + 1] += ny;
+            let e = relative_displacement(n, c, (c.dx / c.r, c.dy / c.r));
             let mut z = vec![0.0; 2 * n];
             bf.apply(&e, &mut z);
             let q = dot(&e, &z) / (c.sigma * c.sigma);

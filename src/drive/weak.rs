@@ -144,12 +144,8 @@ pub fn without_contacts(
     let mut products = 0;
     for (c, _) in contacts.iter().zip(leave_out).filter(|(_, &w)| w) {
         let (nx, ny) = (c.dx / c.r, c.dy / c.r);
-        for (ex, ey) in [(nx, ny), (-ny, nx)] {
-            let mut e = vec![0.0; 2 * n];
-            e[2 * c.i] = -ex;
-            e[2 * c.i + 1] = -ey;
-            e[2 * c.j] += ex;
-            e[2 * c.j + 1] += ey;
+        for along in [(nx, ny), (-ny, nx)] {
+            let e = relative_displacement(n, c, along);
             let mut z = vec![0.0; 2 * n];
             bf.apply(&e, &mut z);
             products += 1;
@@ -182,6 +178,18 @@ pub fn without_contacts(
         out.exact_indefinite = Some(exact);
     }
     out
+}
+
+/// The interleaved 2N vector that moves the two particles of contact `c` apart along the
+/// unit vector `along` (−`along` on i, +`along` on j; a self-image contact gives zero). With
+/// `along` the normal from i to j, unit amplitude separates them by 2 and lowers ε by 2/σ.
+pub fn relative_displacement(n: usize, c: &Contact, along: (f64, f64)) -> Vec<f64> {
+    let mut e = vec![0.0; 2 * n];
+    e[2 * c.i] = -along.0;
+    e[2 * c.i + 1] = -along.1;
+    e[2 * c.j] += along.0;
+    e[2 * c.j + 1] += along.1;
+    e
 }
 
 /// The Hessian of the contacts `kept` on its relaxation space: without the rattlers of `kept`,
@@ -225,19 +233,28 @@ mod tests {
     /// For every single contact left out: the test's lowest Ritz value, the dense lowest
     /// eigenvalue μ of H′ on its relaxation space (⊥ c for AQRD), and H′'s scale.
     fn single_removals(constraint: Option<(&[f64], &[f64])>) -> Vec<(f64, f64, WeakContacts)> {
-        let (p, mut ff, contacts) = minimum();
+        let (p, mut ff, _) = minimum();
         let bf = BranchFactor::at(&p, &mut ff, constraint).expect("a factor");
         let (h, _, _) = crate::minimize::branch::state_hessian(&p, &mut ff, constraint);
         let mut modes = SoftModes::new(p.n());
         for _ in 0..30 {
             modes.update(&h, &bf);
         }
+        removals_with(constraint, &modes, &bf)
+    }
+
+    /// The same with the given tracked modes and kept factor.
+    fn removals_with(
+        constraint: Option<(&[f64], &[f64])>,
+        modes: &SoftModes,
+        bf: &BranchFactor,
+    ) -> Vec<(f64, f64, WeakContacts)> {
+        let (p, ff, contacts) = minimum();
         (0..contacts.len())
             .map(|k| {
                 let mut mask = vec![false; contacts.len()];
                 mask[k] = true;
-                let w =
-                    without_contacts(ff.potential, &p, &contacts, &mask, constraint, &modes, &bf);
+                let w = without_contacts(ff.potential, &p, &contacts, &mask, constraint, modes, bf);
                 let kept: Vec<Contact> = contacts
                     .iter()
                     .enumerate()
@@ -362,32 +379,18 @@ mod tests {
     #[test]
     fn the_exact_inertia_decides_where_the_ritz_value_misses() {
         let c = tiny();
-        let (p, mut ff, contacts) = minimum();
+        let (p, _, _) = minimum();
         let (other, _) = crate::simulate::initial_state(&c, 0, 2, None).unwrap();
         let bf = BranchFactor::at(&other, &mut c.force_field(), None).expect("a factor");
         let modes = SoftModes::new(p.n());
         let (mut indefinite, mut missed) = (0, 0);
-        for k in 0..contacts.len() {
-            let mut mask = vec![false; contacts.len()];
-            mask[k] = true;
-            let w = without_contacts(ff.potential, &p, &contacts, &mask, None, &modes, &bf);
-            let kept: Vec<Contact> = contacts
-                .iter()
-                .enumerate()
-                .filter(|&(j, _)| j != k)
-                .map(|(_, c)| *c)
-                .collect();
-            let mu = dense_lowest(
-                &reduced_hessian(ff.potential, p.n(), &kept, None),
-                2 * p.n(),
-            );
+        for (k, &(_, mu, w)) in removals_with(None, &modes, &bf).iter().enumerate() {
             if mu < -1e-8 * w.scale {
                 indefinite += 1;
                 assert!(w.fails(), "contact {k}: dense {mu}, Ritz {}", w.lowest);
                 missed += usize::from(!w.ritz_fails());
             }
         }
-        let _ = &mut ff;
         assert!(
             indefinite > 10 && missed > 0,
             "{indefinite} indefinite, {missed} missed by Ritz"
