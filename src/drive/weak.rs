@@ -55,8 +55,6 @@ pub struct WeakContacts {
     /// shows it indefinite or singular; None where the Ritz value already proved it indefinite
     /// and no factorization was made.
     pub exact_indefinite: Option<bool>,
-    /// Leaving the weak contacts out makes particles rattlers that were not.
-    pub new_rattlers: bool,
 }
 
 impl WeakContacts {
@@ -133,7 +131,7 @@ pub fn without_contacts(
         .map(|(c, _)| *c)
         .collect();
     let rattler = rattlers(n, &kept);
-    let h = reduced_hessian(potential, n, &kept, constraint);
+    let h = hessian_without_rattlers(potential, n, &kept, &rattler, constraint);
     let mut basis: Vec<Vec<f64>> = Vec::new();
     for v in modes.vectors() {
         let mut v = v.clone();
@@ -162,8 +160,6 @@ pub fn without_contacts(
         scale,
         products,
         exact_indefinite: None,
-        new_rattlers: rattler.iter().filter(|&&r| r).count()
-            > rattlers(n, contacts).iter().filter(|&&r| r).count(),
     };
     if !out.ritz_fails() {
         // The Ritz value bounds λ_min(H′) from above only: where it is positive, the inertia
@@ -200,8 +196,18 @@ pub fn reduced_hessian(
     kept: &[Contact],
     constraint: Option<(&[f64], &[f64])>,
 ) -> Hessian {
-    let rattler = rattlers(n, kept);
-    let h = Hessian::new(potential, n, kept, &rattler);
+    hessian_without_rattlers(potential, n, kept, &rattlers(n, kept), constraint)
+}
+
+/// [`reduced_hessian`] with the rattlers of `kept` given.
+fn hessian_without_rattlers(
+    potential: Potential,
+    n: usize,
+    kept: &[Contact],
+    rattler: &[bool],
+    constraint: Option<(&[f64], &[f64])>,
+) -> Hessian {
+    let h = Hessian::new(potential, n, kept, rattler);
     match constraint {
         Some((cx, cy)) => h.with_direction(cx, cy),
         None => h,
@@ -232,7 +238,9 @@ mod tests {
 
     /// For every single contact left out: the test's lowest Ritz value, the dense lowest
     /// eigenvalue μ of H′ on its relaxation space (⊥ c for AQRD), and H′'s scale.
-    fn single_removals(constraint: Option<(&[f64], &[f64])>) -> Vec<(f64, f64, WeakContacts)> {
+    fn single_removals(
+        constraint: Option<(&[f64], &[f64])>,
+    ) -> Vec<(f64, f64, WeakContacts, bool)> {
         let (p, mut ff, _) = minimum();
         let bf = BranchFactor::at(&p, &mut ff, constraint).expect("a factor");
         let (h, _, _) = crate::minimize::branch::state_hessian(&p, &mut ff, constraint);
@@ -248,8 +256,10 @@ mod tests {
         constraint: Option<(&[f64], &[f64])>,
         modes: &SoftModes,
         bf: &BranchFactor,
-    ) -> Vec<(f64, f64, WeakContacts)> {
+    ) -> Vec<(f64, f64, WeakContacts, bool)> {
         let (p, ff, contacts) = minimum();
+        let count = |r: Vec<bool>| r.iter().filter(|&&x| x).count();
+        let before = count(rattlers(p.n(), &contacts));
         (0..contacts.len())
             .map(|k| {
                 let mut mask = vec![false; contacts.len()];
@@ -262,7 +272,8 @@ mod tests {
                     .map(|(_, c)| *c)
                     .collect();
                 let hk = reduced_hessian(ff.potential, p.n(), &kept, constraint);
-                (w.lowest, dense_lowest(&hk, 2 * p.n()), w)
+                let new_rattlers = count(rattlers(p.n(), &kept)) > before;
+                (w.lowest, dense_lowest(&hk, 2 * p.n()), w, new_rattlers)
             })
             .collect()
     }
@@ -329,7 +340,7 @@ mod tests {
     fn the_ritz_value_bounds_and_finds_the_lowest_eigenvalue_without_a_contact() {
         let results = single_removals(None);
         let indefinite = check_bound(&results);
-        for (k, &(ritz, mu, w)) in results.iter().enumerate() {
+        for (k, &(ritz, mu, w, _)) in results.iter().enumerate() {
             if mu < -1e-8 * w.scale {
                 // O(μ) with μ/λ of the next modes ~ 0.1 here; measured: at most 3.4 %.
                 assert!(
@@ -351,9 +362,9 @@ mod tests {
     /// ±1e-6 of the scale: the factorization's shift resolves 1e-8 of the mean stiffness)
     /// where the removal makes no new rattler (with one the check is conservative: module
     /// code). Returns how many removals left H′ indefinite.
-    fn check_bound(results: &[(f64, f64, WeakContacts)]) -> usize {
+    fn check_bound(results: &[(f64, f64, WeakContacts, bool)]) -> usize {
         let mut indefinite = 0;
-        for (k, &(ritz, mu, w)) in results.iter().enumerate() {
+        for (k, &(ritz, mu, w, new_rattlers)) in results.iter().enumerate() {
             assert!(
                 ritz >= mu - 1e-10 * w.scale,
                 "contact {k}: Ritz {ritz} below the dense {mu}"
@@ -362,7 +373,7 @@ mod tests {
                 indefinite += 1;
                 assert!(w.fails(), "contact {k}: dense {mu}, Ritz {ritz}");
             }
-            if let (Some(exact), false) = (w.exact_indefinite, w.new_rattlers) {
+            if let (Some(exact), false) = (w.exact_indefinite, new_rattlers) {
                 if mu.abs() > 1e-6 * w.scale {
                     assert_eq!(exact, mu < 0.0, "contact {k}: dense {mu}, exact {exact}");
                 }
@@ -384,7 +395,7 @@ mod tests {
         let bf = BranchFactor::at(&other, &mut c.force_field(), None).expect("a factor");
         let modes = SoftModes::new(p.n());
         let (mut indefinite, mut missed) = (0, 0);
-        for (k, &(_, mu, w)) in removals_with(None, &modes, &bf).iter().enumerate() {
+        for (k, &(_, mu, w, _)) in removals_with(None, &modes, &bf).iter().enumerate() {
             if mu < -1e-8 * w.scale {
                 indefinite += 1;
                 assert!(w.fails(), "contact {k}: dense {mu}, Ritz {}", w.lowest);
