@@ -141,8 +141,14 @@ pub struct Minimizer {
     /// Branch continuation of elastic steps (`minimize::branch`): from the affinely driven
     /// state, the chord iteration with the factor of the last verified minimum (the tangent
     /// predictor, then corrections); a step where it does not contract is redone by FIRE (off
-    /// by default: plain FIRE).
+    /// by default: plain FIRE). Used only in the tasks where its guard was checked against plain
+    /// FIRE (N ≤ [`CONTINUATION_CHECKED_N`]; AQRD at ξ ≥ [`CONTINUATION_CHECKED_XI`]): the
+    /// others run plain FIRE, unless `continuation_unchecked` (see [`Config::continues`]).
     pub continuation: bool,
+    /// Continue elastic steps also in the tasks outside the checked range, where the guard is
+    /// known to let some plastic events be taken one step late (off by default; for studies of
+    /// the continuation itself: docs/physics.md §12).
+    pub continuation_unchecked: bool,
     /// The invariants of every step (docs/physics.md §12): the energy gained is at most the work
     /// done, and the accepted state is a minimum (Sylvester inertia of the Hessian's LDLᵀ
     /// factor) — checked after every Newton polish and every refactorization; a violation is
@@ -177,6 +183,7 @@ impl Default for Minimizer {
             f_alpha: 0.99,
             warm_start: None,
             continuation: false,
+            continuation_unchecked: false,
             check_invariants: true,
             polish_below: 0.0,
             polish_forcing: 0.0,
@@ -526,14 +533,15 @@ impl Config {
     /// the study's observables were checked with, and ξ ≥ L/2, where the periodic box cuts the
     /// Gaussian correlator off (the pattern is then dominated by the box's longest mode).
     ///
-    /// And branch continuation (`[minimizer] continuation`) at N above
-    /// [`CONTINUATION_CHECKED_N`], where it is not known to end every step where plain FIRE
-    /// does (docs/physics.md §12; at N = 32768 it took three events of an AQRD task late).
+    /// And branch continuation let outside the range where its guard was checked against plain
+    /// FIRE (`continuation_unchecked = true`: N above [`CONTINUATION_CHECKED_N`], AQRD ξ below
+    /// [`CONTINUATION_CHECKED_XI`]), where it took plastic events late (docs/physics.md §12).
     pub fn physics_warnings(&self, xis: &[f64]) -> Vec<String> {
         let mut out = Vec::new();
-        if self.minimizer.continuation && self.system.n > CONTINUATION_CHECKED_N {
+        let unchecked = self.minimizer.continuation && self.minimizer.continuation_unchecked;
+        if unchecked && self.system.n > CONTINUATION_CHECKED_N {
             out.push(format!(
-                "[minimizer] continuation = true at N = {}: the continuation's guard ends every step where plain FIRE ends it only as far as checked, N <= {CONTINUATION_CHECKED_N}; at N = 32768 it took 3 plastic events of 1,000 AQRD steps late (docs/physics.md §12). Set continuation = false for plain FIRE's trajectory",
+                "[minimizer] continuation_unchecked = true at N = {}: the continuation's guard ends every step where plain FIRE ends it only as far as checked, N <= {CONTINUATION_CHECKED_N}; at N = 32768 it took 3 plastic events of 1,000 AQRD steps late (docs/physics.md §12). Delete the key for plain FIRE's trajectory",
                 self.system.n
             ));
         }
@@ -543,10 +551,10 @@ impl Config {
                 "[system] alpha = {a} lies outside [2, 3] (harmonic to beyond Hertz): the study's conventions were checked for α = 2 and 2.5 only"
             ));
         }
-        if self.minimizer.continuation {
+        if unchecked {
             if let Some(xi) = xis.iter().copied().find(|&x| x < CONTINUATION_CHECKED_XI) {
                 out.push(format!(
-                    "[minimizer] continuation = true with AQRD at ξ = {xi}: the continuation's guard ends every step where plain FIRE ends it only as far as checked, ξ >= {CONTINUATION_CHECKED_XI}; at ξ = 1 it took plastic events late (N = 2048, ũmax/L = 0.02: 3 steps of 4 tasks of 2 cycles; docs/physics.md §12). Set continuation = false for plain FIRE's trajectory"
+                    "[minimizer] continuation_unchecked = true with AQRD at ξ = {xi}: the continuation's guard ends every step where plain FIRE ends it only as far as checked, ξ >= {CONTINUATION_CHECKED_XI}; at ξ = 1 it took plastic events late (N = 2048, ũmax/L = 0.02: 3 steps of 4 tasks of 2 cycles; docs/physics.md §12). Delete the key for plain FIRE's trajectory"
                 ));
             }
         }
@@ -560,6 +568,52 @@ impl Config {
             }
         }
         out
+    }
+
+    /// Whether a task of correlation length `xi` (None: AQS) continues elastic steps
+    /// (`[minimizer] continuation`): only inside the range where the guard was checked to end
+    /// every step where plain FIRE ends it — N ≤ [`CONTINUATION_CHECKED_N`] and, for AQRD,
+    /// ξ ≥ [`CONTINUATION_CHECKED_XI`] — unless `continuation_unchecked`. Elsewhere the task runs
+    /// plain FIRE (docs/physics.md §12, "Where the continuation is used").
+    pub fn continues(&self, xi: Option<f64>) -> bool {
+        let m = &self.minimizer;
+        m.continuation
+            && (m.continuation_unchecked
+                || (self.system.n <= CONTINUATION_CHECKED_N
+                    && xi.is_none_or(|x| x >= CONTINUATION_CHECKED_XI)))
+    }
+
+    /// What `run`, `sweep` and `plan` say (not warnings: plain FIRE is the reference) when
+    /// continuation is on but some of the tasks along `xis` (AQS: none) run plain FIRE by
+    /// [`Config::continues`]; `aqs` tells whether there are AQS tasks.
+    pub fn continuation_notes(&self, aqs: bool, xis: &[f64]) -> Vec<String> {
+        let m = &self.minimizer;
+        if !m.continuation || m.continuation_unchecked {
+            return Vec::new();
+        }
+        if self.system.n > CONTINUATION_CHECKED_N {
+            return vec![format!(
+                "[minimizer] continuation is not used at N = {} (its guard was checked against plain FIRE up to N = {CONTINUATION_CHECKED_N}): every task runs plain FIRE",
+                self.system.n
+            )];
+        }
+        let off: Vec<String> = xis
+            .iter()
+            .filter(|&&x| !self.continues(Some(x)))
+            .map(|x| x.to_string())
+            .collect();
+        if off.is_empty() {
+            return Vec::new();
+        }
+        let rest = if aqs || off.len() < xis.len() {
+            "the others continue elastic steps"
+        } else {
+            "no task continues elastic steps"
+        };
+        vec![format!(
+            "[minimizer] continuation is not used in the AQRD tasks at ξ = {} (its guard was checked against plain FIRE from ξ = {CONTINUATION_CHECKED_XI}): they run plain FIRE; {rest}",
+            off.join(", ")
+        )]
     }
 
     /// The keys whose values differ between two configs' TOML texts, as "[section] key: a → b"
@@ -892,12 +946,13 @@ fn expected_in_words(want: &str) -> String {
 
 /// The largest N at which the presets' branch continuation was checked to give plain FIRE's
 /// trajectory at every step (the equivalence study: BENCHMARKS.md, "N = 8192"); at N = 32768 it
-/// did not ("N = 32768"). Above it [`Config::physics_warnings`] warns.
+/// did not ("N = 32768"). Above it tasks run plain FIRE ([`Config::continues`]).
 pub const CONTINUATION_CHECKED_N: usize = 8192;
 
 /// The smallest AQRD correlation length at which the presets' branch continuation was checked
 /// to give plain FIRE's trajectory at every step (ξ = 2, 3.5 and 9.5 in the equivalence study);
-/// at ξ = 1 it did not (BENCHMARKS.md, "ξ = 1"). Below it [`Config::physics_warnings`] warns.
+/// at ξ = 1 it did not (BENCHMARKS.md, "ξ = 1"). Below it AQRD tasks run plain FIRE
+/// ([`Config::continues`]).
 pub const CONTINUATION_CHECKED_XI: f64 = 2.0;
 
 #[cfg(test)]
@@ -905,35 +960,43 @@ mod tests {
     use super::*;
     use crate::sweep::job::Job;
 
-    /// The continuation warns above the N where it was checked against plain FIRE, and only
-    /// with continuation on.
+    /// Continuation is used only inside the range where it was checked against plain FIRE
+    /// (N ≤ 8192; AQRD ξ ≥ 2), with a note where a job leaves that range; outside it only with
+    /// `continuation_unchecked`, which warns.
     #[test]
-    fn continuation_beyond_the_checked_n_is_warned_about() {
+    fn continuation_only_where_checked() {
         let paper = include_str!("../configs/paper.toml");
         let mut c = Config::from_toml_str(paper, "paper").unwrap();
-        let warned = |c: &Config| {
-            c.physics_warnings(&[3.5])
+        let warned = |c: &Config, xi: f64| {
+            c.physics_warnings(&[xi])
                 .iter()
                 .any(|w| w.starts_with("[minimizer] continuation"))
         };
-        assert!(c.minimizer.continuation && !warned(&c));
+        let noted = |c: &Config, xi: f64| !c.continuation_notes(true, &[xi]).is_empty();
+        assert!(c.minimizer.continuation && !c.minimizer.continuation_unchecked);
+        // The checked range, its edges included.
         c.system.n = CONTINUATION_CHECKED_N;
-        assert!(!warned(&c));
+        assert!(c.continues(None) && c.continues(Some(CONTINUATION_CHECKED_XI)));
+        assert!(!noted(&c, CONTINUATION_CHECKED_XI) && !warned(&c, CONTINUATION_CHECKED_XI));
+        // Below ξ = 2 the AQRD tasks run plain FIRE, AQS ones continue.
+        assert!(!c.continues(Some(1.0)) && c.continues(None));
+        assert!(noted(&c, 1.0) && !warned(&c, 1.0));
+        let notes = c.continuation_notes(false, &[1.0, 3.5]);
+        assert!(notes[0].contains("ξ = 1 ") && notes[0].contains("the others continue"));
+        // Above N = 8192 no task continues.
         c.system.n = 4 * CONTINUATION_CHECKED_N;
-        assert!(warned(&c));
-        c.minimizer.continuation = false;
-        assert!(!warned(&c));
-        // And below the ξ where it was checked.
+        assert!(!c.continues(None) && !c.continues(Some(3.5)));
+        assert!(noted(&c, 3.5) && !warned(&c, 3.5));
+        // Let outside the range, it continues everywhere, with warnings and no notes.
+        c.minimizer.continuation_unchecked = true;
+        assert!(c.continues(None) && c.continues(Some(1.0)));
+        assert!(warned(&c, 3.5) && !noted(&c, 3.5));
         c.system.n = 2048;
-        c.minimizer.continuation = true;
-        let xi_warned = |c: &Config, xi: f64| {
-            c.physics_warnings(&[xi])
-                .iter()
-                .any(|w| w.starts_with("[minimizer] continuation = true with AQRD"))
-        };
-        assert!(xi_warned(&c, 1.0) && !xi_warned(&c, CONTINUATION_CHECKED_XI));
+        assert!(!warned(&c, 3.5) && warned(&c, 1.0));
+        // Without continuation: plain FIRE everywhere, nothing said.
         c.minimizer.continuation = false;
-        assert!(!xi_warned(&c, 1.0));
+        assert!(!c.continues(None) && !c.continues(Some(3.5)));
+        assert!(!warned(&c, 1.0) && !noted(&c, 1.0));
     }
 
     /// (key, message) of the error a config text gets.

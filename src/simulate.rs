@@ -439,7 +439,7 @@ fn prepare(
     let summary = summarize_state(&initial, &mut ff);
     let (mode, pattern) = driving_mode(config, task, &initial, &mut ff, step);
     let response0 = response(config, &initial, &mut ff, pattern.as_ref());
-    let driver = Driver::from_config(config, initial.clone(), mode);
+    let driver = Driver::for_task(config, initial.clone(), mode, task.xi);
     let start = Start {
         initial,
         quench_iterations,

@@ -338,3 +338,29 @@ fn continuation_and_polish_keep_elastic_trajectories() {
         assert!(dx < 1e-9 && (ra[1] - rb[1]).abs() < 1e-9);
     }
 }
+
+/// Below ξ = 2, where the continuation's guard was not checked against plain FIRE
+/// (`config::CONTINUATION_CHECKED_XI`), a task of a config with `continuation = true` is plain
+/// FIRE: its result is bit for bit that of `continuation = false` (an identity, not a
+/// tolerance: the same driver runs). At ξ = 2 the same config continues elastic steps, and
+/// `continuation_unchecked` lets it continue at ξ = 1 too.
+#[test]
+fn continuation_runs_only_where_it_was_checked() {
+    use memsweep::config::CONTINUATION_CHECKED_XI;
+    let mut c = config("tests/configs/tiny.toml");
+    let below = task(Protocol::Aqrd, Some(1.0), 0.005, 1);
+    const { assert!(1.0 < CONTINUATION_CHECKED_XI) };
+    let plain = simulate(&c, &below).unwrap();
+    c.minimizer.continuation = true;
+    let presets = simulate(&c, &below).unwrap();
+    assert_eq!(presets.steps_continued, 0);
+    assert_eq!(
+        bits(&plain),
+        bits(&presets),
+        "ξ = 1 with continuation is plain FIRE"
+    );
+    let at = task(Protocol::Aqrd, Some(CONTINUATION_CHECKED_XI), 0.005, 1);
+    assert!(simulate(&c, &at).unwrap().steps_continued > 0);
+    c.minimizer.continuation_unchecked = true;
+    assert!(simulate(&c, &below).unwrap().steps_continued > 0);
+}

@@ -160,7 +160,7 @@ pub fn bench(args: &BenchArgs) -> Result<BenchReport, CommandError> {
         fire_iterations_per_aqs_step: aqs.iterations as f64 / args.steps as f64,
         hessian_products_per_aqs_step: aqs.hessian_products as f64 / args.steps as f64,
         hessian_products_per_aqrd_step: aqrd.hessian_products as f64 / args.steps as f64,
-        continuation: c.minimizer.continuation,
+        continuation: c.continues(None),
         check_invariants: c.minimizer.check_invariants,
         steps_continued_aqs: d.counts.continued,
         steps_redone_aqs: d.counts.redone,
@@ -266,12 +266,15 @@ fn run_force_ns(d: &mut Driver, evals: u64) -> f64 {
     (per_eval * evals as f64 + per_build * builds as f64) / evals as f64 * 1e9 / n as f64
 }
 
+/// The correlation length of the AQRD benchmark.
+const BENCH_XI: f64 = 3.5;
+
 /// The ξ = 3.5 displacement pattern of the AQRD benchmark (seed 0) on the inherent state.
 fn bench_pattern(c: &Config, p0: &Packing) -> Pattern {
     let task = Task {
         id: 0,
         protocol: Protocol::Aqrd,
-        xi: Some(3.5),
+        xi: Some(BENCH_XI),
         amplitude: c.drive.displacement_step,
         seed: 0,
         job_seed: 0,
@@ -282,25 +285,27 @@ fn bench_pattern(c: &Config, p0: &Packing) -> Pattern {
 
 /// The AQS driver of the benchmark: steps of Δγ from γ = 0 on the inherent state.
 fn aqs_driver(c: &Config, p0: &Packing) -> Driver {
-    Driver::from_config(
+    Driver::for_task(
         c,
         p0.clone(),
         Mode::Aqs {
             strain_step: c.drive.strain_step,
             strain_offset: 0.0,
         },
+        None,
     )
 }
 
 /// The AQRD driver of the benchmark: steps of Δũ along `pattern` on the inherent state.
 fn aqrd_driver(c: &Config, p0: &Packing, pattern: &Pattern) -> Driver {
-    Driver::from_config(
+    Driver::for_task(
         c,
         p0.clone(),
         Mode::Aqrd {
             pattern: pattern.clone(),
             step: c.drive.displacement_step * p0.box_l,
         },
+        Some(BENCH_XI),
     )
 }
 

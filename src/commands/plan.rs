@@ -206,6 +206,9 @@ fn plan_text(job: &LoadedJob, ms: &[f64], how: &str, extra: &str) -> PlanReport 
     for w in crate::commands::sweep::job_warnings(job) {
         let _ = writeln!(s, "  warning: {w}");
     }
+    for w in crate::commands::sweep::job_notes(job) {
+        let _ = writeln!(s, "  note: {w}");
+    }
     PlanReport {
         tasks: job.tasks.len(),
         steps,
@@ -365,6 +368,7 @@ pub fn measure(job: &LoadedJob) -> Result<(StepCost, String), CommandError> {
             strain_step: c.drive.strain_step,
             strain_offset: 0.0,
         },
+        None,
     )?;
     let xi = job
         .tasks
@@ -387,6 +391,7 @@ pub fn measure(job: &LoadedJob) -> Result<(StepCost, String), CommandError> {
             pattern,
             step: c.drive.displacement_step * p.box_l,
         },
+        Some(xi),
     )?;
     Ok((
         StepCost { aqs_ms, aqrd_ms },
@@ -397,16 +402,18 @@ pub fn measure(job: &LoadedJob) -> Result<(StepCost, String), CommandError> {
     ))
 }
 
-/// ms and FIRE iterations per step over steps 11..=60 of `mode` from `p`.
+/// ms and FIRE iterations per step over steps 11..=60 of `mode` from `p`, with the minimizer
+/// of a task of correlation length `xi` (None: AQS).
 fn time_steps(
     job: &LoadedJob,
     p: &crate::model::Packing,
     mode: crate::drive::step::Mode,
+    xi: Option<f64>,
 ) -> Result<(f64, f64), CommandError> {
     use crate::drive::step::step_error;
     use crate::drive::Driver;
     let c = &job.config;
-    let mut d = Driver::from_config(c, p.clone(), mode);
+    let mut d = Driver::for_task(c, p.clone(), mode, xi);
     let mut t0 = std::time::Instant::now();
     let mut iters = 0u64;
     for s in 1..=60i64 {

@@ -468,6 +468,9 @@ pub fn run(args: &RunArgs) -> Result<(), CommandError> {
     for w in config.physics_warnings(task.xi.as_slice()) {
         eprintln!("memsweep run: warning: {w}");
     }
+    for w in config.continuation_notes(task.xi.is_none(), task.xi.as_slice()) {
+        eprintln!("memsweep run: note: {w}");
+    }
     let k = Schedule::steps_per_amplitude(task.amplitude, protocol_step(&config, task.protocol))
         .expect("validated by task_from_args");
     check_task_memory(

@@ -102,10 +102,21 @@ pub fn layout_for(job: &LoadedJob, shard: Option<(u64, u64)>) -> Layout {
 
 /// The physics warnings of a job (`Config::physics_warnings` over its ξ values).
 pub fn job_warnings(job: &LoadedJob) -> Vec<String> {
+    job.config.physics_warnings(&job_xis(job))
+}
+
+/// The job's ξ values, sorted, each once.
+fn job_xis(job: &LoadedJob) -> Vec<f64> {
     let mut xis: Vec<f64> = job.tasks.iter().filter_map(|t| t.xi).collect();
     xis.sort_by(f64::total_cmp);
     xis.dedup();
-    job.config.physics_warnings(&xis)
+    xis
+}
+
+/// The job's notes on where `[minimizer] continuation` is not used (`Config::continuation_notes`).
+pub fn job_notes(job: &LoadedJob) -> Vec<String> {
+    let aqs = job.tasks.iter().any(|t| t.xi.is_none());
+    job.config.continuation_notes(aqs, &job_xis(job))
 }
 
 /// Provenance of a new file of this job (or of one shard of it).
@@ -579,6 +590,9 @@ fn load_inputs(args: &SweepArgs, rank: i32) -> Result<Inputs, CommandError> {
     if rank == 0 {
         for w in job_warnings(&job) {
             eprintln!("memsweep sweep: warning: {}: {w}", job.source);
+        }
+        for w in job_notes(&job) {
+            eprintln!("memsweep sweep: note: {}: {w}", job.source);
         }
     }
     if !(args.grace.is_finite() && args.grace >= 0.0) {

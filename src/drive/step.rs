@@ -213,7 +213,18 @@ impl Driver {
         }
     }
 
-    /// The driver a config describes: its potential, neighbor skin, minimizer and options.
+    /// The driver of a task of correlation length `xi` (None: AQS): [`Driver::from_config`],
+    /// continuing elastic steps only where [`Config::continues`] says so (plain FIRE outside
+    /// the range where the continuation was checked).
+    pub fn for_task(config: &Config, packing: Packing, mode: Mode, xi: Option<f64>) -> Driver {
+        let mut d = Driver::from_config(config, packing, mode);
+        d.options.continuation = config.continues(xi);
+        d
+    }
+
+    /// The driver a config describes: its potential, neighbor skin, minimizer and options, with
+    /// `[minimizer] continuation` as written whatever the task (diagnostics; a task's driver is
+    /// [`Driver::for_task`]).
     pub fn from_config(config: &Config, packing: Packing, mode: Mode) -> Driver {
         let mut d = Driver::new(
             packing,
