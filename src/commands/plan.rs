@@ -23,6 +23,10 @@ pub const RECORDED_US_PER_PARTICLE_AQRD_STEP: f64 = 5.37;
 pub struct StepCost {
     pub aqs_ms: f64,
     pub aqrd_ms: f64,
+    /// An AQRD step of a task that runs plain FIRE although the config has continuation on
+    /// (ξ below `config::CONTINUATION_CHECKED_XI`: `Config::continues`), where measured; None:
+    /// priced as `aqrd_ms`.
+    pub aqrd_plain_ms: Option<f64>,
 }
 
 impl StepCost {
@@ -31,13 +35,18 @@ impl StepCost {
         StepCost {
             aqs_ms: RECORDED_US_PER_PARTICLE_AQS_STEP * n as f64 / 1000.0,
             aqrd_ms: RECORDED_US_PER_PARTICLE_AQRD_STEP * n as f64 / 1000.0,
+            aqrd_plain_ms: None,
         }
     }
 
-    fn of(&self, protocol: Protocol) -> f64 {
-        match protocol {
+    /// The cost of a step of task `t` under `config`.
+    fn of(&self, t: &crate::simulate::Task, config: &crate::Config) -> f64 {
+        match t.protocol {
             Protocol::Aqs => self.aqs_ms,
-            Protocol::Aqrd => self.aqrd_ms,
+            Protocol::Aqrd => match self.aqrd_plain_ms {
+                Some(ms) if !config.continues(t.xi) => ms,
+                _ => self.aqrd_ms,
+            },
         }
     }
 }
@@ -98,7 +107,7 @@ pub fn plan(
             format!("recorded {RECORDED_US_PER_PARTICLE_AQS_STEP} / {RECORDED_US_PER_PARTICLE_AQRD_STEP} µs per particle per AQS / AQRD step, the validation sweep's median tasks, scaled linearly to N = {n}; run with --measure or --calibrate for this machine"),
         ),
     };
-    let ms: Vec<f64> = job.tasks.iter().map(|t| cost.of(t.protocol)).collect();
+    let ms: Vec<f64> = job.tasks.iter().map(|t| cost.of(t, &job.config)).collect();
     Ok(plan_text(
         job,
         &ms,
@@ -162,6 +171,7 @@ fn plan_text(job: &LoadedJob, ms: &[f64], how: &str, extra: &str) -> PlanReport 
     let cost = StepCost {
         aqs_ms: mean_of(Protocol::Aqs),
         aqrd_ms: mean_of(Protocol::Aqrd),
+        aqrd_plain_ms: None,
     };
     let steps = job.total_steps();
     let mut s = String::new();
@@ -349,8 +359,10 @@ fn write_memory(s: &mut String, job: &LoadedJob) {
 
 /// Measures the cost per step of both protocols at the job's config on this machine, from the
 /// seed-0 inherent state: 50 steps of Δγ from γ = 0 after 10 warm-up steps, and the same along
-/// the pattern of the job's first ξ (ξ = 3.5 for a job without AQRD), with the config's
-/// minimizer options. Returns (cost, description).
+/// the pattern of the job's first ξ whose tasks continue elastic steps (`Config::continues`;
+/// else its first ξ; ξ = 3.5 for a job without AQRD), each with the minimizer its tasks run.
+/// Where the job also has AQRD tasks that run plain FIRE (ξ below the checked range), the same
+/// at the first of their ξ prices them. Returns (cost, description).
 pub fn measure(job: &LoadedJob) -> Result<(StepCost, String), CommandError> {
     use crate::drive::step::Mode;
 
@@ -370,35 +382,55 @@ pub fn measure(job: &LoadedJob) -> Result<(StepCost, String), CommandError> {
         },
         None,
     )?;
-    let xi = job
-        .tasks
-        .iter()
-        .find_map(|t| t.xi.filter(|_| t.protocol == Protocol::Aqrd))
-        .unwrap_or(3.5);
-    let task = crate::simulate::Task {
-        id: 0,
-        protocol: Protocol::Aqrd,
-        xi: Some(xi),
-        amplitude: c.drive.displacement_step,
-        seed: 0,
-        job_seed: job.job.job_seed,
+    // AQRD at the job's first ξ whose tasks continue elastic steps (else its first ξ; ξ = 3.5
+    // without AQRD tasks), and also at its first ξ that runs plain FIRE where it has both.
+    let xis: Vec<f64> = job.tasks.iter().filter_map(|t| t.xi).collect();
+    let continued = xis.iter().copied().find(|&x| c.continues(Some(x)));
+    let plain = xis.iter().copied().find(|&x| !c.continues(Some(x)));
+    let xi = continued.or(plain).unwrap_or(3.5);
+    let aqrd_at = |xi: f64| -> Result<(f64, f64), CommandError> {
+        let task = crate::simulate::Task {
+            id: 0,
+            protocol: Protocol::Aqrd,
+            xi: Some(xi),
+            amplitude: c.drive.displacement_step,
+            seed: 0,
+            job_seed: job.job.job_seed,
+        };
+        let pattern = crate::simulate::task_pattern(c, &task, &p, &mut ff());
+        time_steps(
+            job,
+            &p,
+            Mode::Aqrd {
+                pattern,
+                step: c.drive.displacement_step * p.box_l,
+            },
+            Some(xi),
+        )
     };
-    let pattern = crate::simulate::task_pattern(c, &task, &p, &mut ff());
-    let (aqrd_ms, aqrd_it) = time_steps(
-        job,
-        &p,
-        Mode::Aqrd {
-            pattern,
-            step: c.drive.displacement_step * p.box_l,
-        },
-        Some(xi),
-    )?;
+    let (aqrd_ms, aqrd_it) = aqrd_at(xi)?;
+    let mut how = format!(
+        "measured here: 50 steps each at N = {}; FIRE iterations per step: AQS {aqs_it:.0}, AQRD (ξ = {xi}) {aqrd_it:.0}",
+        c.system.n
+    );
+    let aqrd_plain_ms = match (continued, plain) {
+        (Some(_), Some(x)) => {
+            let (ms, it) = aqrd_at(x)?;
+            let _ = write!(
+                how,
+                "; AQRD tasks that run plain FIRE priced at ξ = {x}: {ms:.2} ms, {it:.0} FIRE iterations per step"
+            );
+            Some(ms)
+        }
+        _ => None,
+    };
     Ok((
-        StepCost { aqs_ms, aqrd_ms },
-        format!(
-            "measured here: 50 steps each at N = {}; FIRE iterations per step: AQS {aqs_it:.0}, AQRD (ξ = {xi}) {aqrd_it:.0}",
-            c.system.n
-        ),
+        StepCost {
+            aqs_ms,
+            aqrd_ms,
+            aqrd_plain_ms,
+        },
+        how,
     ))
 }
 
@@ -462,10 +494,12 @@ mod tests {
         let only_aqs = StepCost {
             aqs_ms: 1.0,
             aqrd_ms: 0.0,
+            aqrd_plain_ms: Some(0.0),
         };
         let only_aqrd = StepCost {
             aqs_ms: 0.0,
             aqrd_ms: 1.0,
+            aqrd_plain_ms: Some(1.0),
         };
         let a = plan(&j, Some(only_aqs), "test").unwrap();
         let b = plan(&j, Some(only_aqrd), "test").unwrap();
@@ -479,6 +513,37 @@ mod tests {
             a.text.contains("3270 tasks (480 AQS, 2790 AQRD)"),
             "{}",
             a.text
+        );
+    }
+
+    /// With continuation on, the AQRD tasks that run plain FIRE (ξ = 1 in the paper job:
+    /// `Config::continues`) are priced at the plain-FIRE cost and only they: priced at 1 ms and
+    /// everything else free, the estimate is their step count (K(1 + 4T) each) / 3.6e6.
+    #[test]
+    fn plain_fire_tasks_are_priced_at_their_own_cost() {
+        let j = LoadedJob::load(&PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("jobs/paper.toml"))
+            .unwrap();
+        assert!(j.config.minimizer.continuation);
+        let t = j.config.drive.cycles as f64;
+        let steps: f64 = j
+            .tasks
+            .iter()
+            .filter(|x| {
+                x.xi.is_some_and(|xi| xi < crate::config::CONTINUATION_CHECKED_XI)
+            })
+            .map(|x| (x.amplitude / j.config.drive.displacement_step).round() * (1.0 + 4.0 * t))
+            .sum();
+        assert!(steps > 0.0);
+        let only_plain = StepCost {
+            aqs_ms: 0.0,
+            aqrd_ms: 0.0,
+            aqrd_plain_ms: Some(1.0),
+        };
+        let a = plan(&j, Some(only_plain), "test").unwrap();
+        assert!(
+            (a.core_hours - steps / 3.6e6).abs() < 1e-9,
+            "{}",
+            a.core_hours
         );
     }
 }
