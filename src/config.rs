@@ -534,29 +534,25 @@ impl Config {
     /// Gaussian correlator off (the pattern is then dominated by the box's longest mode).
     ///
     /// And branch continuation let outside the range where its guard was checked against plain
-    /// FIRE (`continuation_unchecked = true`: N above [`CONTINUATION_CHECKED_N`], AQRD ξ below
-    /// [`CONTINUATION_CHECKED_XI`]), where it took plastic events late (docs/physics.md §12).
-    pub fn physics_warnings(&self, xis: &[f64]) -> Vec<String> {
+    /// FIRE (`continuation_unchecked = true` for tasks that [`Config::continuation_unchecked_because`]
+    /// names), where it was seen to take plastic events late (docs/physics.md §12). `aqs`: the
+    /// job has AQS tasks.
+    pub fn physics_warnings(&self, aqs: bool, xis: &[f64]) -> Vec<String> {
         let mut out = Vec::new();
-        let unchecked = self.minimizer.continuation && self.minimizer.continuation_unchecked;
-        if unchecked && self.system.n > CONTINUATION_CHECKED_N {
-            out.push(format!(
-                "[minimizer] continuation_unchecked = true at N = {}: the continuation's guard ends every step where plain FIRE ends it only as far as checked, N <= {CONTINUATION_CHECKED_N}; at N = 32768 it took 3 plastic events of 1,000 AQRD steps late (docs/physics.md §12). Delete the key for plain FIRE's trajectory",
-                self.system.n
-            ));
+        if self.minimizer.continuation && self.minimizer.continuation_unchecked {
+            let reasons = self.unchecked_reasons(aqs, xis);
+            if !reasons.is_empty() {
+                out.push(format!(
+                    "[minimizer] continuation_unchecked = true: elastic steps are continued where the continuation's guard was not checked against plain FIRE ({}); it was seen to take plastic events late at N = 32768, at AQRD ξ = 1, at φ = 0.88 and at Δũ/L = 5e-5 (docs/physics.md §12). Delete the key for plain FIRE's trajectory",
+                    reasons.join("; ")
+                ));
+            }
         }
         let a = self.system.alpha;
         if !(2.0..=3.0).contains(&a) {
             out.push(format!(
                 "[system] alpha = {a} lies outside [2, 3] (harmonic to beyond Hertz): the study's conventions were checked for α = 2 and 2.5 only"
             ));
-        }
-        if unchecked {
-            if let Some(xi) = xis.iter().copied().find(|&x| x < CONTINUATION_CHECKED_XI) {
-                out.push(format!(
-                    "[minimizer] continuation_unchecked = true with AQRD at ξ = {xi}: the continuation's guard ends every step where plain FIRE ends it only as far as checked, ξ >= {CONTINUATION_CHECKED_XI}; at ξ = 1 it took plastic events late (N = 2048, ũmax/L = 0.02: 3 steps of 4 tasks of 2 cycles; docs/physics.md §12). Delete the key for plain FIRE's trajectory"
-                ));
-            }
         }
         let half = 0.5 * self.box_length();
         for &xi in xis {
@@ -570,50 +566,130 @@ impl Config {
         out
     }
 
+    /// Why a task of correlation length `xi` (None: AQS) lies outside the range where the
+    /// continuation's guard was checked to end every step where plain FIRE ends it
+    /// (docs/physics.md §12, "Where the continuation is used"): one line per parameter outside
+    /// it, none inside. The range: N ≤ [`CONTINUATION_CHECKED_N`], φ and α in
+    /// [`CONTINUATION_CHECKED_PHI`] and [`CONTINUATION_CHECKED_ALPHA`], the task's step (Δγ or
+    /// Δũ/L) in [`CONTINUATION_CHECKED_STEP`], and for AQRD ξ ≥ [`CONTINUATION_CHECKED_XI`].
+    pub fn continuation_unchecked_because(&self, xi: Option<f64>) -> Vec<String> {
+        let mut out = Vec::new();
+        let n = self.system.n;
+        if n > CONTINUATION_CHECKED_N {
+            out.push(format!("N = {n} above {CONTINUATION_CHECKED_N}"));
+        }
+        let within = |v: f64, (lo, hi): (f64, f64)| (lo..=hi).contains(&v);
+        let range = |(lo, hi): (f64, f64)| {
+            if lo == hi {
+                format!("{lo}")
+            } else {
+                format!("[{lo}, {hi}]")
+            }
+        };
+        let phi = self.system.phi;
+        if !within(phi, CONTINUATION_CHECKED_PHI) {
+            out.push(format!(
+                "φ = {phi} outside {}",
+                range(CONTINUATION_CHECKED_PHI)
+            ));
+        }
+        let alpha = self.system.alpha;
+        if !within(alpha, CONTINUATION_CHECKED_ALPHA) {
+            out.push(format!(
+                "α = {alpha} outside {}",
+                range(CONTINUATION_CHECKED_ALPHA)
+            ));
+        }
+        let (key, step) = match xi {
+            None => ("strain_step", self.drive.strain_step),
+            Some(_) => ("displacement_step", self.drive.displacement_step),
+        };
+        if !within(step, CONTINUATION_CHECKED_STEP) {
+            out.push(format!(
+                "[drive] {key} = {step} outside {}",
+                range(CONTINUATION_CHECKED_STEP)
+            ));
+        }
+        if let Some(x) = xi.filter(|&x| x < CONTINUATION_CHECKED_XI) {
+            out.push(format!("ξ = {x} below {CONTINUATION_CHECKED_XI}"));
+        }
+        out
+    }
+
+    /// The reasons of [`Config::continuation_unchecked_because`] over a job's tasks (AQS ones
+    /// if `aqs`, AQRD ones along `xis`), each once.
+    fn unchecked_reasons(&self, aqs: bool, xis: &[f64]) -> Vec<String> {
+        let mut out: Vec<String> = Vec::new();
+        let tasks = aqs
+            .then_some(None)
+            .into_iter()
+            .chain(xis.iter().map(|&x| Some(x)));
+        for r in tasks.flat_map(|xi| self.continuation_unchecked_because(xi)) {
+            if !out.contains(&r) {
+                out.push(r);
+            }
+        }
+        out
+    }
+
     /// Whether a task of correlation length `xi` (None: AQS) continues elastic steps
-    /// (`[minimizer] continuation`): only inside the range where the guard was checked to end
-    /// every step where plain FIRE ends it — N ≤ [`CONTINUATION_CHECKED_N`] and, for AQRD,
-    /// ξ ≥ [`CONTINUATION_CHECKED_XI`] — unless `continuation_unchecked`. Elsewhere the task runs
-    /// plain FIRE (docs/physics.md §12, "Where the continuation is used").
+    /// (`[minimizer] continuation`): only inside the range where the guard was checked against
+    /// plain FIRE ([`Config::continuation_unchecked_because`] names nothing), unless
+    /// `continuation_unchecked`. Elsewhere the task runs plain FIRE (docs/physics.md §12,
+    /// "Where the continuation is used").
     pub fn continues(&self, xi: Option<f64>) -> bool {
         let m = &self.minimizer;
         m.continuation
-            && (m.continuation_unchecked
-                || (self.system.n <= CONTINUATION_CHECKED_N
-                    && xi.is_none_or(|x| x >= CONTINUATION_CHECKED_XI)))
+            && (m.continuation_unchecked || self.continuation_unchecked_because(xi).is_empty())
     }
 
-    /// What `run`, `sweep` and `plan` say (not warnings: plain FIRE is the reference) when
-    /// continuation is on but some of the tasks along `xis` (AQS: none) run plain FIRE by
-    /// [`Config::continues`]; `aqs` tells whether there are AQS tasks.
+    /// What `run`, `sweep` and `plan` say (notes, not warnings: plain FIRE is the reference)
+    /// when continuation is on but some of a job's tasks (AQS ones if `aqs`, AQRD ones along
+    /// `xis`) run plain FIRE by [`Config::continues`]: one line per kind of task, with why, and
+    /// a last line if a job of several kinds has none that continues.
     pub fn continuation_notes(&self, aqs: bool, xis: &[f64]) -> Vec<String> {
         let m = &self.minimizer;
         if !m.continuation || m.continuation_unchecked {
             return Vec::new();
         }
-        if self.system.n > CONTINUATION_CHECKED_N {
-            return vec![format!(
-                "[minimizer] continuation is not used at N = {} (its guard was checked against plain FIRE up to N = {CONTINUATION_CHECKED_N}): every task runs plain FIRE",
-                self.system.n
-            )];
-        }
-        let off: Vec<String> = xis
-            .iter()
-            .filter(|&&x| !self.continues(Some(x)))
-            .map(|x| x.to_string())
-            .collect();
-        if off.is_empty() {
-            return Vec::new();
-        }
-        let rest = if aqs || off.len() < xis.len() {
-            "the others continue elastic steps"
-        } else {
-            "no task continues elastic steps"
+        let mut out = Vec::new();
+        let mut plain = 0;
+        let say = |what: String, why: Vec<String>| {
+            format!(
+                "[minimizer] continuation is not used in {what}, where its guard was not checked against plain FIRE ({}): they run plain FIRE",
+                why.join("; ")
+            )
         };
-        vec![format!(
-            "[minimizer] continuation is not used in the AQRD tasks at ξ = {} (its guard was checked against plain FIRE from ξ = {CONTINUATION_CHECKED_XI}): they run plain FIRE; {rest}",
-            off.join(", ")
-        )]
+        if aqs {
+            let why = self.continuation_unchecked_because(None);
+            if !why.is_empty() {
+                plain += 1;
+                out.push(say("the AQS tasks".into(), why));
+            }
+        }
+        // AQRD tasks grouped by their reasons.
+        let mut groups: Vec<(Vec<String>, Vec<String>)> = Vec::new();
+        for &x in xis {
+            let why = self.continuation_unchecked_because(Some(x));
+            if why.is_empty() {
+                continue;
+            }
+            plain += 1;
+            match groups.iter_mut().find(|(w, _)| *w == why) {
+                Some((_, v)) => v.push(x.to_string()),
+                None => groups.push((why, vec![x.to_string()])),
+            }
+        }
+        for (why, v) in groups {
+            out.push(say(format!("the AQRD tasks at ξ = {}", v.join(", ")), why));
+        }
+        let kinds = usize::from(aqs) + xis.len();
+        if kinds > 1 && plain == kinds {
+            out.push(
+                "[minimizer] continuation: no task of this job continues elastic steps".into(),
+            );
+        }
+        out
     }
 
     /// The keys whose values differ between two configs' TOML texts, as "[section] key: a → b"
@@ -951,9 +1027,21 @@ pub const CONTINUATION_CHECKED_N: usize = 8192;
 
 /// The smallest AQRD correlation length at which the presets' branch continuation was checked
 /// to give plain FIRE's trajectory at every step (ξ = 2, 3.5 and 9.5 in the equivalence study);
-/// at ξ = 1 it did not (BENCHMARKS.md, "ξ = 1"). Below it AQRD tasks run plain FIRE
-/// ([`Config::continues`]).
+/// at ξ = 1 it did not (BENCHMARKS.md, "ξ = 1"). Below it AQRD tasks run plain FIRE.
 pub const CONTINUATION_CHECKED_XI: f64 = 2.0;
+
+/// The packing fractions at which it was checked: φ = 0.95 (the equivalence study) and 0.98
+/// (BENCHMARKS.md, "Other φ, α and steps"); at φ = 0.88 it did not give plain FIRE's
+/// trajectory (3 of 18 tasks).
+pub const CONTINUATION_CHECKED_PHI: (f64, f64) = (0.95, 0.98);
+
+/// The pair exponents at which it was checked: harmonic (2, 18 of 18 tasks equal) and Hertz
+/// (2.5, the equivalence study).
+pub const CONTINUATION_CHECKED_ALPHA: (f64, f64) = (2.0, 2.5);
+
+/// The driving steps (Δγ for AQS, Δũ/L for AQRD) at which it was checked: 1e-4 (the study's);
+/// at 5e-5 one AQRD task of 18 took an event late.
+pub const CONTINUATION_CHECKED_STEP: (f64, f64) = (1e-4, 1e-4);
 
 #[cfg(test)]
 mod tests {
@@ -961,38 +1049,64 @@ mod tests {
     use crate::sweep::job::Job;
 
     /// Continuation is used only inside the range where it was checked against plain FIRE
-    /// (N ≤ 8192; AQRD ξ ≥ 2), with a note where a job leaves that range; outside it only with
-    /// `continuation_unchecked`, which warns.
+    /// (N ≤ 8192, φ, α and the step as checked, AQRD ξ ≥ 2), with a note where a job leaves
+    /// that range; outside it only with `continuation_unchecked`, which warns.
     #[test]
     fn continuation_only_where_checked() {
         let paper = include_str!("../configs/paper.toml");
         let mut c = Config::from_toml_str(paper, "paper").unwrap();
         let warned = |c: &Config, xi: f64| {
-            c.physics_warnings(&[xi])
+            c.physics_warnings(true, &[xi])
                 .iter()
                 .any(|w| w.starts_with("[minimizer] continuation"))
         };
         let noted = |c: &Config, xi: f64| !c.continuation_notes(true, &[xi]).is_empty();
         assert!(c.minimizer.continuation && !c.minimizer.continuation_unchecked);
-        // The checked range, its edges included.
+        // The presets lie inside the range, its edges included.
         c.system.n = CONTINUATION_CHECKED_N;
         assert!(c.continues(None) && c.continues(Some(CONTINUATION_CHECKED_XI)));
         assert!(!noted(&c, CONTINUATION_CHECKED_XI) && !warned(&c, CONTINUATION_CHECKED_XI));
         // Below ξ = 2 the AQRD tasks run plain FIRE, AQS ones continue.
         assert!(!c.continues(Some(1.0)) && c.continues(None));
         assert!(noted(&c, 1.0) && !warned(&c, 1.0));
-        let notes = c.continuation_notes(false, &[1.0, 3.5]);
-        assert!(notes[0].contains("ξ = 1 ") && notes[0].contains("the others continue"));
-        // Above N = 8192 no task continues.
-        c.system.n = 4 * CONTINUATION_CHECKED_N;
-        assert!(!c.continues(None) && !c.continues(Some(3.5)));
-        assert!(noted(&c, 3.5) && !warned(&c, 3.5));
-        // Let outside the range, it continues everywhere, with warnings and no notes.
+        let notes = c.continuation_notes(true, &[1.0, 3.5]);
+        assert_eq!(notes.len(), 1, "{notes:?}");
+        assert!(notes[0].contains("AQRD tasks at ξ = 1,") && notes[0].contains("ξ = 1 below 2"));
+        // Outside the range of N, φ, α or the step no task continues, AQS or AQRD; the note
+        // names the parameter.
+        type Change = fn(&mut Config);
+        let outside: [(&str, Change); 5] = [
+            ("N = 32768", |c| c.system.n = 4 * CONTINUATION_CHECKED_N),
+            ("φ = 0.88", |c| c.system.phi = 0.88),
+            ("α = 3", |c| c.system.alpha = 3.0),
+            ("strain_step = 0.0002", |c| c.drive.strain_step = 2e-4),
+            ("displacement_step = 0.0002", |c| {
+                c.drive.displacement_step = 2e-4
+            }),
+        ];
+        for (what, set) in outside {
+            let mut d = c.clone();
+            set(&mut d);
+            let aqs = !what.starts_with("displacement");
+            let aqrd = !what.starts_with("strain");
+            assert_eq!(d.continues(None), !aqs, "{what}");
+            assert_eq!(d.continues(Some(3.5)), !aqrd, "{what}");
+            let notes = d.continuation_notes(true, &[3.5]).join("\n");
+            assert!(notes.contains(what), "{what}: {notes}");
+            assert_eq!(
+                notes.contains("no task of this job"),
+                aqs && aqrd,
+                "{notes}"
+            );
+            assert!(!warned(&d, 3.5), "{what}");
+            d.minimizer.continuation_unchecked = true;
+            assert!(d.continues(None) && d.continues(Some(3.5)), "{what}");
+            assert!(warned(&d, 3.5) && !noted(&d, 3.5), "{what}");
+        }
+        // Let outside the range, it continues everywhere, with a warning and no notes.
         c.minimizer.continuation_unchecked = true;
-        assert!(c.continues(None) && c.continues(Some(1.0)));
-        assert!(warned(&c, 3.5) && !noted(&c, 3.5));
-        c.system.n = 2048;
-        assert!(!warned(&c, 3.5) && warned(&c, 1.0));
+        assert!(c.continues(Some(1.0)) && warned(&c, 1.0) && !noted(&c, 1.0));
+        assert!(!warned(&c, 3.5), "inside the range nothing to warn about");
         // Without continuation: plain FIRE everywhere, nothing said.
         c.minimizer.continuation = false;
         assert!(!c.continues(None) && !c.continues(Some(3.5)));

@@ -343,12 +343,15 @@ fn continuation_and_polish_keep_elastic_trajectories() {
 /// (`config::CONTINUATION_CHECKED_XI`), a task of a config with `continuation = true` is plain
 /// FIRE: its result is bit for bit that of `continuation = false` (an identity, not a
 /// tolerance: the same driver runs). At ξ = 2 the same config continues elastic steps, and
-/// `continuation_unchecked` lets it continue at ξ = 1 too.
+/// `continuation_unchecked` lets it continue at ξ = 1 too. (configs/small.toml, N = 256, one
+/// cycle: inside the checked range of N, φ, α and Δũ/L.)
 #[test]
 fn continuation_runs_only_where_it_was_checked() {
     use memsweep::config::CONTINUATION_CHECKED_XI;
-    let mut c = config("tests/configs/tiny.toml");
-    let below = task(Protocol::Aqrd, Some(1.0), 0.005, 1);
+    let mut c = config("configs/small.toml");
+    c.drive.cycles = 1;
+    c.minimizer.continuation = false;
+    let below = task(Protocol::Aqrd, Some(1.0), 0.003, 1);
     const { assert!(1.0 < CONTINUATION_CHECKED_XI) };
     let plain = simulate(&c, &below).unwrap();
     c.minimizer.continuation = true;
@@ -359,7 +362,7 @@ fn continuation_runs_only_where_it_was_checked() {
         bits(&presets),
         "ξ = 1 with continuation is plain FIRE"
     );
-    let at = task(Protocol::Aqrd, Some(CONTINUATION_CHECKED_XI), 0.005, 1);
+    let at = task(Protocol::Aqrd, Some(CONTINUATION_CHECKED_XI), 0.003, 1);
     assert!(simulate(&c, &at).unwrap().steps_continued > 0);
     c.minimizer.continuation_unchecked = true;
     assert!(simulate(&c, &below).unwrap().steps_continued > 0);

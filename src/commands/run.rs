@@ -465,7 +465,7 @@ pub fn partial_path(output: &Path) -> PathBuf {
 pub fn run(args: &RunArgs) -> Result<(), CommandError> {
     let (config, _text) = load_config(&args.config, args.cycles)?;
     let task = task_from_args(args, &config)?;
-    for w in config.physics_warnings(task.xi.as_slice()) {
+    for w in config.physics_warnings(task.xi.is_none(), task.xi.as_slice()) {
         eprintln!("memsweep run: warning: {w}");
     }
     for w in config.continuation_notes(task.xi.is_none(), task.xi.as_slice()) {
@@ -659,7 +659,9 @@ fn run_provenance(args: &RunArgs, config: &Config, task: &Task) -> Provenance {
         git_commit: crate::GIT_COMMIT.into(),
         created: utc_now(),
         shard: String::new(),
-        warnings: config.physics_warnings(task.xi.as_slice()).join("\n"),
+        warnings: config
+            .physics_warnings(task.xi.is_none(), task.xi.as_slice())
+            .join("\n"),
         job_tasks: 1,
     }
 }

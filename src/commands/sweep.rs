@@ -102,7 +102,12 @@ pub fn layout_for(job: &LoadedJob, shard: Option<(u64, u64)>) -> Layout {
 
 /// The physics warnings of a job (`Config::physics_warnings` over its ξ values).
 pub fn job_warnings(job: &LoadedJob) -> Vec<String> {
-    job.config.physics_warnings(&job_xis(job))
+    job.config.physics_warnings(job_has_aqs(job), &job_xis(job))
+}
+
+/// Whether the job has AQS tasks.
+fn job_has_aqs(job: &LoadedJob) -> bool {
+    job.tasks.iter().any(|t| t.xi.is_none())
 }
 
 /// The job's ξ values, sorted, each once.
@@ -115,8 +120,8 @@ fn job_xis(job: &LoadedJob) -> Vec<f64> {
 
 /// The job's notes on where `[minimizer] continuation` is not used (`Config::continuation_notes`).
 pub fn job_notes(job: &LoadedJob) -> Vec<String> {
-    let aqs = job.tasks.iter().any(|t| t.xi.is_none());
-    job.config.continuation_notes(aqs, &job_xis(job))
+    job.config
+        .continuation_notes(job_has_aqs(job), &job_xis(job))
 }
 
 /// Provenance of a new file of this job (or of one shard of it).
