@@ -192,6 +192,7 @@ const CONFIG: &[(&str, &str, &str)] = &[
     ("minimizer", "polish_forcing", "0.0"),
     ("minimizer", "polish_factor", "false"),
     ("minimizer", "continuation", "false"),
+    ("minimizer", "continuation_unchecked", "false"),
     ("minimizer", "check_invariants", "true"),
     ("quench", "max_iterations", "5000000"),
     ("drive", "strain_step", "5e-4"),
