@@ -85,7 +85,8 @@ pub struct BenchReport {
     pub polish_below: f64,
     pub polish_forcing: f64,
     pub polish_factor: bool,
-    /// Sparse factorizations (polish, continuation and stability checks) in the AQS / AQRD runs.
+    /// Sparse factorizations (polish, continuation, stability checks and the weak-contact test's
+    /// exact check) in the AQS / AQRD runs.
     pub factorizations_aqs: u64,
     pub factorizations_aqrd: u64,
     pub ms_per_aqs_step: f64,

@@ -670,6 +670,10 @@ impl Driver {
         });
         let weak_fails = weak.is_some_and(|w| w.fails());
         candidate.stats.hessian_products += weak.map_or(0, |w| w.products);
+        if weak.is_some_and(|w| w.exact_indefinite.is_some()) {
+            // The exact check factored H′ (counted with the cache's factorizations).
+            self.fire.factor_cache.factorizations += 1;
+        }
         if weak_fails {
             self.counts.weak_contact_checks += 1;
         } else {
