@@ -1061,7 +1061,10 @@ mod tests {
                 .any(|w| w.starts_with("[minimizer] continuation"))
         };
         let noted = |c: &Config, xi: f64| !c.continuation_notes(true, &[xi]).is_empty();
-        assert!(c.minimizer.continuation && !c.minimizer.continuation_unchecked);
+        // The presets run plain FIRE; nothing to say about it.
+        assert!(!c.minimizer.continuation && !c.minimizer.continuation_unchecked);
+        assert!(!c.continues(None) && !noted(&c, 1.0) && !warned(&c, 1.0));
+        c.minimizer.continuation = true;
         // The presets lie inside the range, its edges included.
         c.system.n = CONTINUATION_CHECKED_N;
         assert!(c.continues(None) && c.continues(Some(CONTINUATION_CHECKED_XI)));

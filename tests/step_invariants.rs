@@ -77,6 +77,7 @@ fn assert_energy_balance(curve: &memsweep::simulate::Curve, l: f64, mu_born: f64
 fn presets_reproduce_the_independent_reversal_trajectory() {
     let (p, fix) = reversal_fixture();
     let mut c = config("configs/small.toml");
+    c.minimizer.continuation = true; // the continuation (off in the presets) is tested
     c.drive.cycles = fix["cycles"].as_u64().unwrap() as usize;
     let t = task(Protocol::Aqs, None, f(&fix["amplitude"]), 1);
     let opts = RunOptions {
@@ -125,7 +126,8 @@ fn presets_reproduce_the_independent_reversal_trajectory() {
 #[test]
 fn a_state_that_jumps_back_over_a_drop_is_rejected() {
     let (p, fix) = reversal_fixture();
-    let c = config("configs/small.toml");
+    let mut c = config("configs/small.toml");
+    c.minimizer.continuation = true; // the continuation (off in the presets) is tested
     let k = 20i64; // A / Δγ
     let mut d = Driver::from_config(
         &c,
@@ -372,7 +374,7 @@ fn drive_and_check(c: &Config, t: &Task) -> (Vec<Method>, usize) {
 fn every_step_of_aqs_and_aqrd_tasks_is_sound() {
     let mut c = config("tests/configs/tiny.toml");
     let presets = config("configs/small.toml").minimizer;
-    c.minimizer.continuation = presets.continuation;
+    c.minimizer.continuation = true; // off in the presets; its steps are what is checked here
     c.minimizer.polish_below = presets.polish_below;
     c.minimizer.polish_forcing = presets.polish_forcing;
     c.minimizer.polish_factor = presets.polish_factor;
@@ -511,6 +513,7 @@ fn drops_do_not_depend_on_ftol() {
     let mut found = Vec::new();
     for ftol in [1e-12, 1e-13] {
         let mut c = config("configs/small.toml");
+        c.minimizer.continuation = true; // the continuation (off in the presets) is tested
         c.minimizer.ftol = ftol;
         c.drive.cycles = fix["cycles"].as_u64().unwrap() as usize;
         let t = task(Protocol::Aqs, None, f(&fix["amplitude"]), 1);
@@ -546,7 +549,8 @@ fn drops_do_not_depend_on_ftol() {
 /// threshold (1e-16) is above both.
 #[test]
 fn a_limit_cycle_with_a_rattler_repeats_to_the_floor() {
-    let c = config("configs/small.toml");
+    let mut c = config("configs/small.toml");
+    c.minimizer.continuation = true; // the continuation (off in the presets) is tested
     let mut t = task(Protocol::Aqs, None, 0.03, 4);
     t.job_seed = 2026;
     let r = memsweep::simulate::simulate(&c, &t).unwrap();
@@ -602,7 +606,8 @@ fn continuation_alone(d: &Driver, position: i64) -> memsweep::drive::StepRecord 
 /// ftol 1e-12), the step diverted by the guard, and the state a minimum by the dense spectrum.
 #[test]
 fn the_presets_take_a_drop_where_plain_fire_takes_it() {
-    let c = config("configs/small.toml");
+    let mut c = config("configs/small.toml");
+    c.minimizer.continuation = true; // the continuation (off in the presets) is tested
     let (p0, _) = initial_state(&c, 2026, 0, None).expect("initial state");
     let mode = Mode::Aqs {
         strain_step: 1e-4,
@@ -633,7 +638,8 @@ fn the_presets_take_a_drop_where_plain_fire_takes_it() {
 /// The presets' driver of the equivalence study's AQRD task (small preset, ξ = 2, ũmax/L = 0.02,
 /// job seed 2026) with `seed`, driven through the steps before `step`; and that step's position.
 fn equivalence_aqrd_before(seed: u64, step: usize) -> (Driver, i64) {
-    let c = config("configs/small.toml");
+    let mut c = config("configs/small.toml");
+    c.minimizer.continuation = true; // the continuation (off in the presets) is tested
     let task = Task {
         id: 0,
         protocol: Protocol::Aqrd,
@@ -714,6 +720,7 @@ fn the_presets_take_a_drop_that_the_softest_mode_does_not_show() {
 #[test]
 fn the_presets_end_where_plain_fire_ends_when_a_weak_contact_holds_the_branch() {
     let mut c = config("configs/paper.toml");
+    c.minimizer.continuation = true; // the continuation (off in the presets) is tested
     c.system.n = 8192;
     let (p0, _) = initial_state(&c, 2026, 0, None).expect("initial state");
     let mode = Mode::Aqs {
@@ -759,6 +766,7 @@ fn the_presets_end_where_plain_fire_ends_when_a_weak_contact_holds_the_branch() 
 #[test]
 fn the_presets_take_an_event_that_opens_a_contact_the_step_only_weakened() {
     let mut c = config("configs/paper.toml");
+    c.minimizer.continuation = true; // the continuation (off in the presets) is tested
     c.system.n = 8192;
     let task = Task {
         id: 0,

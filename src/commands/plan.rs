@@ -521,9 +521,10 @@ mod tests {
     /// everything else free, the estimate is their step count (K(1 + 4T) each) / 3.6e6.
     #[test]
     fn plain_fire_tasks_are_priced_at_their_own_cost() {
-        let j = LoadedJob::load(&PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("jobs/paper.toml"))
-            .unwrap();
-        assert!(j.config.minimizer.continuation);
+        let mut j =
+            LoadedJob::load(&PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("jobs/paper.toml"))
+                .unwrap();
+        j.config.minimizer.continuation = true;
         let t = j.config.drive.cycles as f64;
         let steps: f64 = j
             .tasks
