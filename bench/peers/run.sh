@@ -46,7 +46,7 @@ mkdir -p "$WORK"
 pin="taskset -c $CPU"
 
 # The two memsweep configs, derived from configs/paper.toml so that they follow it:
-#  presets.toml: paper.toml as is (continuation, Newton polish, invariant checks) at the benchmark
+#  presets.toml: paper.toml as is (since 2026-12-21 plain FIRE with the invariant checks; continuation before) at the benchmark
 #                tolerance ftol = 1e-13 (memsweep bench's), moduli off (not part of the steps);
 #  plain.toml:   the same with plain FIRE 2.0 only: no continuation, no polish, and no invariant
 #                checks (which cost factorizations and would only redo steps with plain FIRE).

@@ -10,7 +10,7 @@ use std::fmt::Write as _;
 
 /// Recorded cost of one AQS step per particle, in microseconds, on one core of the development
 /// machine (2-core Debian 12 VM, shared): the median task of the validation sweep
-/// (`jobs/validation.toml`, N = 2048, `configs/paper.toml` presets: branch continuation, FIRE
+/// (`jobs/validation.toml`, N = 2048, the `configs/paper.toml` presets of the time: branch continuation, FIRE
 /// and the Newton polish, invariant checks on), 9.4 ms per step over whole tasks, divided by
 /// N (docs/validation.md). Scaled linearly in N, which underestimates other N (the cost grows as
 /// N^1.9: BENCHMARKS.md, "Cost versus N"). Used without `--measure` or `--calibrate`.
@@ -104,7 +104,7 @@ pub fn plan(
         Some(c) => (c, source.to_string()),
         None => (
             StepCost::recorded(n),
-            format!("recorded {RECORDED_US_PER_PARTICLE_AQS_STEP} / {RECORDED_US_PER_PARTICLE_AQRD_STEP} µs per particle per AQS / AQRD step, the validation sweep's median tasks, scaled linearly to N = {n}; run with --measure or --calibrate for this machine"),
+            format!("recorded {RECORDED_US_PER_PARTICLE_AQS_STEP} / {RECORDED_US_PER_PARTICLE_AQRD_STEP} µs per particle per AQS / AQRD step, the validation sweep's median tasks with branch continuation on, scaled linearly to N = {n}: plain FIRE, the presets since 2026-12-21, costs several times more; run with --measure or --calibrate for this machine"),
         ),
     };
     let ms: Vec<f64> = job.tasks.iter().map(|t| cost.of(t, &job.config)).collect();
