@@ -142,8 +142,8 @@ pub struct Minimizer {
     /// state, the chord iteration with the factor of the last verified minimum (the tangent
     /// predictor, then corrections); a step where it does not contract is redone by FIRE (off
     /// by default: plain FIRE). Used only in the tasks where its guard was checked against plain
-    /// FIRE (N ≤ [`CONTINUATION_CHECKED_N`]; AQRD at ξ ≥ [`CONTINUATION_CHECKED_XI`]): the
-    /// others run plain FIRE, unless `continuation_unchecked` (see [`Config::continues`]).
+    /// FIRE (N, φ, α, the step and, for AQRD, ξ: [`Config::continuation_unchecked_because`]):
+    /// the others run plain FIRE, unless `continuation_unchecked` (see [`Config::continues`]).
     pub continuation: bool,
     /// Continue elastic steps also in the tasks outside the checked range, where the guard is
     /// known to let some plastic events be taken one step late (off by default; for studies of
