@@ -9,7 +9,8 @@
 //! * the reversal case: the pre-avalanche state, still a local minimum at the reversed strain,
 //!   is rejected by the energy balance although the minimum check alone would accept it;
 //! * the inertia of `BranchFactor` (Sylvester, with Haynsworth's correction for the AQRD
-//!   constraint) equals the dense count of negative modes on indefinite Hessians;
+//!   constraint) equals the dense count of negative modes on indefinite Hessians, and on a
+//!   nearly singular constrained minimum at a saddle of U (where an f32 solve got it wrong);
 //! * at the end of a branch, where the affine state has left the branch's basin one step before
 //!   the branch ends, the presets take the stress drop where plain FIRE takes it;
 //! * in an avalanche that passes a shallow minimum, the presets (whose plastic steps are plain
@@ -489,6 +490,113 @@ fn branch_factor_inertia_matches_the_dense_spectrum() {
         return;
     }
     panic!("no early-stopped state without rattlers with exactly one negative mode in 200 seeds");
+}
+
+/// Constrained minima at a saddle of U, close to singular: the driver's check called them
+/// saddles (the factor's f32 solve gave s = uᵀM⁻¹u the wrong sign) and their tasks failed
+/// (tests/data/aqrd_constrained_minima_N256.json, FIXTURES.md). Independently, by dense
+/// eigen-decompositions: U's Hessian has one negative eigenvalue on the translation-free
+/// space, the Hessian on the constraint surface none. `BranchFactor` must say the same, and
+/// its s (from the f64 factorization) must equal the dense uᵀH⁺u up to the effect of the
+/// factor's shift M = H + δ d̄ I (δ = 1e-8): to first order Δs = −δ d̄ Σ (vₖ·u)²/λₖ², allowed
+/// twice over, plus 1e-9 |s| of rounding.
+#[test]
+fn near_singular_constrained_minima_are_minima() {
+    let fix = load("aqrd_constrained_minima_N256.json");
+    let states = fix["states"].as_array().expect("states");
+    assert_eq!(states.len(), 2);
+    for state in states {
+        check_constrained_minimum(state);
+    }
+}
+
+#[track_caller]
+fn check_constrained_minimum(fix: &serde_json::Value) {
+    let p = Packing {
+        box_l: f(&fix["box_l"]),
+        strain: f(&fix["strain"]),
+        sx: vec1(&fix["sx"]),
+        sy: vec1(&fix["sy"]),
+        radius: vec1(&fix["radius"]),
+    };
+    let (cx, cy) = (vec1(&fix["cx"]), vec1(&fix["cy"]));
+    let what = fix["origin"].as_str().unwrap_or("?");
+    let (ev, scale) = dense_relaxation_spectrum(&p, None);
+    let (evc, _) = dense_relaxation_spectrum(&p, Some((&cx, &cy)));
+    assert_eq!(
+        ev.iter().filter(|&&l| l < 0.0).count(),
+        1,
+        "{what}: {:?}",
+        &ev[..3]
+    );
+    assert!(
+        evc[0] > 1e-4 * scale,
+        "{what}: constrained spectrum {:?}, scale {scale}",
+        &evc[..3]
+    );
+    let mut ff = ForceField::new(Potential::Hertz, 0.25);
+    let bf = BranchFactor::at(&p, &mut ff, Some((&cx, &cy))).expect("nonsingular");
+    assert!(
+        bf.is_minimum() && bf.negative_modes() == 0,
+        "{what}: {} negative modes; s (f64, f32) = {:?}",
+        bf.negative_modes(),
+        bf.constraint_forms()
+    );
+    let bf0 = BranchFactor::at(&p, &mut ff, None).expect("nonsingular");
+    assert_eq!(bf0.negative_modes(), 1, "{what}");
+    let (s, _) = bf.constraint_forms().expect("constrained");
+    let (want, shift_effect) = dense_constraint_form(&p, &cx, &cy, 1e-8 * scale);
+    assert!(
+        want < 0.0,
+        "{what}: Haynsworth: one negative mode of U and a minimum need s < 0"
+    );
+    assert!(
+        (s - want).abs() <= 2.0 * shift_effect + 1e-9 * want.abs(),
+        "{what}: s = {s} against the dense {want} (shift effect {shift_effect:e})"
+    );
+}
+
+/// uᵀH⁺u for u the constraint c on the non-rattler, translation-free space, normalized, by the
+/// dense eigen-decomposition of P₀HP₀ (the removed directions' zeros left out), and the first-
+/// order change of it under H → H + `shift` I, |shift Σ (vₖ·u)²/λₖ²|.
+fn dense_constraint_form(p: &Packing, cx: &[f64], cy: &[f64], shift: f64) -> (f64, f64) {
+    let n = p.n();
+    let m = 2 * n;
+    let (h, rattler) = dense_hessian(p);
+    let active: Vec<usize> = (0..n).filter(|&i| !rattler[i]).collect();
+    let na = active.len() as f64;
+    let mut proj = nalgebra::DMatrix::<f64>::zeros(m, m);
+    for &i in &active {
+        proj[(2 * i, 2 * i)] = 1.0;
+        proj[(2 * i + 1, 2 * i + 1)] = 1.0;
+    }
+    let mut removed = 2 * (n - active.len());
+    if active.len() == n {
+        for axis in 0..2 {
+            let mut t = nalgebra::DVector::<f64>::zeros(m);
+            for &i in &active {
+                t[2 * i + axis] = 1.0 / na.sqrt();
+            }
+            proj -= &t * t.transpose();
+        }
+        removed += 2;
+    }
+    let mut u = nalgebra::DVector::<f64>::zeros(m);
+    for i in 0..n {
+        u[2 * i] = cx[i];
+        u[2 * i + 1] = cy[i];
+    }
+    let u = &proj * u;
+    let u = &u / u.norm();
+    let eig = nalgebra::SymmetricEigen::new(&proj * &h * &proj);
+    let mut modes: Vec<(f64, f64)> = (0..m)
+        .map(|k| (eig.eigenvalues[k], eig.eigenvectors.column(k).dot(&u)))
+        .collect();
+    modes.sort_by(|a, b| a.0.abs().total_cmp(&b.0.abs()));
+    let kept = &modes[removed..];
+    let form = kept.iter().map(|(l, o)| o * o / l).sum();
+    let effect = shift * kept.iter().map(|(l, o)| o * o / (l * l)).sum::<f64>();
+    (form, effect)
 }
 
 /// The eigenvector of the lowest eigenvalue of the non-rattler Hessian (dense).

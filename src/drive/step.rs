@@ -785,8 +785,11 @@ fn continued(ch: &Chord, evaluations: u64, needs_factor: bool) -> Candidate {
     }
 }
 
-/// Factors the Hessian of `p` into `cache` if `p` is a minimum (counted); returns a description
-/// of the violation otherwise.
+/// Factors the Hessian of `p` (counted) and checks that `p` is a minimum; returns a
+/// description of the violation if not. The factor of a minimum goes into `cache`; where the
+/// cache does not take it (its f32 solves disagree with its factorization,
+/// [`BranchFactor::solves_are_consistent`]) the cache is emptied, so that no factor of an
+/// earlier state stands in for this one's: the next step then runs FIRE.
 fn renew(
     p: &Packing,
     ff: &mut ForceField,
@@ -796,16 +799,15 @@ fn renew(
     cache.factorizations += 1;
     match BranchFactor::at(p, ff, constraint) {
         None => Some("has a numerically singular Hessian (stability undetermined)".into()),
+        Some(f) if !f.is_minimum() => Some(format!(
+            "is a saddle, not a minimum: {} negative Hessian mode(s) on the relaxation space",
+            f.negative_modes()
+        )),
         Some(f) => {
-            let neg = f.negative_modes();
-            if cache.offer(f) {
-                None
-            } else {
-                Some(format!(
-                    "is a saddle, not a minimum: {neg} negative Hessian mode(s) on the relaxation \
-                     space"
-                ))
+            if !cache.offer(f) {
+                cache.factor = None;
             }
+            None
         }
     }
 }

@@ -13,7 +13,10 @@
 //! minimum within the constraint surface. Zero modes (beyond the translations) count as
 //! positive: the shift puts them at +δ d̄, and a negative eigenvalue smaller than δ d̄ ≈ 1e-8 of
 //! the mean stiffness is not resolved either (a state that close to a saddle-node is at the
-//! instability to within ~1e-16 in strain).
+//! instability to within ~1e-16 in strain). The pivots and s both come from the f64
+//! factorization (s as the Schur complement of the bordered matrix,
+//! [`HessianFactor::bordered`]); the f32 solves of the stored factor are not accurate enough for
+//! s near a singular M and once flipped its sign (docs/physics.md §12).
 //!
 //! **The corrector.** With the factor of a verified minimum, C = M⁻¹ − w wᵀ/s (w = M⁻¹u; C = M⁻¹
 //! without constraint) is the inverse of M on the constraint space, and it is positive definite
@@ -56,8 +59,12 @@ pub struct BranchFactor {
     /// The Hessian it was built from: its projection (rattlers, translations, the constraint).
     h: Hessian,
     factor: HessianFactor,
-    /// AQRD: w = P₀ M⁻¹ u and s = uᵀ w, u = `h.direction()`.
+    /// AQRD: u = `h.direction()`, w = P₀ M⁻¹ u and s = uᵀ w by the (f32) solve, which the
+    /// corrector's C uses (so that C u = 0 holds for the factor's own M⁻¹).
     constraint: Option<(Vec<f64>, f64)>,
+    /// AQRD: s = uᵀ M⁻¹ u from the f64 factorization ([`HessianFactor::bordered`]), which
+    /// decides the inertia: the f32 solve's s can have the wrong sign near a singular M.
+    exact_s: Option<f64>,
     /// Whether the state has rattlers (their dofs are outside the factor).
     has_rattlers: bool,
 }
@@ -67,7 +74,11 @@ impl BranchFactor {
     /// any). None if the factor is numerically singular (a pivot below 1e-13 of the mean
     /// diagonal entry).
     pub fn new(h: Hessian, p: &Packing, rattler: &[bool]) -> Option<BranchFactor> {
-        let factor = HessianFactor::new(&h, p)?;
+        let factor = match h.direction() {
+            None => HessianFactor::new(&h, p)?,
+            Some(u) => HessianFactor::bordered(&h, p, u)?,
+        };
+        let exact_s = factor.border_form();
         let constraint = h.direction().map(|u| {
             let mut w = vec![0.0; u.len()];
             factor.apply(u, &mut w);
@@ -80,6 +91,7 @@ impl BranchFactor {
             h,
             factor,
             constraint,
+            exact_s,
         })
     }
 
@@ -98,21 +110,35 @@ impl BranchFactor {
     /// for the constraint (module doc).
     pub fn negative_modes(&self) -> usize {
         let neg = self.factor.negative_pivots();
-        match &self.constraint {
+        match self.exact_s {
             None => neg,
-            Some((_, s)) => (neg + usize::from(*s > 0.0)).saturating_sub(1),
+            Some(s) => (neg + usize::from(s > 0.0)).saturating_sub(1),
         }
     }
 
     /// The state it was built at is a local minimum (on the constraint surface for AQRD).
     pub fn is_minimum(&self) -> bool {
-        match &self.constraint {
-            None => self.factor.negative_pivots() == 0,
-            Some((_, s)) => {
-                let neg = self.factor.negative_pivots();
-                (neg == 0 && *s > 0.0) || (neg == 1 && *s < 0.0)
-            }
+        let neg = self.factor.negative_pivots();
+        match self.exact_s {
+            None => neg == 0,
+            Some(s) => (neg == 0 && s > 0.0) || (neg == 1 && s < 0.0),
         }
+    }
+
+    /// The factor's f32 solves agree with its f64 factorization on the sign of s = uᵀ M⁻¹ u
+    /// (always true without a constraint). Where they do not, the corrector's C is not the
+    /// positive definite constrained inverse the continuation needs, although the state may be
+    /// a minimum: such a factor is not kept (`minimize::newton::FactorCache::offer`).
+    pub fn solves_are_consistent(&self) -> bool {
+        match (&self.constraint, self.exact_s) {
+            (Some((_, s32)), Some(s)) => (*s32 > 0.0) == (s > 0.0),
+            _ => true,
+        }
+    }
+
+    /// s = uᵀ M⁻¹ u of an AQRD factor: (the f64 factorization's, the f32 solve's).
+    pub fn constraint_forms(&self) -> Option<(f64, f64)> {
+        Some((self.exact_s?, self.constraint.as_ref()?.1))
     }
 
     /// The Hessian the factor was built from.

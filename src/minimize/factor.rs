@@ -57,6 +57,8 @@ pub struct HessianFactor {
     nnz: usize,
     /// Negative entries of D (the inertia of the factored matrix).
     negative: usize,
+    /// uᵀ M⁻¹ u of the border u given to [`HessianFactor::bordered`], from the f64 factor.
+    border: Option<f64>,
 }
 
 impl std::fmt::Debug for HessianFactor {
@@ -77,16 +79,27 @@ impl HessianFactor {
     /// is not a stable minimum, or the factorization failed): the caller falls back to
     /// block-Jacobi.
     pub fn new(h: &Hessian, p: &Packing) -> Option<HessianFactor> {
-        Self::build(h, p, None)
+        Self::build(h, p, None, None)
+    }
+
+    /// The same, and uᵀ M⁻¹ u for the interleaved 2N vector `u` computed in f64 during the
+    /// factorization ([`HessianFactor::border_form`]; see `block_ldl`).
+    pub fn bordered(h: &Hessian, p: &Packing, u: &[f64]) -> Option<HessianFactor> {
+        Self::build(h, p, None, Some(u))
     }
 
     /// The same with a given particle order (eliminated first → first) instead of the nested
     /// dissection: for tests and experiments.
     pub fn with_order(h: &Hessian, p: &Packing, order: &[usize]) -> Option<HessianFactor> {
-        Self::build(h, p, Some(order))
+        Self::build(h, p, Some(order), None)
     }
 
-    fn build(h: &Hessian, p: &Packing, order: Option<&[usize]>) -> Option<HessianFactor> {
+    fn build(
+        h: &Hessian,
+        p: &Packing,
+        order: Option<&[usize]>,
+        border: Option<&[f64]>,
+    ) -> Option<HessianFactor> {
         let n = h.n;
         let (diag, active) = (&h.diag, &h.active);
         let np = h.pi.len();
@@ -151,7 +164,7 @@ impl HessianFactor {
         };
         // A pivot this small relative to the mean diagonal is numerical zero: every pivot of a
         // positive definite M is ≥ its lowest eigenvalue ≥ the shift, 1e5 times larger.
-        let f = block_ldl(&blocks, &ord, PIVOT_FLOOR * mean)?;
+        let f = block_ldl(&blocks, &ord, PIVOT_FLOOR * mean, border)?;
         let perm = ord
             .iter()
             .flat_map(|&i| [2 * i as u32, 2 * i as u32 + 1])
@@ -170,6 +183,7 @@ impl HessianFactor {
             ldiag,
             dinv,
             negative,
+            border,
         } = f;
         let nnz = 4 * rows.len() + n;
         let nb = ldiag.len();
@@ -206,6 +220,7 @@ impl HessianFactor {
             dinv,
             nnz,
             negative,
+            border,
         }
     }
 
@@ -219,6 +234,12 @@ impl HessianFactor {
     /// doc), on the non-rattler, translation-free space.
     pub fn negative_pivots(&self) -> usize {
         self.negative
+    }
+
+    /// uᵀ M⁻¹ u for the `u` of [`HessianFactor::bordered`] (None for the other constructors),
+    /// from the f64 factor: accurate where [`HessianFactor::apply`]'s f32 solve is not.
+    pub fn border_form(&self) -> Option<f64> {
+        self.border
     }
 
     /// M is positive definite: the Hessian it was built from has no eigenvalue below −δ d̄
@@ -338,6 +359,8 @@ struct BlockFactor {
     /// Negative entries of D: by Sylvester's law of inertia, the number of negative
     /// eigenvalues of the factored matrix.
     negative: usize,
+    /// bᵀ A⁻¹ b for the border b, if one was given, from the f64 factor.
+    border: Option<f64>,
 }
 
 /// LDLᵀ of the symmetric block matrix whose particle q has the blocks `blocks[q]` (neighbour,
@@ -350,15 +373,28 @@ struct BlockFactor {
 /// be negative (an indefinite matrix: the count is the factor's inertia, see [`BlockFactor`]);
 /// `None` if a pivot's magnitude is at most `floor` (numerically singular: no inertia can be
 /// read off) or an entry is not finite.
-fn block_ldl(blocks: &[Vec<(usize, [f64; 3])>], ord: &[usize], floor: f64) -> Option<BlockFactor> {
+///
+/// With a `border` b (an interleaved 2N vector in the original dof order), also bᵀ A⁻¹ b from
+/// the factor in f64, before L is rounded to f32 for the solves: with z = L_B⁻¹ b (a forward
+/// solve), bᵀ A⁻¹ b = Σ_k z_kᵀ D_k⁻¹ z_k. This is the Schur complement of the bordered matrix
+/// [[A, b], [bᵀ, 0]], whose sign decides the constrained inertia (`minimize::branch`). It
+/// must not come from the f32 solves: near a singular A (a soft mode, or the constrained
+/// saddle of an AQRD minimum) the f32 rounding of L, amplified by the small pivots, moves
+/// A⁻¹b by O(1) and can flip the sign.
+fn block_ldl(
+    blocks: &[Vec<(usize, [f64; 3])>],
+    ord: &[usize],
+    floor: f64,
+    border: Option<&[f64]>,
+) -> Option<BlockFactor> {
     #[cfg(target_arch = "x86_64")]
     {
         if std::arch::is_x86_feature_detected!("avx2") {
             // SAFETY: the CPU supports AVX2 (checked at run time).
-            return unsafe { block_ldl_avx2(blocks, ord, floor) };
+            return unsafe { block_ldl_avx2(blocks, ord, floor, border) };
         }
     }
-    block_ldl_body(blocks, ord, floor)
+    block_ldl_body(blocks, ord, floor, border)
 }
 
 /// [`block_ldl_body`] compiled for AVX2 (no FMA: the same bits as the baseline build).
@@ -368,8 +404,9 @@ fn block_ldl_avx2(
     blocks: &[Vec<(usize, [f64; 3])>],
     ord: &[usize],
     floor: f64,
+    border: Option<&[f64]>,
 ) -> Option<BlockFactor> {
-    block_ldl_body(blocks, ord, floor)
+    block_ldl_body(blocks, ord, floor, border)
 }
 
 #[inline(always)]
@@ -377,6 +414,7 @@ fn block_ldl_body(
     blocks: &[Vec<(usize, [f64; 3])>],
     ord: &[usize],
     floor: f64,
+    border: Option<&[f64]>,
 ) -> Option<BlockFactor> {
     const NONE: usize = usize::MAX;
     let nb = ord.len();
@@ -479,6 +517,24 @@ fn block_ldl_body(
         dinv_b[k] = [d / det, -s / det, -s / det, a / det];
         dsc[k] = [a, ell, d1];
     }
+    // The border's quadratic form, in f64: z = L_B⁻¹ b column by column (z_i is final when
+    // column i is reached), then Σ z_iᵀ D_i⁻¹ z_i in block order.
+    let border = border.map(|b| {
+        let mut z: Vec<[f64; 2]> = ord.iter().map(|&q| [b[2 * q], b[2 * q + 1]]).collect();
+        for i in 0..nb {
+            let zi = z[i];
+            for p in lp[i]..lp[i] + lnz[i] {
+                let (k, m) = (li[p] as usize, lx[p]);
+                z[k][0] -= m[0] * zi[0] + m[1] * zi[1];
+                z[k][1] -= m[2] * zi[0] + m[3] * zi[1];
+            }
+        }
+        let mut sum = 0.0;
+        for (zi, d) in z.iter().zip(&dinv_b) {
+            sum += zi[0] * (d[0] * zi[0] + d[1] * zi[1]) + zi[1] * (d[2] * zi[0] + d[3] * zi[1]);
+        }
+        sum
+    });
     // Scalar form: block (r, i) of L = L_B[r, i] l_i.
     let mut colptr = Vec::with_capacity(nb + 1);
     let mut rows = Vec::with_capacity(total);
@@ -504,6 +560,7 @@ fn block_ldl_body(
         ldiag: dsc.iter().map(|d| d[1]).collect(),
         dinv: dsc.iter().flat_map(|d| [1.0 / d[0], 1.0 / d[2]]).collect(),
         negative,
+        border,
     })
 }
 
@@ -807,7 +864,7 @@ mod tests {
         // The diagonal shifted by 1e-3 (positive definite).
         let blocks = SpringNetwork::random(&mut rng, side, true).shifted_blocks(-1e-3);
         let ord = shuffled(&mut rng, nb);
-        let factor = block_ldl(&blocks, &ord, 1e-12).expect("factor");
+        let factor = block_ldl(&blocks, &ord, 1e-12, None).expect("factor");
         assert_eq!(
             factor.negative, 0,
             "a positive definite matrix has no negative pivot"
@@ -878,6 +935,7 @@ mod tests {
                 ldiag,
                 dinv,
                 negative: 0,
+                border: None,
             },
             nb,
         );
@@ -988,7 +1046,7 @@ mod tests {
                 .collect();
             ev.sort_by(f64::total_cmp);
             assert_eq!(ev.iter().filter(|&&v| v < 0.0).count(), want);
-            let f = block_ldl(&net.shifted_blocks(shift), &ord, 1e-12).expect("nonsingular");
+            let f = block_ldl(&net.shifted_blocks(shift), &ord, 1e-12, None).expect("nonsingular");
             assert_eq!(
                 f.negative,
                 want,
@@ -996,5 +1054,56 @@ mod tests {
                 &ev[..10]
             );
         }
+    }
+
+    /// The border's quadratic form bᵀA⁻¹b, computed in f64 inside the factorization, against
+    /// the dense spectral sum Σ (vₖ·b)²/λₖ (nalgebra), for spring networks shifted so that 0, 1
+    /// to 5 eigenvalues are negative and the one nearest zero is 1e-6 away from it, on either side (a nearly
+    /// singular, possibly indefinite A, as at a constrained minimum near its end). Both sides
+    /// have a relative error of about ε κ ≈ 1e-16 × 10 / 1e-6 = 1e-9 (κ: the largest
+    /// eigenvalue ≈ 10 over the smallest |λ|), so 1e-7 is loose by 100 and still fails a
+    /// wrong sign or an f32-sized error.
+    #[test]
+    fn border_form_is_the_dense_inverse_form() {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(22);
+        let side = 6usize;
+        let nb = side * side;
+        let net = SpringNetwork::random(&mut rng, side, true);
+        let eig = net.dense(0.0).symmetric_eigen();
+        let mut ev: Vec<f64> = eig.eigenvalues.iter().copied().collect();
+        ev.sort_by(f64::total_cmp);
+        let ord = shuffled(&mut rng, nb);
+        let b: Vec<f64> = (0..2 * nb).map(|_| rng.random::<f64>() - 0.5).collect();
+        let bv = nalgebra::DVector::from_vec(b.clone());
+        let mut signs = [false; 2];
+        // The translations (ev[0], ev[1] ≈ 0) are not moved next to zero: they are a degenerate
+        // pair, which the pivot count test skips too. The eigenvalue
+        // ev[w] is moved to +1e-6 (w negative ones) or to −1e-6 (w + 1): the form is dominated
+        // by its term and takes its sign.
+        for (w, offset) in [(2usize, 1e-6), (2, -1e-6), (4, 1e-6), (4, -1e-6)] {
+            let shift = ev[w] - offset;
+            assert!(ev[w - 1] < shift - 1e-3, "a clear gap below");
+            assert!(
+                ev[w + 1] > shift + 1e-3,
+                "a clear gap above: {:?}",
+                &ev[..8]
+            );
+            let dense: f64 = (0..2 * nb)
+                .map(|k| {
+                    let o = eig.eigenvectors.column(k).dot(&bv);
+                    o * o / (eig.eigenvalues[k] - shift)
+                })
+                .sum();
+            let f =
+                block_ldl(&net.shifted_blocks(shift), &ord, 1e-12, Some(&b)).expect("nonsingular");
+            let form = f.border.expect("a border was given");
+            assert_eq!(f.negative, w + usize::from(offset < 0.0));
+            assert!(
+                (form - dense).abs() <= 1e-7 * dense.abs(),
+                "ev[{w}] at {offset:e}: {form} against the dense {dense}"
+            );
+            signs[usize::from(dense > 0.0)] = true;
+        }
+        assert_eq!(signs, [true, true], "both signs of the form are covered");
     }
 }

@@ -58,10 +58,11 @@ impl FactorCache {
         self.factor.as_ref()
     }
 
-    /// Keeps `f` if it is a factor of a minimum (else leaves the cache as it was); returns
+    /// Keeps `f` if it is a factor of a minimum whose solves agree with its factorization
+    /// ([`BranchFactor::solves_are_consistent`]), else leaves the cache as it was; returns
     /// whether it was kept.
     pub fn offer(&mut self, f: BranchFactor) -> bool {
-        if f.is_minimum() {
+        if f.is_minimum() && f.solves_are_consistent() {
             self.factor = Some(f);
             self.stale = false;
             true
