@@ -182,13 +182,27 @@ fn decide(
     if !out.exists() {
         return create_checked(out, layout);
     }
+    let note_commit = || {
+        if let Some(note) = SweepFile::open_read(out)
+            .ok()
+            .and_then(|f| commit_note(&shown, &f.provenance.git_commit, crate::GIT_COMMIT))
+        {
+            eprintln!("memsweep sweep: note: {note}");
+        }
+    };
     let mismatch = match compare_existing(out, job, shard, layout) {
         Existing::Same => None,
-        Existing::Growable => return Ok(Action::Grow),
+        Existing::Growable => {
+            note_commit();
+            return Ok(Action::Grow);
+        }
         Existing::Differs(why) => Some(why),
     };
     match mismatch {
-        None => Ok(Action::Resume),
+        None => {
+            note_commit();
+            Ok(Action::Resume)
+        }
         Some(why) if args.force => {
             let aside = PathBuf::from(format!("{}.replaced-{}", out.display(), utc_now().replace(':', "")));
             std::fs::rename(out, &aside).map_err(|e| CommandError::Other(format!("{shown}: cannot move it aside: {e}")))?;
@@ -201,6 +215,20 @@ fn decide(
         )
         .into()),
     }
+}
+
+/// The note printed when a sweep file started by one memsweep commit is resumed by another:
+/// the tasks finished before keep the first binary's results, which can differ from this one's
+/// where a fix or a change of defaults touched their trajectories (None if the commits agree).
+pub fn commit_note(shown: &str, file_commit: &str, this_commit: &str) -> Option<String> {
+    (file_commit != this_commit).then(|| {
+        format!(
+            "{shown} was started by memsweep {file_commit}, and this binary is {this_commit}: the \
+             tasks finished before keep that binary's results (the file's git_commit stays \
+             {file_commit}); if a fix between the two touches them, rerun them into a new file \
+             (failed tasks: --retry-failed)"
+        )
+    })
 }
 
 /// `Action::Create`, if the filesystem of `out` has room for the file of `layout` (where the
@@ -890,4 +918,19 @@ pub fn resume_command(args: &SweepArgs) -> String {
         s += &format!(" --shard {sh}");
     }
     s
+}
+
+#[cfg(test)]
+mod tests {
+    use super::commit_note;
+
+    /// A resume by the same binary says nothing; by another it names both commits.
+    #[test]
+    fn a_resume_by_another_commit_is_noted() {
+        assert!(commit_note("a.h5", "56044a2", "56044a2").is_none());
+        let note = commit_note("a.h5", "56044a2", "1234567-dirty").expect("a note");
+        assert!(
+            note.contains("a.h5") && note.contains("56044a2") && note.contains("1234567-dirty")
+        );
+    }
 }
