@@ -8,15 +8,24 @@ use crate::simulate::Protocol;
 use crate::sweep::job::LoadedJob;
 use std::fmt::Write as _;
 
-/// Recorded cost of one AQS step per particle, in microseconds, on one core of the development
-/// machine (2-core Debian 12 VM, shared): the median task of the validation sweep
-/// (`jobs/validation.toml`, N = 2048, the `configs/paper.toml` presets of the time: branch continuation, FIRE
-/// and the Newton polish, invariant checks on), 9.4 ms per step over whole tasks, divided by
-/// N (docs/validation.md). Scaled linearly in N, which underestimates other N (the cost grows as
-/// N^1.9: BENCHMARKS.md, "Cost versus N"). Used without `--measure` or `--calibrate`.
-pub const RECORDED_US_PER_PARTICLE_AQS_STEP: f64 = 4.59;
+/// Recorded cost of one AQS step per particle with plain FIRE (the study's preset,
+/// `configs/paper.toml`, `continuation = false`, invariant checks on), in microseconds, on one
+/// core of the development machine (2-core Debian 12 VM, shared): whole tasks of a calibration
+/// job at N = 2048 (AQS γmax = 0.01 and 0.04, seed 0, T = 2; `memsweep sweep` on 2 ranks, quench
+/// and moduli included), 41.8 ms per step, divided by N (BENCHMARKS.md, "What the study costs
+/// with plain FIRE"). Scaled linearly in N, which underestimates larger N (the cost grows
+/// faster: BENCHMARKS.md, "Cost versus N"). Used without `--measure` or `--calibrate`.
+pub const RECORDED_US_PER_PARTICLE_AQS_STEP: f64 = 20.4;
+/// The same for one AQRD step: 44.4 ms per step over the calibration job's AQRD tasks (ξ = 1 at
+/// ũmax/L = 0.027, ξ = 3.5 at 0.0293, ξ = 9.5 at 0.0492).
+pub const RECORDED_US_PER_PARTICLE_AQRD_STEP: f64 = 21.7;
+/// Recorded cost of one AQS step per particle with branch continuation (`continuation = true`,
+/// where `Config::continues`): the median task of the validation sweep (`jobs/validation.toml`,
+/// N = 2048, the presets of the time: continuation, FIRE and the Newton polish, invariant checks
+/// on), 9.4 ms per step over whole tasks, divided by N (docs/validation.md).
+pub const RECORDED_US_PER_PARTICLE_AQS_STEP_CONTINUED: f64 = 4.59;
 /// The same for one AQRD step: 11.0 ms per step in the median AQRD task of the validation sweep.
-pub const RECORDED_US_PER_PARTICLE_AQRD_STEP: f64 = 5.37;
+pub const RECORDED_US_PER_PARTICLE_AQRD_STEP_CONTINUED: f64 = 5.37;
 
 /// Cost of one quasistatic step at a job's N, per protocol, in milliseconds.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -30,12 +39,24 @@ pub struct StepCost {
 }
 
 impl StepCost {
-    /// The recorded costs, scaled linearly to N particles.
-    pub fn recorded(n: usize) -> StepCost {
+    /// The recorded costs for `config` (plain FIRE's, or the continuation's where it has
+    /// `continuation = true`, plain FIRE's then for the AQRD tasks it does not continue),
+    /// scaled linearly to its N. AQS is priced by whether AQS tasks continue.
+    pub fn recorded(config: &crate::Config) -> StepCost {
+        let ms = |us: f64| us * config.system.n as f64 / 1000.0;
+        let continued = config.minimizer.continuation;
         StepCost {
-            aqs_ms: RECORDED_US_PER_PARTICLE_AQS_STEP * n as f64 / 1000.0,
-            aqrd_ms: RECORDED_US_PER_PARTICLE_AQRD_STEP * n as f64 / 1000.0,
-            aqrd_plain_ms: None,
+            aqs_ms: if config.continues(None) {
+                ms(RECORDED_US_PER_PARTICLE_AQS_STEP_CONTINUED)
+            } else {
+                ms(RECORDED_US_PER_PARTICLE_AQS_STEP)
+            },
+            aqrd_ms: ms(if continued {
+                RECORDED_US_PER_PARTICLE_AQRD_STEP_CONTINUED
+            } else {
+                RECORDED_US_PER_PARTICLE_AQRD_STEP
+            }),
+            aqrd_plain_ms: continued.then(|| ms(RECORDED_US_PER_PARTICLE_AQRD_STEP)),
         }
     }
 
@@ -102,9 +123,13 @@ pub fn plan(
     let n = job.config.system.n;
     let (cost, how) = match cost {
         Some(c) => (c, source.to_string()),
+        None if job.config.minimizer.continuation => (
+            StepCost::recorded(&job.config),
+            format!("recorded {RECORDED_US_PER_PARTICLE_AQS_STEP_CONTINUED} / {RECORDED_US_PER_PARTICLE_AQRD_STEP_CONTINUED} µs per particle per AQS / AQRD step with branch continuation (the validation sweep's median tasks), {RECORDED_US_PER_PARTICLE_AQS_STEP} / {RECORDED_US_PER_PARTICLE_AQRD_STEP} for the tasks it does not continue (plain FIRE), scaled linearly to N = {n}; run with --measure or --calibrate for this machine"),
+        ),
         None => (
-            StepCost::recorded(n),
-            format!("recorded {RECORDED_US_PER_PARTICLE_AQS_STEP} / {RECORDED_US_PER_PARTICLE_AQRD_STEP} µs per particle per AQS / AQRD step, the validation sweep's median tasks with branch continuation on, scaled linearly to N = {n}: plain FIRE, the presets since 2026-12-21, costs several times more; run with --measure or --calibrate for this machine"),
+            StepCost::recorded(&job.config),
+            format!("recorded {RECORDED_US_PER_PARTICLE_AQS_STEP} / {RECORDED_US_PER_PARTICLE_AQRD_STEP} µs per particle per AQS / AQRD step with plain FIRE (whole tasks of a calibration job at N = 2048 on the development VM), scaled linearly to N = {n}; run with --measure or --calibrate for this machine"),
         ),
     };
     let ms: Vec<f64> = job.tasks.iter().map(|t| cost.of(t, &job.config)).collect();
@@ -546,5 +571,45 @@ mod tests {
             "{}",
             a.core_hours
         );
+    }
+
+    /// The recorded costs follow the config: plain FIRE's for the study preset, the
+    /// continuation's where it continues (AQRD tasks it does not continue at plain FIRE's),
+    /// and plain FIRE's for AQS too where continuation is on but N is outside the checked range.
+    #[test]
+    fn recorded_costs_follow_the_minimizer() {
+        let j = LoadedJob::load(&PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("jobs/paper.toml"))
+            .unwrap();
+        let n = j.config.system.n as f64;
+        let mut c = j.config.clone();
+        assert!(
+            !c.minimizer.continuation,
+            "the study preset runs plain FIRE"
+        );
+        let plain = StepCost::recorded(&c);
+        assert_eq!(plain.aqs_ms, RECORDED_US_PER_PARTICLE_AQS_STEP * n / 1000.0);
+        assert_eq!(
+            plain.aqrd_ms,
+            RECORDED_US_PER_PARTICLE_AQRD_STEP * n / 1000.0
+        );
+        assert_eq!(plain.aqrd_plain_ms, None);
+        c.minimizer.continuation = true;
+        let cont = StepCost::recorded(&c);
+        assert_eq!(
+            cont.aqs_ms,
+            RECORDED_US_PER_PARTICLE_AQS_STEP_CONTINUED * n / 1000.0
+        );
+        assert_eq!(
+            cont.aqrd_ms,
+            RECORDED_US_PER_PARTICLE_AQRD_STEP_CONTINUED * n / 1000.0
+        );
+        assert_eq!(cont.aqrd_plain_ms, Some(plain.aqrd_ms));
+        c.system.n = 2 * crate::config::CONTINUATION_CHECKED_N;
+        let big = StepCost::recorded(&c);
+        assert_eq!(
+            big.aqs_ms,
+            RECORDED_US_PER_PARTICLE_AQS_STEP * c.system.n as f64 / 1000.0
+        );
+        assert!(plan(&j, None, "").unwrap().text.contains("with plain FIRE"));
     }
 }
