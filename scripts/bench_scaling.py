@@ -11,9 +11,10 @@ Per N it prints ms per AQS and AQRD step, FIRE iterations (force evaluations) an
 products per step, factorizations, steps by continuation, the quench time and the peak resident
 memory of the bench process (ru_maxrss of the child), and writes the JSON of each bench and a
 Markdown table into $OUT (default bench-scaling/). Python 3 standard library only.
-Above N = 8192 the presets run plain FIRE (the continuation is used only where it was checked
-against plain FIRE: docs/physics.md §12); UNCHECKED=1 sets `continuation_unchecked = true` to
-measure the continuation there too.
+The study preset runs plain FIRE (`continuation = false`); CONTINUATION=1 measures branch
+continuation instead, which is used only where it was checked against plain FIRE (N ≤ 8192 among
+others: docs/physics.md §12), and UNCHECKED=1 also sets `continuation_unchecked = true` to
+measure the continuation above N = 8192 too.
 About 10 minutes for the default N at STEPS = 100 on one core of the development VM.
 """
 import json
@@ -52,10 +53,15 @@ def config_for(n: int) -> Path:
     new, count = re.subn(r"(?m)^n = \d+", f"n = {n}", text, count=1)
     if count != 1:
         sys.exit("configs/paper.toml: no 'n = …' line in [system]")
-    if os.environ.get("UNCHECKED") == "1":
-        new, count = re.subn(r"(?m)^continuation = true", "continuation_unchecked = true\ncontinuation = true", new, count=1)
+    # The study preset runs plain FIRE; CONTINUATION=1 measures the continuation (where it is
+    # checked), UNCHECKED=1 the continuation everywhere.
+    if os.environ.get("CONTINUATION") == "1" or os.environ.get("UNCHECKED") == "1":
+        line = "continuation = true"
+        if os.environ.get("UNCHECKED") == "1":
+            line = "continuation_unchecked = true\n" + line
+        new, count = re.subn(r"(?m)^continuation = (true|false)", line, new, count=1)
         if count != 1:
-            sys.exit("configs/paper.toml: no 'continuation = true' line in [minimizer]")
+            sys.exit("configs/paper.toml: no 'continuation = …' line in [minimizer]")
     p = OUT / f"paper-n{n}.toml"
     p.write_text(new)
     return p

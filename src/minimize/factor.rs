@@ -19,7 +19,10 @@
 //! kept together. The factorization (`block_ldl`) is Tim Davis's up-looking LDL run on the
 //! particles' 2×2 blocks (no pivoting, a fixed operation order, no FMA, hence the same bits on
 //! every CPU; checked against `sprs-ldl`'s scalar LDL in the unit tests), and L is kept in 2×2
-//! blocks for the solves ([`HessianFactor`]).
+//! blocks for the solves ([`HessianFactor`]). What decides stability is computed in f64 during
+//! the factorization: the inertia (the signs of D) and, for an AQRD constraint u, the bordered
+//! form uᵀM⁻¹u ([`HessianFactor::bordered`]); the stored L is f32, enough for a preconditioner
+//! but not for uᵀM⁻¹u near a singular M (docs/physics.md §12).
 
 use crate::model::hessian::Hessian;
 use crate::model::Packing;
