@@ -10,8 +10,8 @@ use std::fmt::Write as _;
 
 /// Recorded cost of one AQS step per particle with plain FIRE (the study's preset,
 /// `configs/paper.toml`, `continuation = false`, invariant checks on), in microseconds, on one
-/// core of the development machine (2-core Debian 12 VM, shared): whole tasks of a calibration
-/// job at N = 2048 (AQS γmax = 0.01 and 0.04, seed 0, T = 2; `memsweep sweep` on 2 ranks, quench
+/// core of the development machine (2-core Debian 12 VM, shared): whole tasks of the calibration
+/// job `bench/calibration/plain-job.toml` at N = 2048 (AQS γmax = 0.01 and 0.04, seed 0, T = 2; `memsweep sweep` on 2 ranks, quench
 /// and moduli included), 41.8 ms per step, divided by N (BENCHMARKS.md, "What the study costs
 /// with plain FIRE"). Scaled linearly in N, which underestimates larger N (the cost grows
 /// faster: BENCHMARKS.md, "Cost versus N"). Used without `--measure` or `--calibrate`.
