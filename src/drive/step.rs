@@ -635,7 +635,7 @@ impl Driver {
         match self.violation(&c, affine_energy) {
             None => Ok(c),
             Some(second) => Err(StepFailure::Invariant(format!(
-                "{first}; redone with plain FIRE, which {second}"
+                "{first}; redone with plain FIRE, which failed too: {second}"
             ))),
         }
     }
