@@ -11,8 +11,8 @@ use std::fmt::Write as _;
 /// Recorded cost of one AQS step per particle with plain FIRE (the study's preset,
 /// `configs/paper.toml`, `continuation = false`, invariant checks on), in microseconds, on one
 /// core of the development machine (2-core Debian 12 VM, shared): whole tasks of the calibration
-/// job `bench/calibration/plain-job.toml` at N = 2048 (AQS γmax = 0.01 and 0.04, seed 0, T = 2; `memsweep sweep` on 2 ranks, quench
-/// and moduli included), 41.8 ms per step, divided by N (BENCHMARKS.md, "What the study costs
+/// job `bench/calibration/plain-job.toml` at N = 2048 (AQS γmax = 0.01 and 0.04, seed 0, T = 2;
+/// `memsweep sweep` on 2 ranks, quench and moduli included), 41.8 ms per step, divided by N (BENCHMARKS.md, "What the study costs
 /// with plain FIRE"). Scaled linearly in N, which underestimates larger N (the cost grows
 /// faster: BENCHMARKS.md, "Cost versus N"). Used without `--measure` or `--calibrate`.
 pub const RECORDED_US_PER_PARTICLE_AQS_STEP: f64 = 20.4;
@@ -123,14 +123,14 @@ pub fn plan(
     let n = job.config.system.n;
     let (cost, how) = match cost {
         Some(c) => (c, source.to_string()),
-        None if job.config.minimizer.continuation => (
-            StepCost::recorded(&job.config),
-            format!("recorded {RECORDED_US_PER_PARTICLE_AQS_STEP_CONTINUED} / {RECORDED_US_PER_PARTICLE_AQRD_STEP_CONTINUED} µs per particle per AQS / AQRD step with branch continuation (the validation sweep's median tasks), {RECORDED_US_PER_PARTICLE_AQS_STEP} / {RECORDED_US_PER_PARTICLE_AQRD_STEP} for the tasks it does not continue (plain FIRE), scaled linearly to N = {n}; run with --measure or --calibrate for this machine"),
-        ),
-        None => (
-            StepCost::recorded(&job.config),
-            format!("recorded {RECORDED_US_PER_PARTICLE_AQS_STEP} / {RECORDED_US_PER_PARTICLE_AQRD_STEP} µs per particle per AQS / AQRD step with plain FIRE (whole tasks of a calibration job at N = 2048 on the development VM), scaled linearly to N = {n}; run with --measure or --calibrate for this machine"),
-        ),
+        None => {
+            let how = if job.config.minimizer.continuation {
+                format!("recorded {RECORDED_US_PER_PARTICLE_AQS_STEP_CONTINUED} / {RECORDED_US_PER_PARTICLE_AQRD_STEP_CONTINUED} µs per particle per AQS / AQRD step with branch continuation (the validation sweep's median tasks), {RECORDED_US_PER_PARTICLE_AQS_STEP} / {RECORDED_US_PER_PARTICLE_AQRD_STEP} for the tasks it does not continue (plain FIRE), scaled linearly to N = {n}; run with --measure or --calibrate for this machine")
+            } else {
+                format!("recorded {RECORDED_US_PER_PARTICLE_AQS_STEP} / {RECORDED_US_PER_PARTICLE_AQRD_STEP} µs per particle per AQS / AQRD step with plain FIRE (whole tasks of a calibration job at N = 2048 on the development VM), scaled linearly to N = {n}; run with --measure or --calibrate for this machine")
+            };
+            (StepCost::recorded(&job.config), how)
+        }
     };
     let ms: Vec<f64> = job.tasks.iter().map(|t| cost.of(t, &job.config)).collect();
     Ok(plan_text(

@@ -59,14 +59,22 @@ pub struct BranchFactor {
     /// The Hessian it was built from: its projection (rattlers, translations, the constraint).
     h: Hessian,
     factor: HessianFactor,
-    /// AQRD: u = `h.direction()`, w = P₀ M⁻¹ u and s = uᵀ w by the (f32) solve, which the
-    /// corrector's C uses (so that C u = 0 holds for the factor's own M⁻¹).
-    constraint: Option<(Vec<f64>, f64)>,
-    /// AQRD: s = uᵀ M⁻¹ u from the f64 factorization ([`HessianFactor::bordered`]), which
-    /// decides the inertia: the f32 solve's s can have the wrong sign near a singular M.
-    exact_s: Option<f64>,
+    /// AQRD only: what the constraint u = `h.direction()` needs.
+    constraint: Option<Constraint>,
     /// Whether the state has rattlers (their dofs are outside the factor).
     has_rattlers: bool,
+}
+
+/// The constraint's part of an AQRD [`BranchFactor`].
+#[derive(Debug, Clone)]
+struct Constraint {
+    /// w = P₀ M⁻¹ u by the (f32) solve.
+    w: Vec<f64>,
+    /// uᵀ w, which the corrector's C uses (so that C u = 0 holds for the factor's own M⁻¹).
+    s_solve: f64,
+    /// s = uᵀ M⁻¹ u from the f64 factorization ([`HessianFactor::bordered`]), which decides
+    /// the inertia: the f32 solve's s can have the wrong sign near a singular M.
+    s: f64,
 }
 
 impl BranchFactor {
@@ -74,24 +82,26 @@ impl BranchFactor {
     /// any). None if the factor is numerically singular (a pivot below 1e-13 of the mean
     /// diagonal entry).
     pub fn new(h: Hessian, p: &Packing, rattler: &[bool]) -> Option<BranchFactor> {
-        let factor = match h.direction() {
-            None => HessianFactor::new(&h, p)?,
-            Some(u) => HessianFactor::bordered(&h, p, u)?,
+        let (factor, constraint) = match h.direction() {
+            None => (HessianFactor::new(&h, p)?, None),
+            Some(u) => {
+                let factor = HessianFactor::bordered(&h, p, u)?;
+                let mut w = vec![0.0; u.len()];
+                factor.apply(u, &mut w);
+                h.project_base(&mut w);
+                let c = Constraint {
+                    s_solve: dot(u, &w),
+                    s: factor.border_form()?,
+                    w,
+                };
+                (factor, Some(c))
+            }
         };
-        let exact_s = factor.border_form();
-        let constraint = h.direction().map(|u| {
-            let mut w = vec![0.0; u.len()];
-            factor.apply(u, &mut w);
-            h.project_base(&mut w);
-            let s = dot(u, &w);
-            (w, s)
-        });
         Some(BranchFactor {
             has_rattlers: rattler.iter().any(|&r| r),
             h,
             factor,
             constraint,
-            exact_s,
         })
     }
 
@@ -110,18 +120,18 @@ impl BranchFactor {
     /// for the constraint (module doc).
     pub fn negative_modes(&self) -> usize {
         let neg = self.factor.negative_pivots();
-        match self.exact_s {
+        match &self.constraint {
             None => neg,
-            Some(s) => (neg + usize::from(s > 0.0)).saturating_sub(1),
+            Some(c) => (neg + usize::from(c.s > 0.0)).saturating_sub(1),
         }
     }
 
     /// The state it was built at is a local minimum (on the constraint surface for AQRD).
     pub fn is_minimum(&self) -> bool {
         let neg = self.factor.negative_pivots();
-        match self.exact_s {
+        match &self.constraint {
             None => neg == 0,
-            Some(s) => (neg == 0 && s > 0.0) || (neg == 1 && s < 0.0),
+            Some(c) => (neg == 0 && c.s > 0.0) || (neg == 1 && c.s < 0.0),
         }
     }
 
@@ -130,15 +140,14 @@ impl BranchFactor {
     /// positive definite constrained inverse the continuation needs, although the state may be
     /// a minimum: such a factor is not kept (`minimize::newton::FactorCache::offer`).
     pub fn solves_are_consistent(&self) -> bool {
-        match (&self.constraint, self.exact_s) {
-            (Some((_, s32)), Some(s)) => (*s32 > 0.0) == (s > 0.0),
-            _ => true,
-        }
+        self.constraint
+            .as_ref()
+            .is_none_or(|c| (c.s_solve > 0.0) == (c.s > 0.0))
     }
 
     /// s = uᵀ M⁻¹ u of an AQRD factor: (the f64 factorization's, the f32 solve's).
     pub fn constraint_forms(&self) -> Option<(f64, f64)> {
-        Some((self.exact_s?, self.constraint.as_ref()?.1))
+        self.constraint.as_ref().map(|c| (c.s, c.s_solve))
     }
 
     /// The Hessian the factor was built from.
@@ -154,9 +163,9 @@ impl BranchFactor {
         self.h.project_base(&mut rr);
         self.factor.apply(&rr, z);
         self.h.project_base(z);
-        if let Some((w, s)) = &self.constraint {
-            let a = dot(w, &rr) / s;
-            for (zk, &wk) in z.iter_mut().zip(w) {
+        if let Some(c) = &self.constraint {
+            let a = dot(&c.w, &rr) / c.s_solve;
+            for (zk, &wk) in z.iter_mut().zip(&c.w) {
                 *zk -= a * wk;
             }
         }

@@ -1060,9 +1060,9 @@ mod tests {
     }
 
     /// The border's quadratic form bᵀA⁻¹b, computed in f64 inside the factorization, against
-    /// the dense spectral sum Σ (vₖ·b)²/λₖ (nalgebra), for spring networks shifted so that 0, 1
-    /// to 5 eigenvalues are negative and the one nearest zero is 1e-6 away from it, on either side (a nearly
-    /// singular, possibly indefinite A, as at a constrained minimum near its end). Both sides
+    /// the dense spectral sum Σ (vₖ·b)²/λₖ (nalgebra), for a spring network shifted so that 2 to
+    /// 5 eigenvalues are negative and the one nearest zero is 1e-6 away from it, on either side
+    /// (a nearly singular, indefinite A, as at a constrained minimum near its end). Both sides
     /// have a relative error of about ε κ ≈ 1e-16 × 10 / 1e-6 = 1e-9 (κ: the largest
     /// eigenvalue ≈ 10 over the smallest |λ|), so 1e-7 is loose by 100 and still fails a
     /// wrong sign or an f32-sized error.
@@ -1080,9 +1080,9 @@ mod tests {
         let bv = nalgebra::DVector::from_vec(b.clone());
         let mut signs = [false; 2];
         // The translations (ev[0], ev[1] ≈ 0) are not moved next to zero: they are a degenerate
-        // pair, which the pivot count test skips too. The eigenvalue
-        // ev[w] is moved to +1e-6 (w negative ones) or to −1e-6 (w + 1): the form is dominated
-        // by its term and takes its sign.
+        // pair, which the pivot count test skips too. The eigenvalue ev[w] is moved to +1e-6
+        // (w negative ones) or to −1e-6 (w + 1): the form is dominated by its term and takes
+        // its sign.
         for (w, offset) in [(2usize, 1e-6), (2, -1e-6), (4, 1e-6), (4, -1e-6)] {
             let shift = ev[w] - offset;
             assert!(ev[w - 1] < shift - 1e-3, "a clear gap below");
