@@ -290,24 +290,20 @@ impl Fire {
         let keep = 1.0 - alpha;
         let back = if uphill { -0.5 * dt } else { 0.0 };
         let vscale = if uphill { 0.0 } else { 1.0 };
-        let g = p.strain;
-        let mut vv = 0.0;
-        {
+        let coef = Coefficients {
+            keep,
+            vscale,
+            dt,
+            mix,
+            back,
+            strain: p.strain,
+        };
+        let mut vv = {
             let (vx, vy) = (&mut self.vx[..n], &mut self.vy[..n]);
             let (fx, fy) = (&self.fx[..n], &self.fy[..n]);
             let (sx, sy) = (&mut p.sx[..n], &mut p.sy[..n]);
-            for i in 0..n {
-                let (ox, oy) = (vx[i], vy[i]);
-                let nx = keep * (vscale * ox + dt * fx[i]) + mix * fx[i];
-                let ny = keep * (vscale * oy + dt * fy[i]) + mix * fy[i];
-                vx[i] = nx;
-                vy[i] = ny;
-                vv += nx * nx + ny * ny;
-                let (dx, dy) = (back * ox + dt * nx, back * oy + dt * ny);
-                sx[i] += dx - g * dy;
-                sy[i] += dy;
-            }
-        }
+            update(&coef, vx, vy, fx, fy, sx, sy)
+        };
         if let Some((cx, cy)) = constraint {
             // v ⊥ c holds analytically (v is built from projected forces); remove the
             // rounding drift now and then.
@@ -437,9 +433,122 @@ fn project(
     vx: &[f64],
     vy: &[f64],
 ) -> (f64, f64, f64, f64) {
-    let n = fx.len();
     let fc = super::remove_pattern_component(fx, fy, constraint);
-    let (vx, vy) = (&vx[..n], &vy[..n]);
+    let (fmax2, fnorm2, power) = force_sums(fx, fy, vx, vy);
+    (fc, fmax2, fnorm2, power)
+}
+
+/// The scalars of one FIRE update pass ([`Fire::advance`]).
+struct Coefficients {
+    keep: f64,
+    vscale: f64,
+    dt: f64,
+    mix: f64,
+    back: f64,
+    strain: f64,
+}
+
+/// The per-particle update of [`Fire::advance`]: v ← keep (vscale v + Δt F) + mix F, then
+/// x ← x + back v_old + Δt v (real frame, s_x += Δx − γΔy); returns Σv² of the new velocities,
+/// summed in particle order.
+///
+/// The element-wise update and the sum are two loops, so the first vectorizes; where the CPU
+/// has AVX2 both run as [`update_avx2`]. The operations and the order of the sum are those of
+/// one fused scalar loop (Rust never reassociates or contracts into FMA), so every build gives
+/// the same bits (unit test; like the force kernel, docs/physics.md §10). The same holds for
+/// [`force_sums`] and the AQRD projection (`minimize::remove_pattern_component`).
+fn update(
+    c: &Coefficients,
+    vx: &mut [f64],
+    vy: &mut [f64],
+    fx: &[f64],
+    fy: &[f64],
+    sx: &mut [f64],
+    sy: &mut [f64],
+) -> f64 {
+    #[cfg(target_arch = "x86_64")]
+    {
+        if std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: the CPU supports AVX2 (checked at run time).
+            return unsafe { update_avx2(c, vx, vy, fx, fy, sx, sy) };
+        }
+    }
+    update_body(c, vx, vy, fx, fy, sx, sy)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn update_avx2(
+    c: &Coefficients,
+    vx: &mut [f64],
+    vy: &mut [f64],
+    fx: &[f64],
+    fy: &[f64],
+    sx: &mut [f64],
+    sy: &mut [f64],
+) -> f64 {
+    update_body(c, vx, vy, fx, fy, sx, sy)
+}
+
+#[inline(always)]
+fn update_body(
+    c: &Coefficients,
+    vx: &mut [f64],
+    vy: &mut [f64],
+    fx: &[f64],
+    fy: &[f64],
+    sx: &mut [f64],
+    sy: &mut [f64],
+) -> f64 {
+    let n = vx.len();
+    let (vy, fx, fy, sx, sy) = (&mut vy[..n], &fx[..n], &fy[..n], &mut sx[..n], &mut sy[..n]);
+    let Coefficients {
+        keep,
+        vscale,
+        dt,
+        mix,
+        back,
+        strain: g,
+    } = *c;
+    for i in 0..n {
+        let (ox, oy) = (vx[i], vy[i]);
+        let nx = keep * (vscale * ox + dt * fx[i]) + mix * fx[i];
+        let ny = keep * (vscale * oy + dt * fy[i]) + mix * fy[i];
+        vx[i] = nx;
+        vy[i] = ny;
+        let (dx, dy) = (back * ox + dt * nx, back * oy + dt * ny);
+        sx[i] += dx - g * dy;
+        sy[i] += dy;
+    }
+    let mut vv = 0.0;
+    for i in 0..n {
+        vv += vx[i] * vx[i] + vy[i] * vy[i];
+    }
+    vv
+}
+
+/// (max_i |F_i|², |F|², F·v), the sums in particle order; a NaN force makes the maximum NaN.
+fn force_sums(fx: &[f64], fy: &[f64], vx: &[f64], vy: &[f64]) -> (f64, f64, f64) {
+    #[cfg(target_arch = "x86_64")]
+    {
+        if std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: the CPU supports AVX2 (checked at run time).
+            return unsafe { force_sums_avx2(fx, fy, vx, vy) };
+        }
+    }
+    force_sums_body(fx, fy, vx, vy)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn force_sums_avx2(fx: &[f64], fy: &[f64], vx: &[f64], vy: &[f64]) -> (f64, f64, f64) {
+    force_sums_body(fx, fy, vx, vy)
+}
+
+#[inline(always)]
+fn force_sums_body(fx: &[f64], fy: &[f64], vx: &[f64], vy: &[f64]) -> (f64, f64, f64) {
+    let n = fx.len();
+    let (fy, vx, vy) = (&fy[..n], &vx[..n], &vy[..n]);
     let (mut fmax2, mut fnorm2, mut power) = (0.0f64, 0.0, 0.0);
     for i in 0..n {
         let f2 = fx[i] * fx[i] + fy[i] * fy[i];
@@ -450,5 +559,103 @@ fn project(
             fmax2 = f2;
         }
     }
-    (fc, fmax2, fnorm2, power)
+    (fmax2, fnorm2, power)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::{RngExt, SeedableRng};
+
+    fn bits(v: &[f64]) -> Vec<u64> {
+        v.iter().map(|x| x.to_bits()).collect()
+    }
+
+    /// Random vectors of length `n` with magnitudes over many decades (a FIRE run's forces and
+    /// velocities span 1e-14 … 1), both signs.
+    fn field(rng: &mut impl rand::Rng, n: usize) -> Vec<f64> {
+        (0..n)
+            .map(|_| {
+                let m = 10f64.powf(-14.0 * rng.random::<f64>());
+                if rng.random::<bool>() {
+                    m
+                } else {
+                    -m
+                }
+            })
+            .collect()
+    }
+
+    /// The AVX2 builds of FIRE's two per-particle passes (the update and the force sums) give
+    /// the baseline build's bits, for lengths with and without a remainder and for the
+    /// uphill (back ≠ 0, vscale = 0) and downhill coefficients, and a NaN force keeps the
+    /// maximum NaN: a task's result must not depend on the CPU it lands on (docs/physics.md
+    /// §10). The two builds differ only in instruction selection; a reassociated sum or an FMA
+    /// contraction would change bits here.
+    #[test]
+    fn avx2_fire_passes_are_bit_identical_to_baseline() {
+        #[cfg(target_arch = "x86_64")]
+        {
+            if !std::arch::is_x86_feature_detected!("avx2") {
+                return;
+            }
+            let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
+            for n in [1usize, 3, 4, 5, 17, 2048] {
+                let (fx, fy) = (field(&mut rng, n), field(&mut rng, n));
+                let (vx0, vy0) = (field(&mut rng, n), field(&mut rng, n));
+                let (sx0, sy0): (Vec<f64>, Vec<f64>) = (0..n)
+                    .map(|_| (rng.random::<f64>() * 40.0, rng.random::<f64>() * 40.0))
+                    .unzip();
+                for (back, vscale) in [(0.0, 1.0), (-0.05, 0.0)] {
+                    let c = Coefficients {
+                        keep: 0.93,
+                        vscale,
+                        dt: 0.1,
+                        mix: 0.07 * 3.1,
+                        back,
+                        strain: 0.013,
+                    };
+                    let (mut vx1, mut vy1, mut sx1, mut sy1) =
+                        (vx0.clone(), vy0.clone(), sx0.clone(), sy0.clone());
+                    let (mut vx2, mut vy2, mut sx2, mut sy2) =
+                        (vx0.clone(), vy0.clone(), sx0.clone(), sy0.clone());
+                    let vv1 = update_body(&c, &mut vx1, &mut vy1, &fx, &fy, &mut sx1, &mut sy1);
+                    // SAFETY: AVX2 checked above.
+                    let vv2 = unsafe {
+                        update_avx2(&c, &mut vx2, &mut vy2, &fx, &fy, &mut sx2, &mut sy2)
+                    };
+                    assert_eq!(vv1.to_bits(), vv2.to_bits(), "Σv², n {n}");
+                    for (a, b) in [(&vx1, &vx2), (&vy1, &vy2), (&sx1, &sx2), (&sy1, &sy2)] {
+                        assert_eq!(bits(a), bits(b), "n {n}");
+                    }
+                    assert!(vv1 > 0.0 && vv1.is_finite());
+                }
+                let s1 = force_sums_body(&fx, &fy, &vx0, &vy0);
+                // SAFETY: AVX2 checked above.
+                let s2 = unsafe { force_sums_avx2(&fx, &fy, &vx0, &vy0) };
+                assert_eq!(
+                    [s1.0.to_bits(), s1.1.to_bits(), s1.2.to_bits()],
+                    [s2.0.to_bits(), s2.1.to_bits(), s2.2.to_bits()],
+                    "force sums, n {n}"
+                );
+                // The maximum is a maximum: no element above it, one equal to it.
+                let f2: Vec<f64> = (0..n).map(|i| fx[i] * fx[i] + fy[i] * fy[i]).collect();
+                assert!(f2.iter().all(|&v| v <= s1.0) && f2.contains(&s1.0));
+                let mut nan = fx.clone();
+                nan[n / 2] = f64::NAN;
+                // SAFETY: AVX2 checked above.
+                let s3 = unsafe { force_sums_avx2(&nan, &fy, &vx0, &vy0) };
+                assert!(s3.0.is_nan() && force_sums_body(&nan, &fy, &vx0, &vy0).0.is_nan());
+                // The projection v ← v − ⟨v|c⟩c of the AQRD constraint (`minimize`).
+                let (cx, cy) = (field(&mut rng, n), field(&mut rng, n));
+                let (mut ax, mut ay, mut bx, mut by) =
+                    (vx0.clone(), vy0.clone(), vx0.clone(), vy0.clone());
+                let a1 = crate::minimize::remove_along(&mut ax, &mut ay, &cx, &cy);
+                // SAFETY: AVX2 checked above.
+                let a2 = unsafe { crate::minimize::remove_along_avx2(&mut bx, &mut by, &cx, &cy) };
+                assert_eq!(a1.to_bits(), a2.to_bits(), "⟨v|c⟩, n {n}");
+                assert_eq!((bits(&ax), bits(&ay)), (bits(&bx), bits(&by)), "v⊥, n {n}");
+            }
+        }
+    }
 }

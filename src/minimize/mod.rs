@@ -31,6 +31,27 @@ pub fn remove_pattern_component(
     let Some((cx, cy)) = constraint else {
         return 0.0;
     };
+    #[cfg(target_arch = "x86_64")]
+    {
+        if std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: the CPU supports AVX2 (checked at run time).
+            return unsafe { remove_along_avx2(vx, vy, cx, cy) };
+        }
+    }
+    remove_along(vx, vy, cx, cy)
+}
+
+/// [`remove_along`] compiled for AVX2: the same IEEE operations in the same order (Rust never
+/// contracts into FMA), so the same bits.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn remove_along_avx2(vx: &mut [f64], vy: &mut [f64], cx: &[f64], cy: &[f64]) -> f64 {
+    remove_along(vx, vy, cx, cy)
+}
+
+/// v ← v − ⟨v|c⟩c, returning ⟨v|c⟩ (summed in particle order).
+#[inline(always)]
+fn remove_along(vx: &mut [f64], vy: &mut [f64], cx: &[f64], cy: &[f64]) -> f64 {
     let n = vx.len();
     let (cx, cy, vy) = (&cx[..n], &cy[..n], &mut vy[..n]);
     let mut along = 0.0;

@@ -23,6 +23,25 @@ use super::sums::max_sticky as sticky_max;
 /// NaN). Four independent lanes so the loop vectorizes (it runs before every force evaluation);
 /// a maximum does not depend on the order it is taken in, so the lanes change no result.
 fn max_displacement2(p: &Packing, ref_sx: &[f64], ref_sy: &[f64]) -> f64 {
+    #[cfg(target_arch = "x86_64")]
+    {
+        if std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: the CPU supports AVX2 (checked at run time).
+            return unsafe { max_displacement2_avx2(p, ref_sx, ref_sy) };
+        }
+    }
+    max_displacement2_body(p, ref_sx, ref_sy)
+}
+
+/// [`max_displacement2_body`] compiled for AVX2 (a maximum: the same value in any build).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn max_displacement2_avx2(p: &Packing, ref_sx: &[f64], ref_sy: &[f64]) -> f64 {
+    max_displacement2_body(p, ref_sx, ref_sy)
+}
+
+#[inline(always)]
+fn max_displacement2_body(p: &Packing, ref_sx: &[f64], ref_sy: &[f64]) -> f64 {
     let n = p.n();
     let g = p.strain;
     let (sx, sy, rx, ry) = (&p.sx[..n], &p.sy[..n], &ref_sx[..n], &ref_sy[..n]);
@@ -422,6 +441,51 @@ impl NeighborList {
                 }
             }
             self.start.push(self.partner.len() as u32);
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::{RngExt, SeedableRng};
+
+    /// The AVX2 build of the rebuild rule's displacement maximum equals the baseline build's and
+    /// the plain maximum over the particles, for lengths with and without a remainder, at a
+    /// strain; a NaN coordinate makes it NaN in both (the rule must see a diverged state).
+    #[test]
+    fn displacement_maximum_is_the_same_in_both_builds() {
+        #[cfg(target_arch = "x86_64")]
+        {
+            if !std::arch::is_x86_feature_detected!("avx2") {
+                return;
+            }
+            let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
+            for n in [1usize, 3, 4, 9, 2048] {
+                let mut p = Packing::random(n.max(2), 0.9, &mut rng);
+                p.sx.truncate(n);
+                p.sy.truncate(n);
+                p.radius.truncate(n);
+                p.strain = 0.021;
+                let rx: Vec<f64> = p.sx.iter().map(|v| v + 0.1 * rng.random::<f64>()).collect();
+                let ry: Vec<f64> = p.sy.iter().map(|v| v - 0.1 * rng.random::<f64>()).collect();
+                let plain = (0..n)
+                    .map(|i| {
+                        let (dsx, dsy) = (p.sx[i] - rx[i], p.sy[i] - ry[i]);
+                        let dx = dsx + p.strain * dsy;
+                        dx * dx + dsy * dsy
+                    })
+                    .fold(0.0f64, f64::max);
+                let base = max_displacement2_body(&p, &rx, &ry);
+                // SAFETY: AVX2 checked above.
+                let fast = unsafe { max_displacement2_avx2(&p, &rx, &ry) };
+                assert_eq!(base.to_bits(), plain.to_bits(), "n {n}");
+                assert_eq!(fast.to_bits(), plain.to_bits(), "n {n}");
+                p.sy[n - 1] = f64::NAN;
+                // SAFETY: AVX2 checked above.
+                let nan = unsafe { max_displacement2_avx2(&p, &rx, &ry) };
+                assert!(nan.is_nan() && max_displacement2_body(&p, &rx, &ry).is_nan());
+            }
         }
     }
 }
