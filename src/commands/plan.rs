@@ -12,13 +12,17 @@ use std::fmt::Write as _;
 /// `configs/paper.toml`, `continuation = false`, invariant checks on), in microseconds, on one
 /// core of the development machine (2-core Debian 12 VM, shared): whole tasks of the calibration
 /// job `bench/calibration/plain-job.toml` at N = 2048 (AQS γmax = 0.01 and 0.04, seed 0, T = 2;
-/// `memsweep sweep` on 2 ranks, quench and moduli included), 41.8 ms per step, divided by N (BENCHMARKS.md, "What the study costs
-/// with plain FIRE"). Scaled linearly in N, which underestimates larger N (the cost grows
-/// faster: BENCHMARKS.md, "Cost versus N"). Used without `--measure` or `--calibrate`.
-pub const RECORDED_US_PER_PARTICLE_AQS_STEP: f64 = 20.4;
-/// The same for one AQRD step: 44.4 ms per step over the calibration job's AQRD tasks (ξ = 1 at
-/// ũmax/L = 0.027, ξ = 3.5 at 0.0293, ξ = 9.5 at 0.0492).
-pub const RECORDED_US_PER_PARTICLE_AQRD_STEP: f64 = 21.7;
+/// quench and moduli included), divided by N. Measured at 77869c0 (`memsweep sweep` on 2 ranks):
+/// 41.8 ms per step; scaled by the ratio of the same job's whole AQS tasks at 304f463 and at
+/// 8ac8118 run side by side, 44.7 / 53.5 ms per step (the VM was slower then): 34.9 ms
+/// (BENCHMARKS.md, "What the study costs with plain FIRE"). Scaled linearly in N, which
+/// underestimates larger N (the cost grows faster: BENCHMARKS.md, "Cost versus N"). Used without
+/// `--measure` or `--calibrate`.
+pub const RECORDED_US_PER_PARTICLE_AQS_STEP: f64 = 17.05;
+/// The same for one AQRD step: the calibration job's AQRD tasks (ξ = 1 at ũmax/L = 0.027,
+/// ξ = 3.5 at 0.0293, ξ = 9.5 at 0.0492), 44.4 ms per step at 77869c0, scaled by 45.3 / 49.4
+/// (304f463 / 8ac8118 side by side): 40.7 ms.
+pub const RECORDED_US_PER_PARTICLE_AQRD_STEP: f64 = 19.88;
 /// Recorded cost of one AQS step per particle with branch continuation (`continuation = true`,
 /// where `Config::continues`): the median task of the validation sweep (`jobs/validation.toml`,
 /// N = 2048, the presets of the time: continuation, FIRE and the Newton polish, invariant checks
