@@ -145,7 +145,7 @@ impl Fire {
         self.reset(p.n());
         let ftol2 = prm.ftol * prm.ftol;
 
-        let (mut res, fnorm2, _) = self.evaluate(p, ff, constraint);
+        let (mut res, fnorm2, _, _) = self.evaluate(p, ff, constraint);
         let mut tally = Tally::default();
         if let Some(t) = finished(&res, ftol2) {
             return tally.stats(t, 0, &res);
@@ -154,8 +154,8 @@ impl Fire {
         let mut state = FireState::at_rest(&prm, fnorm2);
         for it in 1..=prm.max_iterations {
             self.advance(&mut state, it, p, constraint);
-            let (now, fnorm2, power) = self.evaluate(p, ff, constraint);
-            (state.fnorm2, state.power) = (fnorm2, power);
+            let (now, fnorm2, power, vv) = self.evaluate(p, ff, constraint);
+            (state.fnorm2, state.power, state.vv) = (fnorm2, power, vv);
             res = now;
             if let Some(t) = finished(&res, ftol2) {
                 return tally.stats(t, it, &res);
@@ -193,22 +193,22 @@ impl Fire {
     }
 
     /// Evaluates the forces at `p` into `self.fx, self.fy`, projected when constrained; returns
-    /// the residual, |F|² and P = F·v with the current velocities.
+    /// the residual, |F|², P = F·v and Σv² with the current velocities.
     fn evaluate(
         &mut self,
         p: &Packing,
         ff: &mut ForceField,
         constraint: Option<(&[f64], &[f64])>,
-    ) -> (Residual, f64, f64) {
+    ) -> (Residual, f64, f64, f64) {
         let ev = ff.compute(p, &mut self.fx, &mut self.fy);
-        let (fc, fmax2, fnorm2, power) =
+        let (fc, [fmax2, fnorm2, power, vv]) =
             project(&mut self.fx, &mut self.fy, constraint, &self.vx, &self.vy);
         let res = Residual {
             fmax2,
             evaluation: ev,
             force_along_pattern: fc,
         };
-        (res, fnorm2, power)
+        (res, fnorm2, power, vv)
     }
 
     /// One Newton polish attempt (`minimize::newton`) from `res`, the residual of the forces in
@@ -257,8 +257,8 @@ impl Fire {
     /// One FIRE iteration up to the next force evaluation (module doc): the adaptation of Δt and
     /// α from P = F·v of `state`, then one pass over the particles — [uphill: x ← x − ½Δt v,
     /// v ← 0], v ← v + Δt F, mixing, x ← x + Δt v — with the forces of the current positions in
-    /// `self.fx, self.fy`. Leaves Σv² of the new velocities in `state.vv`; the caller sets
-    /// `state.fnorm2` and `state.power` from the forces at the new positions.
+    /// `self.fx, self.fy`. The caller sets `state.fnorm2`, `state.power` and `state.vv` (Σv²)
+    /// from the forces at the new positions and these velocities ([`Fire::evaluate`]).
     pub fn advance(
         &mut self,
         state: &mut FireState,
@@ -298,25 +298,20 @@ impl Fire {
             back,
             strain: p.strain,
         };
-        let mut vv = {
+        {
             let (vx, vy) = (&mut self.vx[..n], &mut self.vy[..n]);
             let (fx, fy) = (&self.fx[..n], &self.fy[..n]);
             let (sx, sy) = (&mut p.sx[..n], &mut p.sy[..n]);
-            update(&coef, vx, vy, fx, fy, sx, sy)
-        };
+            update(&coef, vx, vy, fx, fy, sx, sy);
+        }
         if let Some((cx, cy)) = constraint {
             // v ⊥ c holds analytically (v is built from projected forces); remove the
             // rounding drift now and then.
             if it.is_multiple_of(VELOCITY_REPROJECT_INTERVAL) {
                 let (vx, vy) = (&mut self.vx[..n], &mut self.vy[..n]);
                 super::remove_pattern_component(vx, vy, Some((cx, cy)));
-                vv = 0.0;
-                for i in 0..n {
-                    vv += vx[i] * vx[i] + vy[i] * vy[i];
-                }
             }
         }
-        state.vv = vv;
     }
 }
 
@@ -424,18 +419,18 @@ fn finished(res: &Residual, ftol2: f64) -> Option<Termination> {
     }
 }
 
-/// Projects F ⊥ c in place when constrained; returns (⟨F|c⟩ of the full force, max_i |F_i|²,
-/// |F|², F·v) of the (projected) force, in one pass after the projection.
+/// Projects F ⊥ c in place when constrained; returns ⟨F|c⟩ of the full force and
+/// [max_i |F_i|², |F|², F·v, Σv²] of the (projected) force and the velocities, in one pass after
+/// the projection.
 fn project(
     fx: &mut [f64],
     fy: &mut [f64],
     constraint: Option<(&[f64], &[f64])>,
     vx: &[f64],
     vy: &[f64],
-) -> (f64, f64, f64, f64) {
+) -> (f64, [f64; 4]) {
     let fc = super::remove_pattern_component(fx, fy, constraint);
-    let (fmax2, fnorm2, power) = force_sums(fx, fy, vx, vy);
-    (fc, fmax2, fnorm2, power)
+    (fc, force_sums(fx, fy, vx, vy))
 }
 
 /// The scalars of one FIRE update pass ([`Fire::advance`]).
@@ -449,14 +444,15 @@ struct Coefficients {
 }
 
 /// The per-particle update of [`Fire::advance`]: v ← keep (vscale v + Δt F) + mix F, then
-/// x ← x + back v_old + Δt v (real frame, s_x += Δx − γΔy); returns Σv² of the new velocities,
-/// summed in particle order.
+/// x ← x + back v_old + Δt v (real frame, s_x += Δx − γΔy).
 ///
-/// The element-wise update and the sum are two loops, so the first vectorizes; where the CPU
-/// has AVX2 both run as [`update_avx2`]. The operations and the order of the sum are those of
-/// one fused scalar loop (Rust never reassociates or contracts into FMA), so every build gives
-/// the same bits (unit test; like the force kernel, docs/physics.md §10). The same holds for
-/// [`force_sums`] and the AQRD projection (`minimize::remove_pattern_component`).
+/// Element-wise, so it vectorizes; where the CPU has AVX2 it runs as [`update_avx2`]. Σv² of the
+/// new velocities is summed in the next [`force_sums`] pass, beside |F|² and F·v: three
+/// independent in-order sums in one pass instead of one chain per pass. The operations and the
+/// summation orders are those of one fused scalar loop over the particles (Rust never
+/// reassociates or contracts into FMA), so every build gives the same bits as before (unit
+/// test; like the force kernel, docs/physics.md §10). The same holds for the AQRD projection
+/// (`minimize::remove_pattern_component`).
 fn update(
     c: &Coefficients,
     vx: &mut [f64],
@@ -465,7 +461,7 @@ fn update(
     fy: &[f64],
     sx: &mut [f64],
     sy: &mut [f64],
-) -> f64 {
+) {
     #[cfg(target_arch = "x86_64")]
     {
         if std::arch::is_x86_feature_detected!("avx2") {
@@ -486,7 +482,7 @@ fn update_avx2(
     fy: &[f64],
     sx: &mut [f64],
     sy: &mut [f64],
-) -> f64 {
+) {
     update_body(c, vx, vy, fx, fy, sx, sy)
 }
 
@@ -499,7 +495,7 @@ fn update_body(
     fy: &[f64],
     sx: &mut [f64],
     sy: &mut [f64],
-) -> f64 {
+) {
     let n = vx.len();
     let (vy, fx, fy, sx, sy) = (&mut vy[..n], &fx[..n], &fy[..n], &mut sx[..n], &mut sy[..n]);
     let Coefficients {
@@ -520,15 +516,11 @@ fn update_body(
         sx[i] += dx - g * dy;
         sy[i] += dy;
     }
-    let mut vv = 0.0;
-    for i in 0..n {
-        vv += vx[i] * vx[i] + vy[i] * vy[i];
-    }
-    vv
 }
 
-/// (max_i |F_i|², |F|², F·v), the sums in particle order; a NaN force makes the maximum NaN.
-fn force_sums(fx: &[f64], fy: &[f64], vx: &[f64], vy: &[f64]) -> (f64, f64, f64) {
+/// [max_i |F_i|², |F|², F·v, Σv²], the sums in particle order; a NaN force makes the maximum
+/// NaN.
+fn force_sums(fx: &[f64], fy: &[f64], vx: &[f64], vy: &[f64]) -> [f64; 4] {
     #[cfg(target_arch = "x86_64")]
     {
         if std::arch::is_x86_feature_detected!("avx2") {
@@ -541,25 +533,26 @@ fn force_sums(fx: &[f64], fy: &[f64], vx: &[f64], vy: &[f64]) -> (f64, f64, f64)
 
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
-fn force_sums_avx2(fx: &[f64], fy: &[f64], vx: &[f64], vy: &[f64]) -> (f64, f64, f64) {
+fn force_sums_avx2(fx: &[f64], fy: &[f64], vx: &[f64], vy: &[f64]) -> [f64; 4] {
     force_sums_body(fx, fy, vx, vy)
 }
 
 #[inline(always)]
-fn force_sums_body(fx: &[f64], fy: &[f64], vx: &[f64], vy: &[f64]) -> (f64, f64, f64) {
+fn force_sums_body(fx: &[f64], fy: &[f64], vx: &[f64], vy: &[f64]) -> [f64; 4] {
     let n = fx.len();
     let (fy, vx, vy) = (&fy[..n], &vx[..n], &vy[..n]);
-    let (mut fmax2, mut fnorm2, mut power) = (0.0f64, 0.0, 0.0);
+    let (mut fmax2, mut fnorm2, mut power, mut vv) = (0.0f64, 0.0, 0.0, 0.0);
     for i in 0..n {
         let f2 = fx[i] * fx[i] + fy[i] * fy[i];
         fnorm2 += f2;
         power += fx[i] * vx[i] + fy[i] * vy[i];
+        vv += vx[i] * vx[i] + vy[i] * vy[i];
         // `max` would drop a NaN; keep it visible.
         if f2 > fmax2 || f2.is_nan() {
             fmax2 = f2;
         }
     }
-    (fmax2, fnorm2, power)
+    [fmax2, fnorm2, power, vv]
 }
 
 #[cfg(test)]
@@ -586,8 +579,34 @@ mod tests {
             .collect()
     }
 
+    /// FIRE's update pass as one fused scalar loop with Σv² summed in it (the code before
+    /// 304f463's split): the reference the split passes must reproduce bit for bit.
+    fn reference_update(
+        c: &Coefficients,
+        vx: &mut [f64],
+        vy: &mut [f64],
+        fx: &[f64],
+        fy: &[f64],
+        sx: &mut [f64],
+        sy: &mut [f64],
+    ) -> f64 {
+        let mut vv = 0.0;
+        for i in 0..vx.len() {
+            let (ox, oy) = (vx[i], vy[i]);
+            let nx = c.keep * (c.vscale * ox + c.dt * fx[i]) + c.mix * fx[i];
+            let ny = c.keep * (c.vscale * oy + c.dt * fy[i]) + c.mix * fy[i];
+            vx[i] = nx;
+            vy[i] = ny;
+            vv += nx * nx + ny * ny;
+            let (dx, dy) = (c.back * ox + c.dt * nx, c.back * oy + c.dt * ny);
+            sx[i] += dx - c.strain * dy;
+            sy[i] += dy;
+        }
+        vv
+    }
+
     /// The AVX2 builds of FIRE's two per-particle passes (the update and the force sums) give
-    /// the baseline build's bits, for lengths with and without a remainder and for the
+    /// the baseline build's bits and those of the fused scalar loop, for lengths with and without a remainder and for the
     /// uphill (back ≠ 0, vscale = 0) and downhill coefficients, and a NaN force keeps the
     /// maximum NaN: a task's result must not depend on the CPU it lands on (docs/physics.md
     /// §10). The two builds differ only in instruction selection; a reassociated sum or an FMA
@@ -619,33 +638,42 @@ mod tests {
                         (vx0.clone(), vy0.clone(), sx0.clone(), sy0.clone());
                     let (mut vx2, mut vy2, mut sx2, mut sy2) =
                         (vx0.clone(), vy0.clone(), sx0.clone(), sy0.clone());
-                    let vv1 = update_body(&c, &mut vx1, &mut vy1, &fx, &fy, &mut sx1, &mut sy1);
+                    let (mut vx3, mut vy3, mut sx3, mut sy3) =
+                        (vx0.clone(), vy0.clone(), sx0.clone(), sy0.clone());
+                    update_body(&c, &mut vx1, &mut vy1, &fx, &fy, &mut sx1, &mut sy1);
                     // SAFETY: AVX2 checked above.
-                    let vv2 = unsafe {
-                        update_avx2(&c, &mut vx2, &mut vy2, &fx, &fy, &mut sx2, &mut sy2)
-                    };
-                    assert_eq!(vv1.to_bits(), vv2.to_bits(), "Σv², n {n}");
-                    for (a, b) in [(&vx1, &vx2), (&vy1, &vy2), (&sx1, &sx2), (&sy1, &sy2)] {
+                    unsafe { update_avx2(&c, &mut vx2, &mut vy2, &fx, &fy, &mut sx2, &mut sy2) };
+                    let vv3 =
+                        reference_update(&c, &mut vx3, &mut vy3, &fx, &fy, &mut sx3, &mut sy3);
+                    for (a, b, r) in [
+                        (&vx1, &vx2, &vx3),
+                        (&vy1, &vy2, &vy3),
+                        (&sx1, &sx2, &sx3),
+                        (&sy1, &sy2, &sy3),
+                    ] {
                         assert_eq!(bits(a), bits(b), "n {n}");
+                        assert_eq!(bits(a), bits(r), "n {n}");
                     }
+                    // Σv² of the next force pass is the fused loop's, bit for bit.
+                    let vv1 = force_sums_body(&fx, &fy, &vx1, &vy1)[3];
+                    // SAFETY: AVX2 checked above.
+                    let vv2 = unsafe { force_sums_avx2(&fx, &fy, &vx2, &vy2) }[3];
+                    assert_eq!(vv1.to_bits(), vv3.to_bits(), "Σv², n {n}");
+                    assert_eq!(vv2.to_bits(), vv3.to_bits(), "Σv², n {n}");
                     assert!(vv1 > 0.0 && vv1.is_finite());
                 }
                 let s1 = force_sums_body(&fx, &fy, &vx0, &vy0);
                 // SAFETY: AVX2 checked above.
                 let s2 = unsafe { force_sums_avx2(&fx, &fy, &vx0, &vy0) };
-                assert_eq!(
-                    [s1.0.to_bits(), s1.1.to_bits(), s1.2.to_bits()],
-                    [s2.0.to_bits(), s2.1.to_bits(), s2.2.to_bits()],
-                    "force sums, n {n}"
-                );
+                assert_eq!(bits(&s1), bits(&s2), "force sums, n {n}");
                 // The maximum is a maximum: no element above it, one equal to it.
                 let f2: Vec<f64> = (0..n).map(|i| fx[i] * fx[i] + fy[i] * fy[i]).collect();
-                assert!(f2.iter().all(|&v| v <= s1.0) && f2.contains(&s1.0));
+                assert!(f2.iter().all(|&v| v <= s1[0]) && f2.contains(&s1[0]));
                 let mut nan = fx.clone();
                 nan[n / 2] = f64::NAN;
                 // SAFETY: AVX2 checked above.
                 let s3 = unsafe { force_sums_avx2(&nan, &fy, &vx0, &vy0) };
-                assert!(s3.0.is_nan() && force_sums_body(&nan, &fy, &vx0, &vy0).0.is_nan());
+                assert!(s3[0].is_nan() && force_sums_body(&nan, &fy, &vx0, &vy0)[0].is_nan());
                 // The projection v ← v − ⟨v|c⟩c of the AQRD constraint (`minimize`).
                 let (cx, cy) = (field(&mut rng, n), field(&mut rng, n));
                 let (mut ax, mut ay, mut bx, mut by) =
