@@ -298,12 +298,17 @@ impl Fire {
             back,
             strain: p.strain,
         };
-        {
-            let (vx, vy) = (&mut self.vx[..n], &mut self.vy[..n]);
-            let (fx, fy) = (&self.fx[..n], &self.fy[..n]);
-            let (sx, sy) = (&mut p.sx[..n], &mut p.sy[..n]);
-            update(&coef, vx, vy, fx, fy, sx, sy);
-        }
+        update(
+            &coef,
+            Arrays {
+                vx: &mut self.vx[..n],
+                vy: &mut self.vy[..n],
+                fx: &self.fx[..n],
+                fy: &self.fy[..n],
+                sx: &mut p.sx[..n],
+                sy: &mut p.sy[..n],
+            },
+        );
         if let Some((cx, cy)) = constraint {
             // v ⊥ c holds analytically (v is built from projected forces); remove the
             // rounding drift now and then.
@@ -443,6 +448,16 @@ struct Coefficients {
     strain: f64,
 }
 
+/// The arrays of one FIRE update pass: velocities and positions written, forces read.
+struct Arrays<'a> {
+    vx: &'a mut [f64],
+    vy: &'a mut [f64],
+    fx: &'a [f64],
+    fy: &'a [f64],
+    sx: &'a mut [f64],
+    sy: &'a mut [f64],
+}
+
 /// The per-particle update of [`Fire::advance`]: v ← keep (vscale v + Δt F) + mix F, then
 /// x ← x + back v_old + Δt v (real frame, s_x += Δx − γΔy).
 ///
@@ -453,49 +468,33 @@ struct Coefficients {
 /// reassociates or contracts into FMA), so every build gives the same bits as before (unit
 /// test; like the force kernel, docs/physics.md §10). The same holds for the AQRD projection
 /// (`minimize::remove_pattern_component`).
-fn update(
-    c: &Coefficients,
-    vx: &mut [f64],
-    vy: &mut [f64],
-    fx: &[f64],
-    fy: &[f64],
-    sx: &mut [f64],
-    sy: &mut [f64],
-) {
+fn update(c: &Coefficients, a: Arrays) {
     #[cfg(target_arch = "x86_64")]
     {
         if std::arch::is_x86_feature_detected!("avx2") {
             // SAFETY: the CPU supports AVX2 (checked at run time).
-            return unsafe { update_avx2(c, vx, vy, fx, fy, sx, sy) };
+            return unsafe { update_avx2(c, a) };
         }
     }
-    update_body(c, vx, vy, fx, fy, sx, sy)
+    update_body(c, a)
 }
 
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
-fn update_avx2(
-    c: &Coefficients,
-    vx: &mut [f64],
-    vy: &mut [f64],
-    fx: &[f64],
-    fy: &[f64],
-    sx: &mut [f64],
-    sy: &mut [f64],
-) {
-    update_body(c, vx, vy, fx, fy, sx, sy)
+fn update_avx2(c: &Coefficients, a: Arrays) {
+    update_body(c, a)
 }
 
 #[inline(always)]
-fn update_body(
-    c: &Coefficients,
-    vx: &mut [f64],
-    vy: &mut [f64],
-    fx: &[f64],
-    fy: &[f64],
-    sx: &mut [f64],
-    sy: &mut [f64],
-) {
+fn update_body(c: &Coefficients, a: Arrays) {
+    let Arrays {
+        vx,
+        vy,
+        fx,
+        fy,
+        sx,
+        sy,
+    } = a;
     let n = vx.len();
     let (vy, fx, fy, sx, sy) = (&mut vy[..n], &fx[..n], &fy[..n], &mut sx[..n], &mut sy[..n]);
     let Coefficients {
@@ -581,26 +580,18 @@ mod tests {
 
     /// FIRE's update pass as one fused scalar loop with Σv² summed in it (the code before
     /// 304f463's split): the reference the split passes must reproduce bit for bit.
-    fn reference_update(
-        c: &Coefficients,
-        vx: &mut [f64],
-        vy: &mut [f64],
-        fx: &[f64],
-        fy: &[f64],
-        sx: &mut [f64],
-        sy: &mut [f64],
-    ) -> f64 {
+    fn reference_update(c: &Coefficients, a: Arrays) -> f64 {
         let mut vv = 0.0;
-        for i in 0..vx.len() {
-            let (ox, oy) = (vx[i], vy[i]);
-            let nx = c.keep * (c.vscale * ox + c.dt * fx[i]) + c.mix * fx[i];
-            let ny = c.keep * (c.vscale * oy + c.dt * fy[i]) + c.mix * fy[i];
-            vx[i] = nx;
-            vy[i] = ny;
+        for i in 0..a.vx.len() {
+            let (ox, oy) = (a.vx[i], a.vy[i]);
+            let nx = c.keep * (c.vscale * ox + c.dt * a.fx[i]) + c.mix * a.fx[i];
+            let ny = c.keep * (c.vscale * oy + c.dt * a.fy[i]) + c.mix * a.fy[i];
+            a.vx[i] = nx;
+            a.vy[i] = ny;
             vv += nx * nx + ny * ny;
             let (dx, dy) = (c.back * ox + c.dt * nx, c.back * oy + c.dt * ny);
-            sx[i] += dx - c.strain * dy;
-            sy[i] += dy;
+            a.sx[i] += dx - c.strain * dy;
+            a.sy[i] += dy;
         }
         vv
     }
@@ -640,11 +631,18 @@ mod tests {
                         (vx0.clone(), vy0.clone(), sx0.clone(), sy0.clone());
                     let (mut vx3, mut vy3, mut sx3, mut sy3) =
                         (vx0.clone(), vy0.clone(), sx0.clone(), sy0.clone());
-                    update_body(&c, &mut vx1, &mut vy1, &fx, &fy, &mut sx1, &mut sy1);
+                    let arrays = |vx, vy, sx, sy| Arrays {
+                        vx,
+                        vy,
+                        fx: &fx,
+                        fy: &fy,
+                        sx,
+                        sy,
+                    };
+                    update_body(&c, arrays(&mut vx1, &mut vy1, &mut sx1, &mut sy1));
                     // SAFETY: AVX2 checked above.
-                    unsafe { update_avx2(&c, &mut vx2, &mut vy2, &fx, &fy, &mut sx2, &mut sy2) };
-                    let vv3 =
-                        reference_update(&c, &mut vx3, &mut vy3, &fx, &fy, &mut sx3, &mut sy3);
+                    unsafe { update_avx2(&c, arrays(&mut vx2, &mut vy2, &mut sx2, &mut sy2)) };
+                    let vv3 = reference_update(&c, arrays(&mut vx3, &mut vy3, &mut sx3, &mut sy3));
                     for (a, b, r) in [
                         (&vx1, &vx2, &vx3),
                         (&vy1, &vy2, &vy3),
