@@ -11,7 +11,7 @@ use crate::measure::drops::{stress_drops, StressDrop};
 use crate::measure::loops::{measure_cycle, LoopMeasures};
 use crate::measure::memory::{lock, msd_per_cycle, msd_two_cycles, Lock};
 use crate::measure::moduli::{linear_response, LinearResponse, SolveOptions};
-use crate::minimize::{BranchFactor, Fire};
+use crate::minimize::Fire;
 use crate::model::structure::rattlers;
 use crate::model::{ForceField, Packing};
 use crate::rng::{stream, Stream};
@@ -286,7 +286,7 @@ fn quench(
 
 /// Whether `p` is a local minimum (Sylvester inertia of its Hessian, `minimize::branch`).
 fn is_minimum(p: &Packing, ff: &mut ForceField) -> bool {
-    BranchFactor::at(p, ff, None).is_some_and(|f| f.is_minimum())
+    crate::minimize::branch::stability(p, ff, None).is_some_and(|s| s.minimum)
 }
 
 /// The pattern of an AQRD task on its initial state (§7).

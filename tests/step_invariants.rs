@@ -908,3 +908,147 @@ fn the_presets_take_an_event_that_opens_a_contact_the_step_only_weakened() {
     assert_plain_fire_stress(&r, &reference);
     assert_eq!(d.counts.weak_contact_checks, weak + 1, "{:?}", d.counts);
 }
+
+/// A rattler can carry load in AQRD, and the minimum check must then decide over every
+/// particle (docs/physics.md §12, "Rattlers"): three converged plain-FIRE states of the study
+/// preset at N = 256 (FIXTURES.md §5d), each with one rattler held between two compressed,
+/// nearly opposite contacts by the constraint force. The reference is this test's own dense
+/// Hessian of U over every particle and contact (`pair_block`), the two translations and the
+/// constraint removed:
+/// - without the constraint it has exactly one eigenvalue below −1e-8 of the mean stiffness
+///   (the check's resolution), carried by the rattlers (the particle's sideways motion between
+///   its two compressed contacts);
+/// - on the constraint surface none, the lowest above 1e-5 of the mean stiffness (4.9e-5 …
+///   2.5e-4 of 0.51): the pattern's weight on the rattler pins that motion; a minimum.
+///
+/// `minimize::branch::stability` must say minimum (two factorizations: the state has
+/// rattlers), and the factor with the rattlers held fixed, which decided until this test was
+/// written, says saddle: the reason the full factorization exists.
+#[test]
+fn load_bearing_rattlers_are_decided_over_every_particle() {
+    let fix = load("aqrd_loaded_rattler_N256.json");
+    let states = fix["states"].as_array().expect("states");
+    assert_eq!(states.len(), 3);
+    for state in states {
+        let what = state["origin"].as_str().unwrap_or("?");
+        let p = Packing {
+            box_l: f(&state["box_l"]),
+            strain: f(&state["strain"]),
+            sx: vec1(&state["sx"]),
+            sy: vec1(&state["sy"]),
+            radius: vec1(&state["radius"]),
+        };
+        let (cx, cy) = (vec1(&state["cx"]), vec1(&state["cy"]));
+        let mut ff = ForceField::new(Potential::Hertz, 0.25);
+        let contacts = ff.contacts(&p);
+        let rattler = rattlers(p.n(), &contacts);
+        let loaded: Vec<usize> = (0..p.n())
+            .filter(|&i| {
+                rattler[i] && contacts.iter().filter(|c| c.i == i || c.j == i).count() == 2
+            })
+            .collect();
+        assert_eq!(loaded.len(), 1, "{what}: one rattler with two contacts");
+        let full = dense_full_spectra(&p, &cx, &cy, &rattler);
+        let neg: Vec<f64> = full
+            .free
+            .iter()
+            .copied()
+            .filter(|&l| l < -1e-8 * full.scale)
+            .collect();
+        assert_eq!(neg.len(), 1, "{what}: {:?}", &full.free[..3]);
+        assert!(full.rattler_weight > 0.9, "{what}: {}", full.rattler_weight);
+        assert!(
+            full.constrained[0] > 1e-5 * full.scale,
+            "{what}: constrained {:?}",
+            &full.constrained[..3]
+        );
+        let st = memsweep::minimize::branch::stability(&p, &mut ff, Some((&cx, &cy))).unwrap();
+        assert!(
+            st.minimum && st.negative_modes == 0,
+            "{what}: {}",
+            st.negative_modes
+        );
+        assert_eq!(st.factorizations, 2);
+        let held = BranchFactor::at(&p, &mut ff, Some((&cx, &cy))).unwrap();
+        assert!(!held.is_minimum(), "{what}: the rattler held fixed");
+        assert!(st.factor.is_some_and(|f| !f.is_minimum()));
+    }
+}
+
+/// Dense spectra of U's Hessian over every particle and contact: without the constraint and
+/// on its surface, the removed directions' zeros dropped (two translations; and u = c off the
+/// translations, normalized), the mean diagonal entry, and the weight of the lowest free mode
+/// on the particles flagged in `rattler`.
+struct FullSpectra {
+    free: Vec<f64>,
+    constrained: Vec<f64>,
+    scale: f64,
+    rattler_weight: f64,
+}
+
+fn dense_full_spectra(p: &Packing, cx: &[f64], cy: &[f64], rattler: &[bool]) -> FullSpectra {
+    let n = p.n();
+    let m = 2 * n;
+    let mut ff = ForceField::new(Potential::Hertz, 0.25);
+    let mut h = nalgebra::DMatrix::<f64>::zeros(m, m);
+    for c in &ff.contacts(p) {
+        let (a, b, dd) = pair_block(Potential::Hertz, c);
+        let blk = [[a, b], [b, dd]];
+        for (u, v, sign) in [
+            (c.i, c.i, 1.0),
+            (c.j, c.j, 1.0),
+            (c.i, c.j, -1.0),
+            (c.j, c.i, -1.0),
+        ] {
+            for r in 0..2 {
+                for s in 0..2 {
+                    h[(2 * u + r, 2 * v + s)] += sign * blk[r][s];
+                }
+            }
+        }
+    }
+    let scale = (0..m).map(|k| h[(k, k)]).sum::<f64>() / m as f64;
+    let mut removed: Vec<nalgebra::DVector<f64>> = (0..2)
+        .map(|axis| {
+            nalgebra::DVector::from_fn(m, |k, _| {
+                if k % 2 == axis {
+                    1.0 / (n as f64).sqrt()
+                } else {
+                    0.0
+                }
+            })
+        })
+        .collect();
+    let mut u =
+        nalgebra::DVector::from_fn(m, |k, _| if k % 2 == 0 { cx[k / 2] } else { cy[k / 2] });
+    for t in &removed {
+        u -= t * t.dot(&u);
+    }
+    removed.push(&u / u.norm());
+    let spectrum = |k: usize| {
+        let mut proj = nalgebra::DMatrix::<f64>::identity(m, m);
+        for v in &removed[..k] {
+            proj -= v * v.transpose();
+        }
+        let eig = nalgebra::SymmetricEigen::new(&proj * &h * &proj);
+        let mut modes: Vec<(f64, usize)> = eig.eigenvalues.iter().copied().zip(0..).collect();
+        // The removed directions' zeros are the k eigenvalues nearest zero.
+        modes.sort_by(|a, b| a.0.abs().total_cmp(&b.0.abs()));
+        modes.drain(..k);
+        modes.sort_by(|a, b| a.0.total_cmp(&b.0));
+        let v = eig.eigenvectors.column(modes[0].1);
+        let w = (0..n)
+            .filter(|&i| rattler[i])
+            .map(|i| v[2 * i].powi(2) + v[2 * i + 1].powi(2))
+            .sum::<f64>();
+        (modes.iter().map(|x| x.0).collect::<Vec<f64>>(), w)
+    };
+    let (free, rattler_weight) = spectrum(2);
+    let (constrained, _) = spectrum(3);
+    FullSpectra {
+        free,
+        constrained,
+        scale,
+        rattler_weight,
+    }
+}

@@ -55,8 +55,8 @@ use super::weak::weak_contact_test;
 use crate::config::Config;
 use crate::error::{SimError, Termination};
 use crate::minimize::branch::{
-    chord, displacement2_where, project_force, state_hessian, BranchFactor, Chord, ChordStop,
-    Reach, CHORD_REFRESH_ITERATIONS, DISPLACEMENT_FACTOR,
+    chord, displacement2_where, project_force, stability, state_hessian, Chord, ChordStop, Reach,
+    CHORD_REFRESH_ITERATIONS, DISPLACEMENT_FACTOR,
 };
 use crate::minimize::newton::FactorCache;
 use crate::minimize::{Fire, FireStats, Residual};
@@ -785,9 +785,10 @@ fn continued(ch: &Chord, evaluations: u64, needs_factor: bool) -> Candidate {
     }
 }
 
-/// Factors the Hessian of `p` (counted) and checks that `p` is a minimum; returns a
-/// description of the violation if not. The factor of a minimum goes into `cache`; where the
-/// cache does not take it (its f32 solves disagree with its factorization,
+/// Factors the Hessian of `p` (counted) and checks that `p` is a minimum
+/// ([`stability`]: over every particle); returns a description of the violation if not. The
+/// non-rattler factor of a minimum goes into `cache`; where the cache does not take it (not
+/// positive definite on its own space, or its f32 solves disagree with its factorization,
 /// [`BranchFactor::solves_are_consistent`]) the cache is emptied, so that no factor of an
 /// earlier state stands in for this one's: the next step then runs FIRE.
 fn renew(
@@ -796,20 +797,23 @@ fn renew(
     cache: &mut FactorCache,
     constraint: Option<(&[f64], &[f64])>,
 ) -> Option<String> {
-    cache.factorizations += 1;
-    match BranchFactor::at(p, ff, constraint) {
-        None => Some("has a numerically singular Hessian (stability undetermined)".into()),
-        Some(f) if !f.is_minimum() => Some(format!(
+    let Some(st) = stability(p, ff, constraint) else {
+        cache.factorizations += 1;
+        return Some("has a numerically singular Hessian (stability undetermined)".into());
+    };
+    cache.factorizations += st.factorizations;
+    if !st.minimum {
+        return Some(format!(
             "is a saddle, not a minimum: {} negative Hessian mode(s) on the relaxation space",
-            f.negative_modes()
-        )),
-        Some(f) => {
-            if !cache.offer(f) {
-                cache.factor = None;
-            }
-            None
-        }
+            st.negative_modes
+        ));
     }
+    // The non-rattler factor is kept only if it is itself positive definite on its space
+    // (`FactorCache::offer`); with a load-bearing rattler held fixed it need not be.
+    if !st.factor.is_some_and(|f| cache.offer(f)) {
+        cache.factor = None;
+    }
+    None
 }
 
 /// The energy balance of a step (module doc): with W = U(x_a) − U(k−1), U(k) − U(k−1) ≤ W + τ

@@ -16,7 +16,9 @@
 //! instability to within ~1e-16 in strain). The pivots and s both come from the f64
 //! factorization (s as the Schur complement of the bordered matrix,
 //! [`HessianFactor::bordered`]); the f32 solves of the stored factor are not accurate enough for
-//! s near a singular M and once flipped its sign (docs/physics.md §12).
+//! s near a singular M and once flipped its sign (docs/physics.md §12). Where the state has
+//! rattlers the decision is made over every particle ([`stability`]): the factor with the
+//! rattlers held fixed is not U's Hessian when one carries load.
 //!
 //! **The corrector.** With the factor of a verified minimum, C = M⁻¹ − w wᵀ/s (w = M⁻¹u; C = M⁻¹
 //! without constraint) is the inverse of M on the constraint space, and it is positive definite
@@ -171,6 +173,71 @@ impl BranchFactor {
         }
         self.h.project(z);
     }
+}
+
+/// Whether a state is a local minimum (docs/physics.md §12), decided over every particle, and
+/// the factor the continuation keeps.
+pub struct Stability {
+    /// The state is a minimum (on the constraint surface for AQRD).
+    pub minimum: bool,
+    /// Eigenvalues below −δ d̄ on the relaxation space (see [`BranchFactor::negative_modes`]).
+    pub negative_modes: usize,
+    /// The factor on the non-rattler space, for the continuation's corrector and the polish
+    /// (None where it is numerically singular).
+    pub factor: Option<BranchFactor>,
+    /// Factorizations made: 1, or 2 where the state has rattlers.
+    pub factorizations: u64,
+}
+
+/// The stability certificate of `p` (module doc, "Which states are minima"): the inertia of
+/// U's Hessian over every particle, the translations and for AQRD the constraint removed. The
+/// continuation's factor works on the non-rattler space with the rattlers held fixed; where the
+/// state has rattlers that is not U's Hessian, so the decision comes from a second
+/// factorization with every particle free:
+/// - a rattler (fewer than three contacts) can carry load: in AQRD the constraint force holds
+///   one between two compressed, nearly opposite contacts, whose transverse stiffness −f/r
+///   each makes the particle's sideways motion unstable on its own (−1.2e-4 … −1.1e-5 in the
+///   three states found);
+/// - held fixed, such a rattler also resists the translations of the rest, so that a
+///   near-translation picked up that negative stiffness (−4.8e-7) while the constraint
+///   direction, projected off the translations, missed it: minima were called saddles;
+/// - with the rattler free, the pattern's weight on it (the pattern's rattlers are those of
+///   the initial state) is what pins that motion: those states are minima on the constraint
+///   surface (lowest eigenvalue 4.9e-5 … 2.5e-4), the full factor says so.
+///
+/// Free rattlers without contacts are exact zero modes there, lifted by the shift like the
+/// translations. None: the Hessian that decides is numerically singular.
+pub fn stability(
+    p: &Packing,
+    ff: &mut ForceField,
+    constraint: Option<(&[f64], &[f64])>,
+) -> Option<Stability> {
+    let contacts = ff.contacts(p);
+    let rattler = rattlers(p.n(), &contacts);
+    let factor_on = |mask: &[bool]| {
+        let mut h = Hessian::new(ff.potential, p.n(), &contacts, mask);
+        if let Some((cx, cy)) = constraint {
+            h = h.with_direction(cx, cy);
+        }
+        BranchFactor::new(h, p, mask)
+    };
+    let reduced = factor_on(&rattler);
+    if !rattler.iter().any(|&r| r) {
+        let f = reduced?;
+        return Some(Stability {
+            minimum: f.is_minimum(),
+            negative_modes: f.negative_modes(),
+            factor: Some(f),
+            factorizations: 1,
+        });
+    }
+    let full = factor_on(&vec![false; p.n()])?;
+    Some(Stability {
+        minimum: full.is_minimum(),
+        negative_modes: full.negative_modes(),
+        factor: reduced,
+        factorizations: 2,
+    })
 }
 
 /// The Hessian of `p` on its relaxation space: the rattlers of its current contacts removed,
