@@ -185,7 +185,7 @@ pub struct Stability {
     /// The factor on the non-rattler space, for the continuation's corrector and the polish
     /// (None where it is numerically singular).
     pub factor: Option<BranchFactor>,
-    /// Factorizations made: 1, or 2 where the state has rattlers.
+    /// Factorizations made: 1, or 2 where a rattler has a contact or weight in the pattern.
     pub factorizations: u64,
 }
 
@@ -206,7 +206,13 @@ pub struct Stability {
 ///   surface (lowest eigenvalue 4.9e-5 … 2.5e-4), the full factor says so.
 ///
 /// Free rattlers without contacts are exact zero modes there, lifted by the shift like the
-/// translations. None: the Hessian that decides is numerically singular.
+/// translations. Where every rattler is free and has no weight in the pattern, U's Hessian is the
+/// held-fixed one plus their zero blocks and the constraint direction is the same, so the
+/// held-fixed factor decides alone (its inertia and s are the full one's). A free rattler with
+/// weight in the pattern does not: its free motion keeps the constraint while a negative mode
+/// of the rest is followed, so the full factor (s > 0 from the rattler's lifted zero block)
+/// finds the constrained saddle that the held-fixed one would pass as a minimum.
+/// None: the Hessian that decides is numerically singular.
 pub fn stability(
     p: &Packing,
     ff: &mut ForceField,
@@ -222,7 +228,13 @@ pub fn stability(
         BranchFactor::new(h, p, mask)
     };
     let reduced = factor_on(&rattler);
-    if !rattler.iter().any(|&r| r) {
+    // The held-fixed factor is U's Hessian plus zero blocks, with the same constraint
+    // direction, unless a rattler has a contact or weight in the pattern: then its inertia and
+    // s are those of the full factor, and it decides.
+    let in_pattern = |i: usize| constraint.is_some_and(|(cx, cy)| cx[i] != 0.0 || cy[i] != 0.0);
+    let decisive = (0..p.n()).filter(|&i| rattler[i]).all(|i| !in_pattern(i))
+        && contacts.iter().all(|c| !rattler[c.i] && !rattler[c.j]);
+    if decisive {
         let f = reduced?;
         return Some(Stability {
             minimum: f.is_minimum(),
