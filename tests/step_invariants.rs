@@ -510,8 +510,8 @@ fn near_singular_constrained_minima_are_minima() {
     }
 }
 
-#[track_caller]
-fn check_constrained_minimum(fix: &serde_json::Value) {
+/// A state of the AQRD fixtures (FIXTURES.md §5c, §5d): the packing and the pattern columns.
+fn fixture_state(fix: &serde_json::Value) -> (Packing, Vec<f64>, Vec<f64>) {
     let p = Packing {
         box_l: f(&fix["box_l"]),
         strain: f(&fix["strain"]),
@@ -519,7 +519,12 @@ fn check_constrained_minimum(fix: &serde_json::Value) {
         sy: vec1(&fix["sy"]),
         radius: vec1(&fix["radius"]),
     };
-    let (cx, cy) = (vec1(&fix["cx"]), vec1(&fix["cy"]));
+    (p, vec1(&fix["cx"]), vec1(&fix["cy"]))
+}
+
+#[track_caller]
+fn check_constrained_minimum(fix: &serde_json::Value) {
+    let (p, cx, cy) = fixture_state(fix);
     let what = fix["origin"].as_str().unwrap_or("?");
     let (ev, scale) = dense_relaxation_spectrum(&p, None);
     let (evc, _) = dense_relaxation_spectrum(&p, Some((&cx, &cy)));
@@ -931,14 +936,7 @@ fn load_bearing_rattlers_are_decided_over_every_particle() {
     assert_eq!(states.len(), 3);
     for state in states {
         let what = state["origin"].as_str().unwrap_or("?");
-        let p = Packing {
-            box_l: f(&state["box_l"]),
-            strain: f(&state["strain"]),
-            sx: vec1(&state["sx"]),
-            sy: vec1(&state["sy"]),
-            radius: vec1(&state["radius"]),
-        };
-        let (cx, cy) = (vec1(&state["cx"]), vec1(&state["cy"]));
+        let (p, cx, cy) = fixture_state(state);
         let mut ff = ForceField::new(Potential::Hertz, 0.25);
         let contacts = ff.contacts(&p);
         let rattler = rattlers(p.n(), &contacts);
