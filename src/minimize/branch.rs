@@ -221,16 +221,13 @@ pub fn stability(
     let contacts = ff.contacts(p);
     let rattler = rattlers(p.n(), &contacts);
     let factor_on = |mask: &[bool]| {
-        let mut h = Hessian::new(ff.potential, p.n(), &contacts, mask);
-        if let Some((cx, cy)) = constraint {
-            h = h.with_direction(cx, cy);
-        }
+        let h = hessian_on(ff.potential, p.n(), &contacts, mask, constraint);
         BranchFactor::new(h, p, mask)
     };
     let reduced = factor_on(&rattler);
-    // The held-fixed factor is U's Hessian plus zero blocks, with the same constraint
-    // direction, unless a rattler has a contact or weight in the pattern: then its inertia and
-    // s are those of the full factor, and it decides.
+    // Unless a rattler has a contact or weight in the pattern, U's Hessian is the held-fixed
+    // one plus zero blocks, with the same constraint direction: the held-fixed factor's inertia
+    // and s are the full one's, and it decides alone.
     let in_pattern = |i: usize| constraint.is_some_and(|(cx, cy)| cx[i] != 0.0 || cy[i] != 0.0);
     let decisive = (0..p.n()).filter(|&i| rattler[i]).all(|i| !in_pattern(i))
         && contacts.iter().all(|c| !rattler[c.i] && !rattler[c.j]);
@@ -261,11 +258,24 @@ pub fn state_hessian(
 ) -> (Hessian, Vec<crate::model::Contact>, Vec<bool>) {
     let contacts = ff.contacts(p);
     let rattler = rattlers(p.n(), &contacts);
-    let mut h = Hessian::new(ff.potential, p.n(), &contacts, &rattler);
-    if let Some((cx, cy)) = constraint {
-        h = h.with_direction(cx, cy);
-    }
+    let h = hessian_on(ff.potential, p.n(), &contacts, &rattler, constraint);
     (h, contacts, rattler)
+}
+
+/// The Hessian of `contacts` with the particles flagged in `rattler` held fixed, ⊥
+/// `constraint` for AQRD.
+fn hessian_on(
+    potential: crate::model::Potential,
+    n: usize,
+    contacts: &[crate::model::Contact],
+    rattler: &[bool],
+    constraint: Option<(&[f64], &[f64])>,
+) -> Hessian {
+    let h = Hessian::new(potential, n, contacts, rattler);
+    match constraint {
+        Some((cx, cy)) => h.with_direction(cx, cy),
+        None => h,
+    }
 }
 
 /// Why the corrector stopped.
