@@ -1,5 +1,5 @@
 //! Results that cannot be silently wrong (`store::schema` row checksums, `store::merge`,
-//! `store::file::write_error`): byte flips at random offsets of a finished file never give a
+//! `store::error::write_error`): byte flips at random offsets of a finished file never give a
 //! reader that exits 0 with other numbers; a damaged row is listed by `status`, refused by every
 //! other reader and rerun by `sweep --rerun-damaged` to the same result; merges of shards of
 //! different jobs, or of unfinished shards, are refused; a full disk stops a sweep with exit 3

@@ -173,7 +173,7 @@ pub fn check_output_location(path: &std::path::Path) -> Result<(), InputError> {
     }
     if path.exists() {
         if let Err(crate::store::StoreError::Input { message, .. }) =
-            crate::store::file::check_writable(path)
+            crate::store::error::check_writable(path)
         {
             return Err(InputError::whole(shown, message));
         }

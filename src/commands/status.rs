@@ -21,7 +21,7 @@
 //! | `partial_files` | `{path, pid, running}` per leftover temporary file |
 
 use super::CommandError;
-use crate::store::file::Damage;
+use crate::store::verify::Damage;
 use crate::store::{Status, StoreError, SweepFile};
 use crate::task::Protocol;
 use serde_json::{json, Value};

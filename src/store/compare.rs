@@ -2,8 +2,8 @@
 //! Everything a task computes is compared bit for bit (NaN included); the diagnostics that are
 //! not deterministic — wall times, attempt counts and the creation time — are not.
 
-use super::file::{StoreError, SweepFile};
 use super::schema::{ERROR_BYTES, FLOAT_FIELDS, INT_FIELDS};
+use super::{StoreError, SweepFile};
 use hdf5::types::FixedUnicode;
 use std::path::Path;
 

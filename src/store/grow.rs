@@ -6,9 +6,9 @@
 //! equals a fresh sweep of the larger job dataset for dataset (tested). Every carried row is
 //! verified against its checksums as it is copied. The old file is moved aside, never deleted.
 
-use super::file::{StoreError, SweepFile};
 use super::merge::write_rows;
 use super::schema::{Layout, Provenance, Status};
+use super::{StoreError, SweepFile};
 use crate::task::Task;
 use std::path::Path;
 

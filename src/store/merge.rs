@@ -7,8 +7,10 @@
 //! file with the tasks numbered by row. Every copied row is verified against its checksums as
 //! it is read (`SweepFile::copy_row_from`), and the new file gets checksums of its own.
 
-use super::file::{RawComm, RowTable, StoreError, SweepFile};
+use super::file::{RawComm, SweepFile};
 use super::schema::{Layout, Provenance, Status};
+use super::verify::RowTable;
+use super::StoreError;
 use crate::task::Task;
 use std::path::Path;
 

@@ -6,12 +6,17 @@
 //! docs/reliability.md for the documentation.
 
 pub mod compare;
+mod create;
+pub mod error;
 pub mod file;
 pub mod grow;
 pub mod lock;
 pub mod merge;
+mod open;
 pub mod schema;
 pub mod validate;
+pub mod verify;
 
-pub use file::{StoreError, SweepFile};
+pub use error::StoreError;
+pub use file::SweepFile;
 pub use schema::{Layout, Provenance, Status};

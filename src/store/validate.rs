@@ -11,11 +11,11 @@
 //! it and nothing is changed. After this check no reader can index out of bounds. The rows'
 //! own checksums are verified by `SweepFile::open_read` (`file.rs`), after this check.
 
-use super::file::StoreError;
 use super::schema::{
     attribute_digest, checksum_part_count, checksummed_attributes, objects, AttrType, ObjectKind,
     CURVE_F64, ERROR_BYTES, FLOAT_FIELDS, INT_FIELDS, PER_CYCLE, PROTOCOL_NAMES, STATUS_NAMES,
 };
+use super::StoreError;
 use hdf5::types::{FixedUnicode, VarLenUnicode};
 use hdf5::{File, H5Type, Location};
 

@@ -181,10 +181,10 @@ pub fn commit_note(shown: &str, file_commit: &str, this_commit: &str) -> Option<
 /// free space is known).
 fn create_checked(out: &Path, layout: &Layout) -> Result<Action, OutputError> {
     let shown = out.display().to_string();
-    if let Some(free) = crate::store::file::free_bytes(out) {
+    if let Some(free) = crate::store::error::free_bytes(out) {
         let need = layout.bytes();
         if need > free {
-            let device = crate::store::file::mount_of(out)
+            let device = crate::store::error::mount_of(out)
                 .map_or(String::new(), |(source, mnt)| {
                     format!(" on {source} (mounted at {})", mnt.display())
                 });
