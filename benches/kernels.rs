@@ -1,10 +1,9 @@
 //! Criterion benches of the hot loops on the standard state (the seed-0 inherent state of
 //! configs/paper.toml: N = 2048, φ = 0.95): neighbor-list build, one force evaluation, one AQS and
-//! one AQRD step (Δ = 1e-4) at ftol = 1e-12 and 1e-13, one Hessian-vector product.
+//! one AQRD step (the config's Δ, 1e-4; `Protocol::mode`) at ftol = 1e-12 and 1e-13, one Hessian-vector product.
 //! `memsweep bench` measures the same figures (and more) in one run for BENCHMARKS.md.
 
 use criterion::{criterion_group, criterion_main, Criterion};
-use memsweep::drive::step::Mode;
 use memsweep::measure::moduli::Hessian;
 use memsweep::measure::structure::rattlers;
 use memsweep::model::{Packing, Potential};
@@ -48,10 +47,7 @@ fn kernels(cr: &mut Criterion) {
                 || {
                     let mut cf = c.clone();
                     cf.minimizer.ftol = ftol;
-                    let mode = Mode::Aqs {
-                        strain_step: 1e-4,
-                        strain_offset: 0.0,
-                    };
+                    let mode = Protocol::Aqs.mode(&cf, &p, None);
                     // Relaxed (and its factor made) outside the timed part.
                     let mut d = memsweep::input::driver(&cf, p.clone(), mode);
                     d.relax(None).unwrap();
@@ -74,10 +70,7 @@ fn kernels(cr: &mut Criterion) {
     g.bench_function("aqrd_step_ftol_1e-12", |b| {
         b.iter_batched(
             || {
-                let mode = Mode::Aqrd {
-                    pattern: pattern.clone(),
-                    step: 1e-4 * p.box_l,
-                };
+                let mode = Protocol::Aqrd.mode(&c, &p, Some(pattern.clone()));
                 let mut d = memsweep::input::driver(&c, p.clone(), mode);
                 d.relax(None).unwrap();
                 d

@@ -10,7 +10,7 @@ use std::fmt;
 pub struct InputError {
     /// The file or source the input came from (a path, "command line", "embedded quick job").
     pub source: String,
-    /// The key, e.g. "[system] phi"; empty when the error concerns the whole file.
+    /// The key, e.g. `"[system] phi"`; empty when the error concerns the whole file.
     pub key: String,
     /// What is wrong and what is allowed, e.g. "must be in (0, 1) (got 1.2)".
     pub message: String,

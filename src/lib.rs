@@ -10,6 +10,7 @@
 // iterator chains over zipped slices would hide that structure.
 #![allow(clippy::needless_range_loop)]
 
+mod avx2;
 pub mod commands;
 pub mod config;
 pub mod drive;

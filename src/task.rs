@@ -67,8 +67,8 @@ impl Protocol {
         whole_steps(amplitude, self.step(config))
     }
 
-    /// How an error of [`Protocol::steps_per_amplitude`] names the step: "the step is
-    /// [drive] strain_step = 0.0005 in `source`" (`source`: the config's file).
+    /// How an error of [`Protocol::steps_per_amplitude`] names the step: `"the step is
+    /// [drive] strain_step = 0.0005 in SOURCE"` (SOURCE: the config's file, `source`).
     pub fn step_in_words(self, config: &Config, source: &str) -> String {
         format!(
             "the step is {} = {} in {source}",

@@ -7,7 +7,7 @@
 mod common;
 use common::*;
 use memsweep::error::Termination;
-use memsweep::minimize::fire::Polish;
+use memsweep::minimize::polished::Polish;
 use memsweep::minimize::stability::FactorCache;
 use memsweep::minimize::{Fire, FireParams};
 use memsweep::model::{ForceField, Packing, Potential};
@@ -283,16 +283,17 @@ fn newton_polish_reaches_the_same_minimum_as_fire() {
             let run = |polish: f64, forcing: f64, factor: bool| {
                 let mut p = start.clone();
                 let mut cache = FactorCache::default();
-                let st = fire(1e-13).minimize_with(
+                let st = Polish {
+                    below: polish,
+                    forcing,
+                    cache: factor.then_some(&mut cache),
+                }
+                .minimize(
+                    &mut fire(1e-13),
                     &mut p,
                     &mut ForceField::new(Potential::Hertz, 0.25),
                     c,
                     None,
-                    Some(Polish {
-                        below: polish,
-                        forcing,
-                        cache: factor.then_some(&mut cache),
-                    }),
                 );
                 assert_eq!(
                     st.termination,

@@ -154,7 +154,7 @@ pub struct PlanArgs {
     /// Keys: job, source, tasks, tasks_aqs, tasks_aqrd, n, cycles, steps, longest_task_steps,
     /// longest_task_hours, cost_per_step_ms {aqs, aqrd}, cost_source, core_hours,
     /// core_hours_note, output_bytes, memory_per_task_bytes, memory_available_bytes (null where
-    /// unknown), warnings [text].
+    /// unknown), warnings `[text]`.
     #[arg(long)]
     pub json: bool,
 }

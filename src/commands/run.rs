@@ -55,6 +55,8 @@ pub struct RunArgs {
     #[arg(long, default_value_t = 0)]
     pub job_seed: u64,
     /// Number of cycles T (overrides [drive] cycles).
+    // The doc is the --help text (clap): its brackets name a TOML table, not a link.
+    #[allow(rustdoc::broken_intra_doc_links)]
     #[arg(long)]
     pub cycles: Option<usize>,
     /// Start from this configuration: a memsweep .h5 file or the plain-text format.

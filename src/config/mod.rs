@@ -562,7 +562,7 @@ impl Config {
         Ok((c, text, spec.display().to_string()))
     }
 
-    /// The keys whose values differ between two configs' TOML texts, as "[section] key: a → b"
+    /// The keys whose values differ between two configs' TOML texts, as `"[section] key: a → b"`
     /// (keys present in one only show "(none)").
     pub fn differences(a: &str, b: &str) -> Vec<String> {
         toml_differences(a, b)

@@ -220,7 +220,7 @@ fn expected_in_words(want: &str) -> String {
 }
 
 /// The keys whose values differ between two TOML texts (a config, a job file), as
-/// "key: a → b" for top-level keys and "[section] key: a → b" for the keys of a table, in
+/// "key: a → b" for top-level keys and `"[section] key: a → b"` for the keys of a table, in
 /// sorted order; a key present in one text only shows "(none)" for the other. A text that does
 /// not parse counts as empty.
 pub fn toml_differences(a: &str, b: &str) -> Vec<String> {

@@ -2,12 +2,12 @@
 //! tests/data/FIXTURES.md §2, which reproduces the study's κ₀(ξ)).
 //!
 //! 1. Grid M × M with spacing h = L/M (M = round(L) by default), node (p h, q h), p along x.
-//! 2. Spectrum S[a,b] = exp(−½ (k_a² + k_b²) s²), s = ξ/√2, k = 2πn/L with n the FFT frequency of
-//!    index a (0, 1, …, ⌈M/2⌉−1, −⌊M/2⌋, …, −1); S[0,0] = 0. In the continuum this is the
+//! 2. Spectrum S\[a,b\] = exp(−½ (k_a² + k_b²) s²), s = ξ/√2, k = 2πn/L with n the FFT frequency of
+//!    index a (0, 1, …, ⌈M/2⌉−1, −⌊M/2⌋, …, −1); S\[0,0\] = 0. In the continuum this is the
 //!    correlator exp(−r²/ξ²).
-//! 3. White noise A[a,b] = √(S[a,b]/2) (g_re + i g_im), g iid N(0,1) for all M² entries, g_re
+//! 3. White noise A\[a,b\] = √(S\[a,b\]/2) (g_re + i g_im), g iid N(0,1) for all M² entries, g_re
 //!    drawn first (row-major a, b), then g_im; no Hermitian symmetry.
-//! 4. C[p,q] = Σ_{a,b} A[a,b] exp(+2πi(ap + bq)/M) (unnormalized inverse DFT, rustfft);
+//! 4. C\[p,q\] = Σ_{a,b} A\[a,b\] exp(+2πi(ap + bq)/M) (unnormalized inverse DFT, rustfft);
 //!    x component = Re C, y component = Im C: two independent real fields.
 //! 5. Periodic bilinear interpolation at the particles' initial positions.
 //! 6. Pattern: subtract the mean over all particles and normalize; then zero the rattlers of the
@@ -47,7 +47,7 @@ pub fn fft_frequency(a: usize, m: usize) -> f64 {
     }
 }
 
-/// S[a·M + b] = exp(−½ (k_a² + k_b²) ξ²/2), S[0] = 0.
+/// S\[a·M + b\] = exp(−½ (k_a² + k_b²) ξ²/2), S\[0\] = 0.
 pub fn spectrum(m: usize, box_l: f64, xi: f64) -> Vec<f64> {
     // s = ξ/√2 squared as the reference does (bit-for-bit closer than ξ²/2).
     let s = xi / std::f64::consts::SQRT_2;

@@ -25,7 +25,7 @@
 use super::step::{energy_violation, Method, Mode, StepFailure};
 use crate::error::Termination;
 use crate::minimize::corrector::{correct, CorrectorStop, Reach};
-use crate::minimize::fire::Polish;
+use crate::minimize::polished::Polish;
 use crate::minimize::project_force;
 use crate::minimize::stability::{stability_with, BranchFactor, FactorCache, Stability};
 use crate::minimize::Residual;
@@ -215,13 +215,15 @@ impl Relaxer {
     ) -> FireStats {
         let o = self.options;
         let constraint = st.mode.constraint();
-        let polish = (!plain && o.definition == Definition::Branch).then(|| Polish {
+        if plain || o.definition != Definition::Branch {
+            return self.fire.minimize(st.packing, st.ff, constraint, stop);
+        }
+        let polish = Polish {
             below: o.polish.below,
             forcing: o.polish.forcing,
             cache: o.polish.factor.then_some(&mut self.cache),
-        });
-        self.fire
-            .minimize_with(st.packing, st.ff, constraint, stop, polish)
+        };
+        polish.minimize(&mut self.fire, st.packing, st.ff, constraint, stop)
     }
 
     /// Relaxes the packing where it is (the initial state): FIRE (the polish of events under

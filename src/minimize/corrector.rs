@@ -12,7 +12,7 @@
 //! rises [`DIVERGENCE_RATIO`] above the lowest it has reached, when the relaxation energy
 //! exceeds [`RELAXATION_ENERGY_FACTOR`] times the linear response's, or after
 //! [`CORRECTOR_MAX_ITERATIONS`]. Whether the state it reaches is a minimum is not inferred from
-//! the iteration: the driver factors every accepted state ([`stability`]).
+//! the iteration: the driver factors every accepted state ([`super::stability`]).
 
 use super::project_force;
 use super::rattlers::{complete_step, rattler_blocks};

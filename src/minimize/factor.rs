@@ -24,6 +24,7 @@
 //! form uᵀM⁻¹u ([`HessianFactor::bordered`]); the stored L is f32, enough for a preconditioner
 //! but not for uᵀM⁻¹u near a singular M (docs/physics.md §12).
 
+use crate::avx2::avx2_or;
 use crate::model::hessian::Hessian;
 use crate::model::Packing;
 
@@ -335,17 +336,10 @@ impl HessianFactor {
     }
 
     /// z = M⁻¹ r (interleaved 2N vectors): x = Pr, L y = x, D w = y, Lᵀ v = w, z = Pᵀ v. Every
-    /// sum runs in a fixed order (see [`block_gather`]), so the result has the same bits on every
+    /// sum runs in a fixed order (see `block_gather`), so the result has the same bits on every
     /// machine; on AVX2 CPUs the same operations run four lanes wide.
     pub fn apply(&self, r: &[f64], z: &mut [f64]) {
-        #[cfg(target_arch = "x86_64")]
-        {
-            if std::arch::is_x86_feature_detected!("avx2") {
-                // SAFETY: the CPU supports AVX2 (checked at run time).
-                return unsafe { self.apply_avx2(r, z) };
-            }
-        }
-        self.apply_body(r, z)
+        avx2_or!(self.apply_avx2(r, z), self.apply_body(r, z))
     }
 
     /// [`HessianFactor::apply_body`] compiled for AVX2: the same IEEE operations in the same
@@ -474,14 +468,10 @@ fn block_ldl(
     floor: f64,
     borders: &[&[f64]],
 ) -> Option<BlockFactor> {
-    #[cfg(target_arch = "x86_64")]
-    {
-        if std::arch::is_x86_feature_detected!("avx2") {
-            // SAFETY: the CPU supports AVX2 (checked at run time).
-            return unsafe { block_ldl_avx2(blocks, ord, floor, borders) };
-        }
-    }
-    block_ldl_body(blocks, ord, floor, borders)
+    avx2_or!(
+        block_ldl_avx2(blocks, ord, floor, borders),
+        block_ldl_body(blocks, ord, floor, borders)
+    )
 }
 
 /// [`block_ldl_body`] compiled for AVX2 (no FMA: the same bits as the baseline build).

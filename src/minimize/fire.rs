@@ -16,8 +16,8 @@
 //! is judged on F⊥. Positions move in real coordinates; the reduced frame follows
 //! (s_x += Δx − γΔy).
 
-use super::stability::FactorCache;
 use super::Residual;
+use crate::avx2::avx2_or;
 use crate::error::Termination;
 use crate::model::{Evaluation, ForceField, Packing};
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -37,16 +37,6 @@ pub struct FireParams {
     pub f_alpha: f64,
 }
 
-/// The Newton polish a minimization switches to once max|F| < `below` (`minimize::newton`):
-/// inexact with the forcing η = `forcing` (0 = off), its CG preconditioned by the factor of
-/// `cache` where given (block-Jacobi otherwise), which it may renew.
-#[derive(Debug)]
-pub struct Polish<'a> {
-    pub below: f64,
-    pub forcing: f64,
-    pub cache: Option<&'a mut FactorCache>,
-}
-
 /// The outcome of one minimization.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct FireStats {
@@ -63,44 +53,32 @@ pub struct FireStats {
     pub hessian_products: u64,
 }
 
-/// FIRE's parameters and its work buffers (reused between minimizations: no allocation per
-/// step).
+/// FIRE's buffers and dynamical state (jax-md's `FireDescentState`: velocities, forces, Δt, α,
+/// the downhill count), kept between minimizations so that no step allocates. A minimization is
+/// [`Fire::init`] at the starting positions, then [`Fire::apply`] until the caller stops: the
+/// loop is the caller's ([`Fire::minimize`] for plain FIRE, `minimize::polished` for FIRE with
+/// the Newton polish of an event).
 #[derive(Debug, Clone)]
 pub struct Fire {
     params: FireParams,
     vx: Vec<f64>,
     vy: Vec<f64>,
-    /// Forces at the last evaluated positions (projected when constrained).
+    /// Forces at the current positions (projected when constrained).
     fx: Vec<f64>,
     fy: Vec<f64>,
+    state: FireState,
+    /// Iterations since [`Fire::init`] (the adaptation's clock: a restart at rest keeps it).
+    iteration: u64,
 }
 
 /// Polls for a stop request every this many iterations (an atomic load is cheap, but not free).
-const STOP_POLL_INTERVAL: u64 = 256;
-
-/// Polish attempts per minimization (each may fail and hand back to FIRE).
-const MAX_POLISH_ATTEMPTS: u32 = 6;
-/// After a failed attempt (Newton steps not accepted or not positive definite: the state is
-/// still near an instability) the next one waits until FIRE has brought max|F| this factor
-/// below the failure point.
-const POLISH_RETRY_FACTOR: f64 = 1e-2;
-/// CG budget of one Newton step of the polish.
-const POLISH_CG_MAX_ITERATIONS: usize = 20_000;
+pub const STOP_POLL_INTERVAL: u64 = 256;
 
 /// Constrained minimizations re-project v ⊥ c every this many iterations (rounding drift only).
 const VELOCITY_REPROJECT_INTERVAL: u64 = 64;
 
 impl Fire {
-    /// The parameters it runs with.
-    pub fn params(&self) -> &FireParams {
-        &self.params
-    }
-
-    /// The velocities at the end of the last minimization (FIRE's unit masses).
-    pub fn velocities(&self) -> (&[f64], &[f64]) {
-        (&self.vx, &self.vy)
-    }
-
+    /// FIRE with parameters `params`, its buffers empty until the first [`Fire::init`].
     pub fn new(params: FireParams) -> Fire {
         Fire {
             params,
@@ -108,11 +86,86 @@ impl Fire {
             vy: Vec::new(),
             fx: Vec::new(),
             fy: Vec::new(),
+            state: FireState::at_rest(&params, 0.0),
+            iteration: 0,
         }
     }
 
-    /// Minimizes `p` in place at fixed box and strain by plain FIRE. `constraint` = (c_x, c_y)
-    /// with ⟨c|c⟩ = 1.
+    /// The parameters it runs with.
+    pub fn params(&self) -> &FireParams {
+        &self.params
+    }
+
+    /// The velocities of the current iterate (FIRE's unit masses).
+    pub fn velocities(&self) -> (&[f64], &[f64]) {
+        (&self.vx, &self.vy)
+    }
+
+    /// Iterations (force evaluations) since [`Fire::init`].
+    pub fn iteration(&self) -> u64 {
+        self.iteration
+    }
+
+    /// The forces at the current positions (projected when constrained), for a method that
+    /// moves the positions between FIRE's iterations and leaves them updated (the polish).
+    pub fn forces_mut(&mut self) -> (&mut [f64], &mut [f64]) {
+        (&mut self.fx, &mut self.fy)
+    }
+
+    /// Starts a minimization at `p` (jax-md's `init`): velocities zeroed, the forces evaluated
+    /// (projected on ⟨c|c⟩ = 1's complement when `constraint` = (c_x, c_y) is given), Δt₀ and
+    /// α₀. Returns the residual at `p`.
+    pub fn init(
+        &mut self,
+        p: &Packing,
+        ff: &mut ForceField,
+        constraint: Option<(&[f64], &[f64])>,
+    ) -> Residual {
+        let n = p.n();
+        self.vx.clear();
+        self.vx.resize(n, 0.0);
+        self.vy.clear();
+        self.vy.resize(n, 0.0);
+        self.fx.resize(n, 0.0);
+        self.fy.resize(n, 0.0);
+        self.iteration = 0;
+        let (res, fnorm2, _, _) = self.evaluate(p, ff, constraint);
+        self.state = FireState::at_rest(&self.params, fnorm2);
+        res
+    }
+
+    /// One FIRE iteration (jax-md's `apply`, module doc): the adaptation of Δt and α, one pass
+    /// over the particles, and the forces at the new positions. Returns their residual.
+    pub fn apply(
+        &mut self,
+        p: &mut Packing,
+        ff: &mut ForceField,
+        constraint: Option<(&[f64], &[f64])>,
+    ) -> Residual {
+        self.iteration += 1;
+        self.advance(p, constraint);
+        let (res, fnorm2, power, vv) = self.evaluate(p, ff, constraint);
+        (self.state.fnorm2, self.state.power, self.state.vv) = (fnorm2, power, vv);
+        res
+    }
+
+    /// FIRE afresh at the current positions (after another method moved them and updated
+    /// [`Fire::forces_mut`]): velocities zeroed, Δt₀ and α₀, the iteration count kept.
+    pub fn restart_at_rest(&mut self) {
+        self.vx.fill(0.0);
+        self.vy.fill(0.0);
+        let fnorm2 = self
+            .fx
+            .iter()
+            .zip(&self.fy)
+            .map(|(a, b)| a * a + b * b)
+            .sum();
+        self.state = FireState::at_rest(&self.params, fnorm2);
+    }
+
+    /// Minimizes `p` in place at fixed box and strain by plain FIRE (the loop over
+    /// [`Fire::init`] and [`Fire::apply`]) until converged, non-finite, `max_iterations` or a
+    /// stop request. `constraint` = (c_x, c_y) with ⟨c|c⟩ = 1.
     pub fn minimize(
         &mut self,
         p: &mut Packing,
@@ -120,71 +173,21 @@ impl Fire {
         constraint: Option<(&[f64], &[f64])>,
         stop: Option<&AtomicBool>,
     ) -> FireStats {
-        self.minimize_with(p, ff, constraint, stop, None)
-    }
-
-    /// [`Fire::minimize`], with the Newton polish of `polish` where given.
-    ///
-    /// The loop: one [`Fire::advance`] of the state, a force evaluation, the termination tests,
-    /// and — once max|F| is below the polish's threshold — a Newton polish (`minimize::newton`),
-    /// after which FIRE goes on at rest from the polished point if the polish moved it.
-    pub fn minimize_with(
-        &mut self,
-        p: &mut Packing,
-        ff: &mut ForceField,
-        constraint: Option<(&[f64], &[f64])>,
-        stop: Option<&AtomicBool>,
-        mut polish: Option<Polish<'_>>,
-    ) -> FireStats {
-        let prm = self.params;
-        self.reset(p.n());
-        let ftol2 = prm.ftol * prm.ftol;
-
-        let (mut res, fnorm2, _, _) = self.evaluate(p, ff, constraint);
-        let mut tally = Tally::default();
+        let ftol2 = self.params.ftol * self.params.ftol;
+        let mut res = self.init(p, ff, constraint);
         if let Some(t) = finished(&res, ftol2) {
-            return tally.stats(t, 0, &res);
+            return FireStats::new(t, 0, &res);
         }
-        let mut gate = PolishGate::new(polish.as_ref().map_or(0.0, |p| p.below));
-        let mut state = FireState::at_rest(&prm, fnorm2);
-        for it in 1..=prm.max_iterations {
-            self.advance(&mut state, it, p, constraint);
-            let (now, fnorm2, power, vv) = self.evaluate(p, ff, constraint);
-            (state.fnorm2, state.power, state.vv) = (fnorm2, power, vv);
-            res = now;
+        while self.iteration < self.params.max_iterations {
+            res = self.apply(p, ff, constraint);
             if let Some(t) = finished(&res, ftol2) {
-                return tally.stats(t, it, &res);
+                return FireStats::new(t, self.iteration, &res);
             }
-            if let Some(pl) = polish.as_mut().filter(|_| gate.opens(res.fmax2)) {
-                gate.attempts += 1;
-                let pol = self.polish(p, ff, constraint, res, pl, &mut tally);
-                res = pol.residual;
-                if pol.converged {
-                    return tally.stats(Termination::Converged, it, &res);
-                }
-                gate.gate2 = res.fmax2 * (POLISH_RETRY_FACTOR * POLISH_RETRY_FACTOR);
-                // FIRE goes on from the best point, afresh — or, if the polish moved nothing
-                // (no Newton step accepted: positions and forces are as they were), as if the
-                // attempt had not been made.
-                if pol.moved {
-                    state = self.restart_at_rest(&prm);
-                }
-            }
-            if it % STOP_POLL_INTERVAL == 0 && stop.is_some_and(|s| s.load(Ordering::Relaxed)) {
-                return tally.stats(Termination::Interrupted, it, &res);
+            if stop_requested(self.iteration, stop) {
+                return FireStats::new(Termination::Interrupted, self.iteration, &res);
             }
         }
-        tally.stats(Termination::MaxIterations, prm.max_iterations, &res)
-    }
-
-    /// Sizes the work buffers for `n` particles, velocities zeroed.
-    fn reset(&mut self, n: usize) {
-        self.vx.clear();
-        self.vx.resize(n, 0.0);
-        self.vy.clear();
-        self.vy.resize(n, 0.0);
-        self.fx.resize(n, 0.0);
-        self.fy.resize(n, 0.0);
+        FireStats::new(Termination::MaxIterations, self.iteration, &res)
     }
 
     /// Evaluates the forces at `p` into `self.fx, self.fy`, projected when constrained; returns
@@ -206,63 +209,13 @@ impl Fire {
         (res, fnorm2, power, vv)
     }
 
-    /// One Newton polish attempt (`minimize::newton`) from `res`, the residual of the forces in
-    /// `self.fx, self.fy`; its Hessian products and force evaluations are counted in `tally`.
-    fn polish(
-        &mut self,
-        p: &mut Packing,
-        ff: &mut ForceField,
-        constraint: Option<(&[f64], &[f64])>,
-        res: Residual,
-        polish: &mut Polish<'_>,
-        tally: &mut Tally,
-    ) -> super::newton::Polish {
-        let pol = super::newton::polish(
-            p,
-            ff,
-            constraint,
-            (&mut self.fx, &mut self.fy),
-            res,
-            super::newton::PolishRequest {
-                ftol: self.params.ftol,
-                forcing: polish.forcing,
-                cg_max_iterations: POLISH_CG_MAX_ITERATIONS,
-                cache: polish.cache.as_deref_mut(),
-            },
-        );
-        tally.hessian_products += pol.hessian_products;
-        tally.extra_evaluations += pol.evaluations;
-        pol
-    }
-
-    /// FIRE afresh at the current positions: velocities zeroed, the state at rest with |F|² of
-    /// the forces in `self.fx, self.fy`.
-    fn restart_at_rest(&mut self, prm: &FireParams) -> FireState {
-        self.vx.fill(0.0);
-        self.vy.fill(0.0);
-        let fnorm2 = self
-            .fx
-            .iter()
-            .zip(&self.fy)
-            .map(|(a, b)| a * a + b * b)
-            .sum();
-        FireState::at_rest(prm, fnorm2)
-    }
-
-    /// One FIRE iteration up to the next force evaluation (module doc): the adaptation of Δt and
-    /// α from P = F·v of `state`, then one pass over the particles — [uphill: x ← x − ½Δt v,
-    /// v ← 0], v ← v + Δt F, mixing, x ← x + Δt v — with the forces of the current positions in
-    /// `self.fx, self.fy`. The caller sets `state.fnorm2`, `state.power` and `state.vv` (Σv²)
-    /// from the forces at the new positions and these velocities ([`Fire::evaluate`]).
-    pub fn advance(
-        &mut self,
-        state: &mut FireState,
-        it: u64,
-        p: &mut Packing,
-        constraint: Option<(&[f64], &[f64])>,
-    ) {
+    /// The particle pass of [`Fire::apply`] (module doc): the adaptation of Δt and α from
+    /// P = F·v of the state, then — [uphill: x ← x − ½Δt v, v ← 0], v ← v + Δt F, mixing,
+    /// x ← x + Δt v — with the forces of the current positions in `self.fx, self.fy`.
+    fn advance(&mut self, p: &mut Packing, constraint: Option<(&[f64], &[f64])>) {
         let n = p.n();
-        let uphill = state.adapt(&self.params, it);
+        let it = self.iteration;
+        let uphill = self.state.adapt(&self.params, it);
         let FireState {
             dt,
             alpha,
@@ -270,7 +223,7 @@ impl Fire {
             power,
             fnorm2,
             ..
-        } = *state;
+        } = self.state;
         // |v + Δt F|² = Σv² + 2Δt P + Δt² |F|² from the sums of the last pass.
         let vnorm2 = if uphill {
             dt * dt * fnorm2
@@ -319,21 +272,21 @@ impl Fire {
 /// count of consecutive downhill steps, and the sums over the current velocities and forces
 /// that the next iteration needs (the velocities themselves are `Fire`'s buffers).
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct FireState {
-    pub dt: f64,
-    pub alpha: f64,
-    pub n_pos: u32,
+struct FireState {
+    dt: f64,
+    alpha: f64,
+    n_pos: u32,
     /// Σ v².
-    pub vv: f64,
+    vv: f64,
     /// P = F·v.
-    pub power: f64,
+    power: f64,
     /// |F|².
-    pub fnorm2: f64,
+    fnorm2: f64,
 }
 
 impl FireState {
     /// At rest (v = 0), Δt₀ and α₀, with forces of squared norm `fnorm2`.
-    pub fn at_rest(prm: &FireParams, fnorm2: f64) -> FireState {
+    fn at_rest(prm: &FireParams, fnorm2: f64) -> FireState {
         FireState {
             dt: prm.dt0,
             alpha: prm.alpha0,
@@ -366,53 +319,28 @@ impl FireState {
     }
 }
 
-/// Work of a minimization beyond FIRE's own iterations: the polish's Hessian products and force
-/// evaluations.
-#[derive(Debug, Default, Clone, Copy)]
-struct Tally {
-    hessian_products: u64,
-    extra_evaluations: u64,
-}
-
-impl Tally {
-    fn stats(&self, termination: Termination, iterations: u64, res: &Residual) -> FireStats {
+impl FireStats {
+    /// The stats of a minimization that ended by `termination` after `iterations` force
+    /// evaluations at the residual `res`, without a polish.
+    pub fn new(termination: Termination, iterations: u64, res: &Residual) -> FireStats {
         FireStats {
             termination,
-            iterations: iterations + self.extra_evaluations,
+            iterations,
             max_force: res.fmax2.sqrt(),
             evaluation: res.evaluation,
             force_along_pattern: res.force_along_pattern,
-            hessian_products: self.hessian_products,
+            hessian_products: 0,
         }
     }
 }
 
-/// When a minimization's polish attempts start: the attempts made, the threshold max|F| of the
-/// first (0: no polish) and max|F|² below which the next one starts (the threshold², then
-/// [`POLISH_RETRY_FACTOR`]² below a failure point).
-struct PolishGate {
-    attempts: u32,
-    below: f64,
-    gate2: f64,
-}
-
-impl PolishGate {
-    fn new(below: f64) -> PolishGate {
-        PolishGate {
-            attempts: 0,
-            below,
-            gate2: below * below,
-        }
-    }
-
-    /// Whether a polish attempt starts at max|F|² = `fmax2`.
-    fn opens(&self, fmax2: f64) -> bool {
-        self.below > 0.0 && fmax2 < self.gate2 && self.attempts < MAX_POLISH_ATTEMPTS
-    }
+/// Whether a stop was requested, looked at every [`STOP_POLL_INTERVAL`] iterations.
+pub fn stop_requested(iteration: u64, stop: Option<&AtomicBool>) -> bool {
+    iteration.is_multiple_of(STOP_POLL_INTERVAL) && stop.is_some_and(|s| s.load(Ordering::Relaxed))
 }
 
 /// The termination a residual means on its own: non-finite energy or force, or converged.
-fn finished(res: &Residual, ftol2: f64) -> Option<Termination> {
+pub fn finished(res: &Residual, ftol2: f64) -> Option<Termination> {
     if !res.evaluation.energy.is_finite() || !res.fmax2.is_finite() {
         Some(Termination::NonFinite)
     } else if res.fmax2 < ftol2 {
@@ -467,14 +395,7 @@ struct Arrays<'a> {
 /// test; like the force kernel, docs/physics.md §10). The same holds for the AQRD projection
 /// (`minimize::remove_pattern_component`).
 fn update(c: &Coefficients, a: Arrays) {
-    #[cfg(target_arch = "x86_64")]
-    {
-        if std::arch::is_x86_feature_detected!("avx2") {
-            // SAFETY: the CPU supports AVX2 (checked at run time).
-            return unsafe { update_avx2(c, a) };
-        }
-    }
-    update_body(c, a)
+    avx2_or!(update_avx2(c, a), update_body(c, a))
 }
 
 #[cfg(target_arch = "x86_64")]
@@ -518,14 +439,10 @@ fn update_body(c: &Coefficients, a: Arrays) {
 /// [max_i |F_i|², |F|², F·v, Σv²], the sums in particle order; a NaN force makes the maximum
 /// NaN.
 fn force_sums(fx: &[f64], fy: &[f64], vx: &[f64], vy: &[f64]) -> [f64; 4] {
-    #[cfg(target_arch = "x86_64")]
-    {
-        if std::arch::is_x86_feature_detected!("avx2") {
-            // SAFETY: the CPU supports AVX2 (checked at run time).
-            return unsafe { force_sums_avx2(fx, fy, vx, vy) };
-        }
-    }
-    force_sums_body(fx, fy, vx, vy)
+    avx2_or!(
+        force_sums_avx2(fx, fy, vx, vy),
+        force_sums_body(fx, fy, vx, vy)
+    )
 }
 
 #[cfg(target_arch = "x86_64")]

@@ -1,13 +1,17 @@
 //! Energy minimization (docs/physics.md §5, §12): FIRE 2.0 with an optional constraint direction
-//! (the AQRD pattern, §7) as a state and a step (`fire`); the Newton polish (`newton`); the
+//! (the AQRD pattern, §7) as a state and a step (`fire`); the Newton polish (`newton`) and the
+//! loop that hands FIRE's state to it near a minimum (`polished`); the
 //! branch's corrector (`corrector`); the stability certificate of a state and the factor of its
 //! Hessian that they share (`stability`, `factor`); the rattlers' own steps (`rattlers`); and the
 //! constraint projection F⊥ every one of them uses (here).
+
+use crate::avx2::avx2_or;
 
 pub mod corrector;
 pub mod factor;
 pub mod fire;
 pub mod newton;
+pub mod polished;
 pub mod rattlers;
 pub mod stability;
 
@@ -35,14 +39,10 @@ pub fn remove_pattern_component(
     let Some((cx, cy)) = constraint else {
         return 0.0;
     };
-    #[cfg(target_arch = "x86_64")]
-    {
-        if std::arch::is_x86_feature_detected!("avx2") {
-            // SAFETY: the CPU supports AVX2 (checked at run time).
-            return unsafe { remove_along_avx2(vx, vy, cx, cy) };
-        }
-    }
-    remove_along(vx, vy, cx, cy)
+    avx2_or!(
+        remove_along_avx2(vx, vy, cx, cy),
+        remove_along(vx, vy, cx, cy)
+    )
 }
 
 /// [`remove_along`] compiled for AVX2: the same IEEE operations in the same order (Rust never

@@ -7,7 +7,7 @@
 //! without it a rattler's residual force stops the polish. Each step is accepted only if it
 //! lowers max|Fᵢ| (halving it up to four times); otherwise the polish gives up and FIRE
 //! continues from the best point (FIRE waits for max|F| to fall 100× below the failure point
-//! before the next attempt: `fire::POLISH_RETRY_FACTOR`). Inside the basin the polish ends where
+//! before the next attempt: `polished::POLISH_RETRY_FACTOR`). Inside the basin the polish ends where
 //! FIRE would, to within ftol; started high (the presets' 1e-5), close to an instability, it can
 //! end in another minimum than FIRE — a trajectory-changing option (BENCHMARKS.md).
 //!

@@ -8,7 +8,7 @@
 //! initial state) the state is a local minimum iff there are none. With an AQRD constraint
 //! (relaxation only ⊥ u, u the pattern projected onto that space and normalized) the relevant
 //! matrix is H restricted to u⊥; with s = uᵀM⁻¹u, the inertia of the bordered matrix
-//! [[M, u], [uᵀ, 0]] gives (Haynsworth) n₋(M|u⊥) = n₋(M) − 1 + [s > 0], so the state is a
+//! \[\[M, u\], \[uᵀ, 0\]\] gives (Haynsworth) n₋(M|u⊥) = n₋(M) − 1 + \[s > 0\], so the state is a
 //! constrained minimum iff (n₋(M) = 0 and s > 0) or (n₋(M) = 1 and s < 0) — the second case is
 //! real: an AQRD equilibrium carries a force along c and can sit on a saddle of U that is a
 //! minimum within the constraint surface. Zero modes (beyond the translations) count as

@@ -9,6 +9,7 @@
 use super::neighbors::NeighborList;
 use super::packing::Packing;
 use super::potential::{Harmonic, Hertz, PairLaw, Potential, Power};
+use crate::avx2::avx2_or;
 
 /// What one evaluation returns besides the forces.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
@@ -218,14 +219,10 @@ fn kernel<L: PairLaw>(
     fx: &mut [f64],
     fy: &mut [f64],
 ) -> Evaluation {
-    #[cfg(target_arch = "x86_64")]
-    {
-        if std::arch::is_x86_feature_detected!("avx2") {
-            // SAFETY: the CPU supports AVX2 (checked at run time).
-            return unsafe { kernel_avx2(law, p, list, scratch, fx, fy) };
-        }
-    }
-    kernel_body(law, p, list, scratch, fx, fy)
+    avx2_or!(
+        kernel_avx2(law, p, list, scratch, fx, fy),
+        kernel_body(law, p, list, scratch, fx, fy)
+    )
 }
 
 /// [`kernel_body`] compiled for AVX2 (see [`kernel`]).

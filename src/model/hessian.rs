@@ -278,22 +278,56 @@ impl Hessian {
         self.project(z);
     }
 
-    /// Solves P H P x = P b by preconditioned CG; returns (x, iterations, relative residual).
-    ///
-    /// The textbook iteration (q = P H p, α = ⟨r,z⟩/⟨p,q⟩, x += αp, r −= αq, z = P D⁻¹ r,
-    /// β = ⟨r,z⟩new/⟨r,z⟩, p = z + βp) with the projections fused into the passes that follow
-    /// them: the same arithmetic in the same order as [`Hessian::project`] and
-    /// [`crate::model::sums::dot`] (mean by particle lanes i mod 4, dots by element lanes
-    /// k mod 8), so the result is bit-identical to the unfused loop — only the number of passes
-    /// over the vectors drops (12 → 7 per iteration, 16 → 9 with an AQRD direction).
+    /// Solves P H P x = P b by CG preconditioned with the block-Jacobi z = P D⁻¹ r (D the 2×2
+    /// diagonal blocks, identity where a block is not positive definite); returns (x, iterations,
+    /// relative residual), the residual ∞ on a breakdown (the one CG loop of this type, `pcg`).
     pub fn solve(&self, b: &[f64], rtol: f64, max_iterations: usize) -> (Vec<f64>, usize, f64) {
+        self.pcg(b, rtol, max_iterations, None)
+    }
+
+    /// Solves P H P x = P b by CG preconditioned with z = P M⁻¹ r, M⁻¹ given by `pc`
+    /// (a [`crate::minimize::factor::HessianFactor`] of an earlier Hessian). Returns (x,
+    /// iterations, relative residual), the residual ∞ on a breakdown (the one CG loop of this type, `pcg`).
+    pub fn solve_with(
+        &self,
+        b: &[f64],
+        rtol: f64,
+        max_iterations: usize,
+        pc: &dyn Fn(&[f64], &mut [f64]),
+    ) -> (Vec<f64>, usize, f64) {
+        self.pcg(b, rtol, max_iterations, Some(pc))
+    }
+
+    /// The one preconditioned CG loop: z = P M⁻¹ r with M⁻¹ = `pc` where given, the block-Jacobi
+    /// D⁻¹ otherwise. The textbook iteration (q = P H p, α = ⟨r,z⟩/⟨p,q⟩, x += αp, r −= αq,
+    /// z = P M⁻¹ r, β = ⟨r,z⟩new/⟨r,z⟩, p = z + βp), stopping at |r| ≤ rtol |P b| or on a breakdown
+    /// (⟨p, q⟩ or ⟨r, z⟩ not positive: not positive definite on the subspace, or a non-finite
+    /// value; the block-Jacobi ⟨r, D⁻¹ r⟩ is positive by construction). The projections are fused
+    /// into the passes that follow them ([`Hessian::project_then_dot`]: the same arithmetic in the
+    /// same order as [`Hessian::project`] and [`crate::model::sums::dot`], mean by particle lanes
+    /// i mod 4, dots by element lanes k mod 8), so the result is bit-identical to the unfused loop
+    /// — only the number of passes over the vectors drops (12 → 7 per iteration, 16 → 9 with an
+    /// AQRD direction, for the block-Jacobi preconditioner).
+    fn pcg(
+        &self,
+        b: &[f64],
+        rtol: f64,
+        max_iterations: usize,
+        pc: Option<&dyn Fn(&[f64], &mut [f64])>,
+    ) -> (Vec<f64>, usize, f64) {
         let m = 2 * self.n;
         let mut x = vec![0.0; m];
         let Some((mut r, bnorm, tol2)) = self.cg_start(b, rtol) else {
             return (x, 0, 0.0);
         };
         let mut z = vec![0.0; m];
-        self.precondition(&r, &mut z);
+        match pc {
+            Some(pc) => {
+                pc(&r, &mut z);
+                self.project(&mut z);
+            }
+            None => self.precondition(&r, &mut z),
+        }
         let mut p = z.clone();
         let mut q = vec![0.0; m];
         let mut rz = dot(&r, &z);
@@ -302,8 +336,7 @@ impl Hessian {
             self.apply(&p, &mut q);
             // q ← P q and ⟨p, q⟩.
             let pq = self.project_then_dot(&mut q, &p, None);
-            if pq.is_nan() || pq <= 0.0 {
-                // Not positive definite on the subspace (an unstable state) or breakdown.
+            if pq.is_nan() || pq <= 0.0 || rz.is_nan() || rz <= 0.0 {
                 return (x, it, f64::INFINITY);
             }
             let a = rz / pq;
@@ -315,8 +348,14 @@ impl Hessian {
             if rr <= tol2 {
                 return (x, it, rr.sqrt() / bnorm);
             }
-            // z ← P D⁻¹ r and ⟨r, z⟩.
-            let rz_new = self.project_then_dot(&mut z, &r, Some(&r));
+            // z ← P M⁻¹ r and ⟨r, z⟩.
+            let rz_new = match pc {
+                Some(pc) => {
+                    pc(&r, &mut z);
+                    self.project_then_dot(&mut z, &r, None)
+                }
+                None => self.project_then_dot(&mut z, &r, Some(&r)),
+            };
             let beta = rz_new / rz;
             rz = rz_new;
             for k in 0..m {
@@ -336,56 +375,6 @@ impl Hessian {
             return None;
         }
         Some((r, bnorm, (rtol * bnorm) * (rtol * bnorm)))
-    }
-
-    /// Solves P H P x = P b by CG preconditioned with z = P M⁻¹ r, M⁻¹ given by `pc`
-    /// (a [`crate::minimize::factor::HessianFactor`] of an earlier Hessian): the textbook loop,
-    /// with the fixed-order sums of [`dot`]. Returns (x, iterations, relative residual), the
-    /// residual ∞ on a breakdown (⟨p, Hp⟩ ≤ 0: not positive definite on the subspace).
-    pub fn solve_with(
-        &self,
-        b: &[f64],
-        rtol: f64,
-        max_iterations: usize,
-        pc: &dyn Fn(&[f64], &mut [f64]),
-    ) -> (Vec<f64>, usize, f64) {
-        let m = 2 * self.n;
-        let mut x = vec![0.0; m];
-        let Some((mut r, bnorm, tol2)) = self.cg_start(b, rtol) else {
-            return (x, 0, 0.0);
-        };
-        let mut z = vec![0.0; m];
-        pc(&r, &mut z);
-        self.project(&mut z);
-        let mut p = z.clone();
-        let mut q = vec![0.0; m];
-        let mut rz = dot(&r, &z);
-        let mut rr = bnorm * bnorm;
-        for it in 1..=max_iterations {
-            self.apply(&p, &mut q);
-            self.project(&mut q);
-            let pq = dot(&p, &q);
-            if pq.is_nan() || pq <= 0.0 || rz.is_nan() || rz <= 0.0 {
-                return (x, it, f64::INFINITY);
-            }
-            let a = rz / pq;
-            for k in 0..m {
-                x[k] += a * p[k];
-            }
-            rr = sub_scaled_dot(&mut r, a, &q, None);
-            if rr <= tol2 {
-                return (x, it, rr.sqrt() / bnorm);
-            }
-            pc(&r, &mut z);
-            self.project(&mut z);
-            let rz_new = dot(&r, &z);
-            let beta = rz_new / rz;
-            rz = rz_new;
-            for k in 0..m {
-                p[k] = z[k] + beta * p[k];
-            }
-        }
-        (x, max_iterations, rr.sqrt() / bnorm)
     }
 
     /// v ← P v (with v ← D⁻¹ `precondition_from` first, if given), returning ⟨w, P v⟩: exactly
@@ -600,16 +589,30 @@ mod tests {
     use crate::model::ForceField;
 
     impl Hessian {
-        /// The textbook, unfused PCG loop (project, precondition and dot as separate passes):
-        /// the reference that the fused [`Hessian::solve`] must reproduce bit for bit.
-        fn solve_unfused(&self, b: &[f64], rtol: f64, max_iterations: usize) -> (Vec<f64>, usize) {
+        /// The textbook, unfused PCG loop (project, precondition and dot as separate passes),
+        /// preconditioned by P `pc` where given and by P D⁻¹ otherwise: the reference that the
+        /// fused [`Hessian::solve`] and [`Hessian::solve_with`] must reproduce bit for bit.
+        fn solve_unfused(
+            &self,
+            b: &[f64],
+            rtol: f64,
+            max_iterations: usize,
+            pc: Option<&dyn Fn(&[f64], &mut [f64])>,
+        ) -> (Vec<f64>, usize) {
+            let precondition = |r: &[f64], z: &mut [f64]| match pc {
+                Some(pc) => {
+                    pc(r, z);
+                    self.project(z);
+                }
+                None => self.precondition(r, z),
+            };
             let m = 2 * self.n;
             let mut r = b.to_vec();
             self.project(&mut r);
             let bnorm = dot(&r, &r).sqrt();
             let tol2 = (rtol * bnorm) * (rtol * bnorm);
             let (mut x, mut z, mut q) = (vec![0.0; m], vec![0.0; m], vec![0.0; m]);
-            self.precondition(&r, &mut z);
+            precondition(&r, &mut z);
             let mut p = z.clone();
             let mut rz = dot(&r, &z);
             for it in 1..=max_iterations {
@@ -623,7 +626,7 @@ mod tests {
                 if dot(&r, &r) <= tol2 {
                     return (x, it);
                 }
-                self.precondition(&r, &mut z);
+                precondition(&r, &mut z);
                 let rz_new = dot(&r, &z);
                 let beta = rz_new / rz;
                 rz = rz_new;
@@ -635,8 +638,8 @@ mod tests {
         }
     }
 
-    /// The fused CG gives the same bits as the unfused one: on an inherent state (N = 64, no
-    /// rattlers), with an AQRD direction (the third pass), with two particles marked as
+    /// The fused CG gives the same bits as the unfused one, with the block-Jacobi and with a
+    /// given preconditioner: on an inherent state (N = 64, no rattlers), with an AQRD direction (the third pass), with two particles marked as
     /// rattlers (the masked passes), and at N = 66 (not a multiple of 4: the unfused fallback).
     /// Exact equality, not a tolerance: the fused loops promise the same operations in the same
     /// order.
@@ -665,16 +668,25 @@ mod tests {
                 if direction {
                     h = h.with_direction(&cx, &cy);
                 }
-                let (x, it, _) = h.solve(&b, 1e-12, 10_000);
-                let (x_ref, it_ref) = h.solve_unfused(&b, 1e-12, 10_000);
-                assert_eq!(it, it_ref, "N = {n}, {name}: iterations");
-                assert!(it > 10, "N = {n}, {name}: a real solve ({it} iterations)");
-                for k in 0..2 * n {
-                    assert_eq!(
-                        x[k].to_bits(),
-                        x_ref[k].to_bits(),
-                        "N = {n}, {name}: x[{k}]"
-                    );
+                // A positive diagonal preconditioner other than D⁻¹, for `solve_with`.
+                let scaled = |r: &[f64], z: &mut [f64]| {
+                    for k in 0..r.len() {
+                        z[k] = r[k] / (1.0 + (k % 3) as f64);
+                    }
+                };
+                let given: &dyn Fn(&[f64], &mut [f64]) = &scaled;
+                for (pcname, pc) in [("block Jacobi", None), ("given", Some(given))] {
+                    let (x, it, _) = match pc {
+                        None => h.solve(&b, 1e-12, 10_000),
+                        Some(pc) => h.solve_with(&b, 1e-12, 10_000, pc),
+                    };
+                    let (x_ref, it_ref) = h.solve_unfused(&b, 1e-12, 10_000, pc);
+                    let case = format!("N = {n}, {name}, {pcname}");
+                    assert_eq!(it, it_ref, "{case}: iterations");
+                    assert!(it > 10, "{case}: a real solve ({it} iterations)");
+                    for k in 0..2 * n {
+                        assert_eq!(x[k].to_bits(), x_ref[k].to_bits(), "{case}: x[{k}]");
+                    }
                 }
             }
         }

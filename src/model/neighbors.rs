@@ -16,6 +16,7 @@
 //!   soon as that bound reaches the skin.
 
 use super::packing::{min_image, Packing};
+use crate::avx2::avx2_or;
 // NaN-sticky: `f64::max` would drop a NaN and hide a diverged coordinate from the rebuild rule.
 use super::sums::max_sticky as sticky_max;
 
@@ -23,14 +24,10 @@ use super::sums::max_sticky as sticky_max;
 /// NaN). Four independent lanes so the loop vectorizes (it runs before every force evaluation);
 /// a maximum does not depend on the order it is taken in, so the lanes change no result.
 fn max_displacement2(p: &Packing, ref_sx: &[f64], ref_sy: &[f64]) -> f64 {
-    #[cfg(target_arch = "x86_64")]
-    {
-        if std::arch::is_x86_feature_detected!("avx2") {
-            // SAFETY: the CPU supports AVX2 (checked at run time).
-            return unsafe { max_displacement2_avx2(p, ref_sx, ref_sy) };
-        }
-    }
-    max_displacement2_body(p, ref_sx, ref_sy)
+    avx2_or!(
+        max_displacement2_avx2(p, ref_sx, ref_sy),
+        max_displacement2_body(p, ref_sx, ref_sy)
+    )
 }
 
 /// [`max_displacement2_body`] compiled for AVX2 (a maximum: the same value in any build).
@@ -264,14 +261,10 @@ impl NeighborList {
     /// becomes an inline instruction instead of a libm call (rounding is exact, so the list is
     /// the same either way).
     fn build_cells_dispatch(&mut self, p: &Packing, mx: usize, my: usize, k: f64) {
-        #[cfg(target_arch = "x86_64")]
-        {
-            if std::arch::is_x86_feature_detected!("avx2") {
-                // SAFETY: the CPU supports AVX2 (checked at run time).
-                return unsafe { self.build_cells_avx2(p, mx, my, k) };
-            }
-        }
-        self.build_cells(p, mx, my, k)
+        avx2_or!(
+            self.build_cells_avx2(p, mx, my, k),
+            self.build_cells(p, mx, my, k)
+        )
     }
 
     #[cfg(target_arch = "x86_64")]

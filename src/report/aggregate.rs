@@ -739,7 +739,7 @@ fn conversion_table(groups: &[Group], xis: &[XiSummary]) -> Vec<ConversionRow> {
 }
 
 /// The seed-averaged last cycle of a group: the 4K + 1 path points +A → −A → +A, each seed
-/// centred on its loop centre σ_c (see [`Rows::curves`]).
+/// centred on its loop centre σ_c (see `Rows::curves`).
 #[derive(Debug, Clone)]
 pub struct LoopAverage {
     /// The common strain grid (γ or γ̃).

@@ -46,10 +46,7 @@ pub fn carried_rows(
         }
         match index.get(&identity(t)) {
             Some(&nr) if new.k[nr] == old.layout.k[r] => out.push((r, nr)),
-            _ => missing.push(match t.xi {
-                Some(xi) => format!("{} ξ={xi} A={} seed {}", t.protocol, t.amplitude, t.seed),
-                None => format!("{} A={} seed {}", t.protocol, t.amplitude, t.seed),
-            }),
+            _ => missing.push(format!("{} of the file", t.label())),
         }
     }
     if !missing.is_empty() {

@@ -412,7 +412,9 @@ fn check_slots(
     for r in 0..dims.rows {
         let want_len = if what == "curves" {
             if record_curve {
-                1 + k[r] * (1 + 4 * t as u64)
+                // A damaged K cannot overflow: the u128 count saturates to a mismatch.
+                u64::try_from(1 + crate::drive::cycle::task_steps(k[r] as usize, t))
+                    .unwrap_or(u64::MAX)
             } else {
                 0
             }

@@ -6,7 +6,7 @@ use super::error::*;
 use super::file::SweepFile;
 use super::schema::*;
 use crate::simulate::Curve;
-use crate::task::Protocol;
+use crate::task::{Protocol, Task};
 use hdf5::types::FixedUnicode;
 
 /// A row whose stored digests do not match what it holds.
@@ -34,19 +34,23 @@ impl Damage {
     }
 }
 
-/// A short label of the task of stored task columns.
-pub(super) fn task_label(t: &TaskRow) -> String {
-    let proto = match protocol_from_code(t.protocol) {
-        Some(p) => p.to_string(),
-        None => format!("protocol {}", t.protocol),
-    };
-    if t.protocol == protocol_code(Protocol::Aqrd) {
-        format!(
-            "task {} ({proto} ξ={} A={} seed {})",
-            t.id, t.xi, t.amplitude, t.seed
-        )
-    } else {
-        format!("task {} ({proto} A={} seed {})", t.id, t.amplitude, t.seed)
+/// A short label of the task of stored task columns ([`Task::label`] where the protocol code is
+/// known; the stored values as they are otherwise, since the columns may be damaged).
+fn task_label(t: &TaskRow) -> String {
+    match protocol_from_code(t.protocol) {
+        Some(protocol) => Task {
+            id: t.id,
+            protocol,
+            xi: (protocol == Protocol::Aqrd).then_some(t.xi),
+            amplitude: t.amplitude,
+            seed: t.seed,
+            job_seed: t.job_seed,
+        }
+        .label(),
+        None => format!(
+            "task {} (protocol {} A={} seed {})",
+            t.id, t.protocol, t.amplitude, t.seed
+        ),
     }
 }
 
