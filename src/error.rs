@@ -17,6 +17,7 @@ pub struct InputError {
 }
 
 impl InputError {
+    /// An error of `source` at `key`: `message` says what is wrong and what is allowed.
     pub fn new(
         source: impl Into<String>,
         key: impl Into<String>,
@@ -78,26 +79,38 @@ pub enum SimError {
     /// A minimization failed; carries where and its numbers (docs/physics.md §5: never a silent pass).
     #[error("minimization failed during {stage} (step {step}): {termination} after {iterations} iterations, max|F| = {max_force:.3e} (ftol {ftol:.1e})")]
     Minimization {
+        /// What was being minimized, e.g. "the quench to the initial state", "a driving step".
         stage: String,
+        /// The step of the schedule (from 1; 0 for the quench and the initial relaxation).
         step: usize,
+        /// Why the minimization stopped.
         termination: Termination,
+        /// Its iterations (force evaluations after the initial one).
         iterations: u64,
+        /// Its final max_i |F_i| (projected for AQRD; E/d).
         max_force: f64,
+        /// The force tolerance it had to reach (`[minimizer] ftol`; E/d).
         ftol: f64,
     },
     /// A step's result violates an invariant of docs/physics.md §12 even after it was redone with
     /// plain FIRE (energy gained beyond the work done, or a saddle accepted).
     #[error("invariant violated during {stage} (step {step}): {what}")]
     Invariant {
+        /// What was being relaxed, e.g. "the quench to the initial state", "a driving step".
         stage: String,
+        /// The step of the schedule (from 1; 0 for the quench and the initial relaxation).
         step: usize,
+        /// Which invariant, with its numbers.
         what: String,
     },
     /// A linear-response solve did not reach its tolerance.
     #[error("linear response ({what}) did not converge: residual {residual:.3e} after {iterations} CG iterations")]
     LinearResponse {
+        /// The solve, e.g. "μ_AQS", "μ_AQRD".
         what: String,
+        /// CG (and MINRES) iterations spent.
         iterations: usize,
+        /// The smallest relative residual ‖r‖/‖b‖ reached.
         residual: f64,
     },
     /// Inconsistent input discovered while simulating (e.g. an --initial file of the wrong size).

@@ -23,10 +23,15 @@ use std::sync::atomic::AtomicBool;
 /// State variables of one configuration.
 #[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
 pub struct StateSummary {
+    /// U/N (E).
     pub energy_per_particle: f64,
+    /// Pressure p (§6; E/d²).
     pub pressure: f64,
+    /// Shear stress σ (§6; E/d²), whatever the protocol.
     pub shear_stress: f64,
+    /// Number of contacts (pairs with ε > 0).
     pub contacts: usize,
+    /// Number of rattlers (§2).
     pub rattlers: usize,
     /// max_i |F_i| of the configuration (full force, not projected).
     pub max_force: f64,
@@ -39,10 +44,12 @@ pub struct Curve {
     pub strain: Vec<f64>,
     /// σ (AQS) or σ̃ (AQRD).
     pub stress: Vec<f64>,
+    /// Energy U of the relaxed state (E).
     pub energy: Vec<f64>,
     /// Work done by the drive in each step, W = U(affine state) − U(previous step) (0 in row 0;
     /// docs/physics.md §12, `drive::step`).
     pub work: Vec<f64>,
+    /// Force evaluations of each step's relaxation (clamped to u32).
     pub iterations: Vec<u32>,
 }
 
@@ -71,14 +78,19 @@ impl Curve {
 /// Everything a task measures (§9). Deterministic: equal inputs give bit-identical values.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct TaskResult {
+    /// The task that was run.
     pub task: Task,
+    /// Number of particles N.
     pub n: usize,
+    /// Box side L (d).
     pub box_l: f64,
+    /// Number of cycles T after the ramp.
     pub cycles: usize,
     /// K = A/Δ.
     pub steps_per_amplitude: usize,
     /// The amplitude in strain units: γmax (AQS) or γ̃max (AQRD).
     pub strain_amplitude: f64,
+    /// At the initial state (§4), before driving.
     pub initial: StateSummary,
     /// At the last snapshot (end of cycle T, +A).
     pub end: StateSummary,
@@ -168,8 +180,11 @@ impl TaskResult {
 /// explicit initial configuration (`memsweep run --initial`).
 #[derive(Default)]
 pub struct RunOptions<'a> {
+    /// Stops the task (as [`SimError::Interrupted`]) once set.
     pub stop: Option<&'a AtomicBool>,
+    /// Called after every driving step with (steps done, total steps).
     pub progress: Option<&'a dyn Fn(usize, usize)>,
+    /// A state to drive instead of the seed's quench (minimized first if max|F| ≥ ftol, §4).
     pub initial: Option<Packing>,
 }
 
@@ -563,12 +578,16 @@ fn finish(
 /// Estimated peak memory of one task ([`task_memory`]), in bytes.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct TaskMemory {
+    /// Packing, forces, FIRE state, neighbor and cell lists, field (≈ 1 KiB per particle).
     pub working_set: u64,
+    /// The T + 1 snapshots (24 B per particle each; 56 B with `[record] snapshots`).
     pub snapshots: u64,
+    /// The per-step curve (28 B per step).
     pub curve: u64,
 }
 
 impl TaskMemory {
+    /// The sum of the three (saturating).
     pub fn total(&self) -> u64 {
         self.working_set
             .saturating_add(self.snapshots)

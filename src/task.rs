@@ -29,6 +29,7 @@ pub const STEP_MULTIPLE_RTOL: f64 = 1e-9;
 const MAX_STEPS_PER_AMPLITUDE: f64 = 1e8;
 
 impl Protocol {
+    /// The lowercase name, "aqs" or "aqrd" (also its `Display`).
     pub fn name(self) -> &'static str {
         match self {
             Protocol::Aqs => "aqs",
@@ -36,6 +37,7 @@ impl Protocol {
         }
     }
 
+    /// The protocol of a name, case-insensitive ("aqs", "aqrd"); None for any other.
     pub fn parse(s: &str) -> Option<Protocol> {
         match s.to_ascii_lowercase().as_str() {
             "aqs" => Some(Protocol::Aqs),
@@ -127,6 +129,7 @@ fn whole_steps(amplitude: f64, step: f64) -> Result<usize, String> {
 pub struct Task {
     /// Stable id within its job (expansion order, see `sweep::job`).
     pub id: u64,
+    /// The driving protocol.
     pub protocol: Protocol,
     /// Correlation length ξ (AQRD only).
     pub xi: Option<f64>,

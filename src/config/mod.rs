@@ -55,18 +55,25 @@ pub const MAX_PARTICLES: usize = 4_000_000;
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
 #[serde(deny_unknown_fields)]
 pub struct Config {
+    /// `[system]`: N, φ and the potential exponent (§1–§2).
     #[serde(default)]
     pub system: System,
+    /// `[neighbors]`: the Verlet list.
     #[serde(default)]
     pub neighbors: Neighbors,
+    /// `[minimizer]`: FIRE 2.0, the convergence criterion and the step definition (§5, §12).
     #[serde(default)]
     pub minimizer: Minimizer,
+    /// `[quench]`: the minimization to the initial state (§4).
     #[serde(default)]
     pub quench: Quench,
+    /// `[drive]`: step sizes, cycles and the field grid (§6–§8).
     #[serde(default)]
     pub drive: Drive,
+    /// `[moduli]`: the linear-response moduli (§9).
     #[serde(default)]
     pub moduli: Moduli,
+    /// `[record]`: what a task stores besides its summaries.
     #[serde(default)]
     pub record: Record,
 }

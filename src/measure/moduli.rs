@@ -79,7 +79,9 @@ pub fn pattern_variance_aqs(p: &Packing, contacts: &[Contact]) -> f64 {
 /// Linear-response results at one configuration.
 #[derive(Debug, Clone, Copy, PartialEq, Default, serde::Serialize, serde::Deserialize)]
 pub struct LinearResponse {
+    /// Affine (Born) shear modulus μ_Born = U_γγ/L² (E/d²).
     pub mu_born: f64,
+    /// Shear modulus μ_AQS, non-affine relaxation included (E/d²).
     pub mu_aqs: f64,
     /// μ_AQRD of the pattern (NaN without pattern).
     pub mu_aqrd: f64,
@@ -89,8 +91,11 @@ pub struct LinearResponse {
     pub pattern_variance: f64,
     /// 𝔉^AQS.
     pub pattern_variance_aqs: f64,
+    /// Number of contacts of the configuration.
     pub contacts: usize,
+    /// Number of rattlers (§2), left out of the Hessian.
     pub rattlers: usize,
+    /// Iterations of all solves (CG, plus MINRES where CG fell short).
     pub cg_iterations: usize,
 }
 
@@ -112,7 +117,9 @@ impl LinearResponse {
 /// Options of the CG solves.
 #[derive(Debug, Clone, Copy)]
 pub struct SolveOptions {
+    /// CG stops when ‖r‖ ≤ rtol ‖b‖.
     pub rtol: f64,
+    /// Iteration budget of each solve.
     pub max_iterations: usize,
 }
 

@@ -40,11 +40,17 @@ impl Evaluation {
 /// One contact (ε > 0) of a configuration, with its real separation d = r_j − r_i.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Contact {
+    /// Index of the first particle (i ≤ j).
     pub i: usize,
+    /// Index of the second particle (j = i only for a periodic self-image in a tiny box).
     pub j: usize,
+    /// x component of d = r_j − r_i, Lees-Edwards image (d).
     pub dx: f64,
+    /// y component of d (d).
     pub dy: f64,
+    /// Distance r = |d| (d).
     pub r: f64,
+    /// Contact distance σ = ρᵢ + ρⱼ (d).
     pub sigma: f64,
 }
 
@@ -58,7 +64,9 @@ impl Contact {
 /// The potential plus its neighbor list.
 #[derive(Debug, Clone)]
 pub struct ForceField {
+    /// The pair law (α, §2).
     pub potential: Potential,
+    /// The Verlet list the forces are evaluated over, rebuilt when needed.
     pub list: NeighborList,
     evaluations: u64,
     scratch: Scratch,
@@ -74,6 +82,7 @@ struct Scratch {
 }
 
 impl ForceField {
+    /// A force field of `potential` with an empty Verlet list of the given skin (d).
     pub fn new(potential: Potential, skin: f64) -> ForceField {
         ForceField {
             potential,

@@ -35,6 +35,7 @@ use std::path::{Path, PathBuf};
 
 /// The quick demo job and its config, embedded so `memsweep sweep` works without files.
 pub const QUICK_JOB: &str = include_str!("../../jobs/quick.toml");
+/// How messages and provenance name the embedded quick job.
 pub const QUICK_JOB_SOURCE: &str = "jobs/quick.toml (embedded)";
 /// Configs the embedded job may name, by the path written in it.
 pub const EMBEDDED_CONFIGS: &[(&str, &str)] = &[
@@ -57,13 +58,17 @@ pub const MAX_TOTAL_STEPS: u128 = 10_000_000_000_000;
 /// Relative tolerance for duplicate amplitudes / ξ values.
 const DUPLICATE_RTOL: f64 = 1e-12;
 
+/// `[seeds]`: the seed indices `first..first + count`, one task per seed for every combination.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Seeds {
+    /// The first seed index.
     pub first: u64,
+    /// Number of seeds (≥ 1; first + count ≤ 2^48).
     pub count: u64,
 }
 
+/// `[aqs]`: the AQS amplitudes.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct AqsSpec {
@@ -71,19 +76,26 @@ pub struct AqsSpec {
     pub amplitudes: Vec<f64>,
 }
 
+/// One entry of `[aqrd] exclude`: amplitudes left out at one ξ.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Exclusion {
+    /// The ξ it applies to (one of `[aqrd] xi`).
     pub xi: f64,
+    /// The ũmax/L values left out at that ξ (each one of `[aqrd] amplitudes`).
     pub amplitudes: Vec<f64>,
 }
 
+/// `[aqrd]`: the AQRD correlation lengths and amplitudes, every ξ with every amplitude but the
+/// excluded ones.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct AqrdSpec {
+    /// Correlation lengths ξ (d).
     pub xi: Vec<f64>,
     /// ũmax/L values.
     pub amplitudes: Vec<f64>,
+    /// (ξ, amplitude) combinations left out.
     #[serde(default)]
     pub exclude: Vec<Exclusion>,
 }
@@ -92,16 +104,24 @@ pub struct AqrdSpec {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Job {
+    /// The job's name (default: the file stem).
     #[serde(default)]
     pub name: Option<String>,
+    /// The config: a path relative to the job file, or the name of a preset
+    /// ([`crate::config::PRESETS`]).
     pub config: String,
+    /// Base of the random streams (§10; default 0).
     #[serde(default)]
     pub job_seed: u64,
+    /// Overrides `[drive] cycles` of the config.
     #[serde(default)]
     pub cycles: Option<usize>,
+    /// The seed indices.
     pub seeds: Seeds,
+    /// The AQS tasks, if any.
     #[serde(default)]
     pub aqs: Option<AqsSpec>,
+    /// The AQRD tasks, if any.
     #[serde(default)]
     pub aqrd: Option<AqrdSpec>,
 }
@@ -117,13 +137,17 @@ pub fn load_job(job: Option<&Path>) -> Result<LoadedJob, InputError> {
 /// A validated job with its effective config and task list.
 #[derive(Debug, Clone)]
 pub struct LoadedJob {
+    /// The job as parsed.
     pub job: Job,
+    /// The job's name: its `name`, else the file stem ("quick" for the embedded job).
     pub name: String,
     /// Where the job came from (path or "embedded").
     pub source: String,
+    /// The job file's text, recorded as provenance.
     pub job_text: String,
     /// The effective config (with the job's `cycles` applied).
     pub config: Config,
+    /// Where the config came from (its path, or the preset's or embedded file's name).
     pub config_source: String,
     /// The tasks in id order; each one's K follows from it and the config ([`LoadedJob::k`]).
     pub tasks: Vec<Task>,

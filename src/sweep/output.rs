@@ -17,12 +17,16 @@ use std::path::{Path, PathBuf};
 /// Why the output could not be decided on, created, grown or put in place.
 #[derive(Debug, thiserror::Error)]
 pub enum OutputError {
+    /// A user input error: the output cannot be resumed, has no room, or appeared meanwhile.
     #[error("{0}")]
     Input(#[from] InputError),
+    /// The existing file could not be read or updated, or the grown one written.
     #[error("{0}")]
     Store(#[from] StoreError),
+    /// The writer lock could not be extended to the grown file.
     #[error("{0}")]
     Lock(#[from] LockError),
+    /// A file could not be moved aside or into place.
     #[error("{0}")]
     Other(String),
 }
@@ -39,8 +43,11 @@ pub struct Policy {
 /// Decision of rank 0 about the output file (broadcast to the other ranks as its `u8` value).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Action {
+    /// Create a new file (after moving an old one aside with `--force`).
     Create = 0,
+    /// Resume the file of this job: run its unfinished rows.
     Resume = 1,
+    /// Rank 0 could not decide (its error says why): every rank stops.
     Refuse = 2,
     /// The file holds a smaller job under the same config: grow it (`store::grow`).
     Grow = 3,
@@ -48,7 +55,9 @@ pub enum Action {
 
 /// Rank 0's decision and, for a growth, the damaged rows not to carry over (rerun instead).
 pub struct Decision {
+    /// What to do with the output.
     pub action: Action,
+    /// Rows of the old file not carried over by a growth (damaged, to rerun); empty otherwise.
     pub skip: HashSet<usize>,
 }
 

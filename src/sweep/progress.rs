@@ -42,6 +42,8 @@ pub fn stamped(msg: &str, tty: bool, now: SystemTime) -> String {
         .join("\n")
 }
 
+/// The progress display of rank 0 (module doc): a bar on a terminal, log lines otherwise,
+/// nothing when quiet.
 pub struct Progress {
     bar: Option<ProgressBar>,
     log: bool,
@@ -154,6 +156,7 @@ impl Progress {
         }
     }
 
+    /// Ends the display: clears the bar (on a terminal; log lines need no ending).
     pub fn finish(&self) {
         if let Some(b) = &self.bar {
             b.finish_and_clear();

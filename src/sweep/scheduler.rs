@@ -92,6 +92,7 @@ impl Waiter {
 /// How one task ended, as reported to the master.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub enum Outcome {
+    /// The task finished and its result is stored.
     Done,
     /// The task failed (its error is recorded in the file); the sweep goes on.
     Failed(String),
@@ -109,8 +110,11 @@ pub enum Outcome {
 /// A worker's report.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Report {
+    /// The task's row in the file.
     pub row: usize,
+    /// How it ended.
     pub outcome: Outcome,
+    /// Wall time of its computation, in seconds (0 for a task handed back unstarted).
     pub wall_seconds: f64,
 }
 
@@ -123,7 +127,9 @@ struct Assignment {
 /// The pure part of a task: runs on any thread. `check` is called regularly (every step) on the
 /// computing thread; `abort` set means stop as soon as possible.
 pub trait Compute: Sync + Send {
+    /// What a computed task hands to [`Store::store`].
     type Output: Send + 'static;
+    /// Computes the task of `row`, calling `check` regularly; stops early once `abort` is set.
     fn compute(&self, row: usize, abort: &AtomicBool, check: &dyn Fn()) -> Self::Output;
 }
 
@@ -161,14 +167,19 @@ pub struct MasterOptions<'a> {
 /// The master's tally.
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct Tally {
+    /// Tasks finished and stored.
     pub done: usize,
+    /// Tasks that failed (their error recorded).
     pub failed: usize,
+    /// Tasks stopped by a stop request (left unfinished).
     pub interrupted: usize,
     /// Rows never handed out (left in the queue by a stop).
     pub not_started: usize,
+    /// The error of a rank that could not store a result (the latest), which stops the sweep.
     pub fatal: Option<String>,
     /// The fatal error was a full disk.
     pub no_space: bool,
+    /// The sweep stopped on a stop request (not on a fatal error).
     pub stopped_by_request: bool,
 }
 
