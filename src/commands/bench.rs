@@ -51,6 +51,9 @@ pub struct BenchArgs {
 /// Arguments of the internal `memsweep bench-scheduler` (run under mpirun by `bench`).
 #[derive(Debug, Clone, clap::Args)]
 pub struct BenchSchedulerArgs {
+    // Trivial tasks the master hands out. No doc comment: clap would print it in
+    // `memsweep bench-scheduler --help`.
+    #[allow(missing_docs)]
     #[arg(long, default_value_t = 20000)]
     pub tasks: usize,
 }
@@ -63,18 +66,30 @@ pub fn cli(args: &BenchArgs) -> Result<(), CommandError> {
 /// The measured figures.
 #[derive(Debug, Clone, serde::Serialize)]
 pub struct BenchReport {
+    /// The git commit the binary was built from ([`crate::GIT_COMMIT`]).
     pub commit: String,
+    /// Particles N of the standard state.
     pub n: usize,
+    /// Force tolerance of the minimizations.
     pub ftol: f64,
+    /// Quasistatic steps per protocol and step definition.
     pub steps: usize,
+    /// One force + energy + virial evaluation in the first definition's AQS steps, in ns per
+    /// particle (neighbor-list rebuilds amortized in).
     pub ns_per_particle_force: f64,
+    /// The same on the inherent state with the neighbor list built once, in ns per particle.
     pub ns_per_particle_force_static: f64,
     /// One entry per step definition timed, in the order run.
     pub definitions: Vec<DefinitionBench>,
+    /// Seconds for the exact moduli (μ_AQS, μ_AQRD, κ, 𝔉) of the inherent state by CG.
     pub seconds_exact_moduli: f64,
+    /// CG iterations of those moduli.
     pub cg_iterations_moduli: usize,
+    /// Trivial tasks the master hands out per second.
     pub scheduler_tasks_per_second: f64,
+    /// Ranks of that measurement: 2 under `mpirun`, else 1 (the local worker thread).
     pub scheduler_ranks: usize,
+    /// Seconds to quench the standard state.
     pub quench_seconds: f64,
 }
 
@@ -83,15 +98,20 @@ pub struct BenchReport {
 pub struct DefinitionBench {
     /// `branch` or `fire`.
     pub relaxation: String,
+    /// Whether the invariants of every step (docs/physics.md §12) were checked.
     pub check_invariants: bool,
+    /// The max|F| below which an event's relaxation switched to the Newton polish (0: none).
     pub polish_below: f64,
+    /// The AQS steps.
     pub aqs: ProtocolBench,
+    /// The AQRD steps.
     pub aqrd: ProtocolBench,
 }
 
 /// A timed run of quasistatic steps of one protocol.
 #[derive(Debug, Clone, serde::Serialize)]
 pub struct ProtocolBench {
+    /// Wall time per step, in ms.
     pub ms_per_step: f64,
     /// Force evaluations per step (FIRE iterations, corrector and polish evaluations).
     pub evaluations_per_step: f64,
@@ -100,8 +120,11 @@ pub struct ProtocolBench {
     /// Steps accepted from the continued branch, of them followed in sub-steps, and events
     /// (`branch`); events redone by plain FIRE.
     pub steps_continued: u64,
+    /// Continued steps followed in sub-steps.
     pub steps_substepped: u64,
+    /// Events: steps where the branch ended (`branch`).
     pub events: u64,
+    /// Events redone by plain FIRE.
     pub steps_redone: u64,
     /// LDLᵀ factorizations (minimum checks, corrector, polish).
     pub factorizations: u64,

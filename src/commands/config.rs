@@ -8,10 +8,12 @@ use crate::error::InputError;
 /// Arguments of `memsweep config`.
 #[derive(Debug, Clone, clap::Args)]
 pub struct ConfigArgs {
+    /// `show NAME` or `list`.
     #[command(subcommand)]
     pub action: ConfigAction,
 }
 
+/// What `memsweep config` does.
 #[derive(Debug, Clone, clap::Subcommand)]
 pub enum ConfigAction {
     /// Print a preset with its comments (paper, small): a start for a config of your own.

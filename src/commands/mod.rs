@@ -24,10 +24,14 @@ pub const EXIT_INTERRUPTED: i32 = 3;
 /// What a command can fail with.
 #[derive(Debug, thiserror::Error)]
 pub enum CommandError {
+    /// Bad input (a file, key, range or argument): exit code 2.
     #[error("{0}")]
     Input(#[from] InputError),
+    /// A store error: exit code 2 for a damaged or unwritable file, 3 for a full disk, else 1.
     #[error("{0}")]
     Store(#[from] StoreError),
+    /// A task that could not produce a result: exit code 2 for bad input, 3 for an interrupted
+    /// run, else 1.
     #[error("{0}")]
     Sim(#[from] SimError),
     /// Stopped by a signal; the message says how to resume.
@@ -36,6 +40,7 @@ pub enum CommandError {
     /// Stopped by a full disk (the message names the device and how to resume): exit code 3.
     #[error("{0}")]
     NoSpace(String),
+    /// Anything else: exit code 1.
     #[error("{0}")]
     Other(String),
     /// An error another process (rank 0 of the MPI job) reports: exit with this code, silently.
@@ -82,6 +87,8 @@ impl From<crate::sweep::output::OutputError> for CommandError {
 }
 
 impl CommandError {
+    /// The process's exit code: [`EXIT_INPUT`] for bad input, [`EXIT_INTERRUPTED`] for a signal
+    /// or a full disk, the reported code for [`CommandError::Reported`], else 1.
     pub fn exit_code(&self) -> i32 {
         match self {
             CommandError::Input(_) => EXIT_INPUT,

@@ -47,7 +47,9 @@ pub const RECORDED_US_PER_PARTICLE_AQRD_STEP_BRANCH: f64 = 5.42;
 /// Cost of one quasistatic step at a job's N, per protocol, in milliseconds.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct StepCost {
+    /// One AQS step, in ms.
     pub aqs_ms: f64,
+    /// One AQRD step, in ms.
     pub aqrd_ms: f64,
 }
 
@@ -87,26 +89,41 @@ fn recorded_us(relaxation: Relaxation) -> (f64, f64) {
 
 /// Every number `plan` prints, and the text.
 pub struct PlanReport {
+    /// The job's name.
     pub job: String,
+    /// Where the job was read from.
     pub source: String,
+    /// Tasks of the job.
     pub tasks: usize,
+    /// Of them AQS (the others are AQRD).
     pub tasks_aqs: usize,
+    /// Particles N.
     pub n: usize,
+    /// Cycles T.
     pub cycles: usize,
+    /// Σ quasistatic steps over the tasks.
     pub steps: u64,
     /// The most steps of a task.
     pub longest_task_steps: u64,
     /// The longest estimated time of a task, in hours on one core.
     pub longest_task_hours: f64,
+    /// The estimate: Σ over tasks of steps × cost per step, in hours on one core.
     pub core_hours: f64,
     /// Mean cost of a step per protocol (0 for a protocol without tasks).
     pub cost: StepCost,
+    /// Where the costs come from (recorded, measured here, calibrated on a file), in words.
     pub cost_source: String,
+    /// What the estimate includes besides the steps.
     pub core_hours_note: String,
+    /// Size of the sweep file, in bytes.
     pub output_bytes: u64,
+    /// Lower bound of the largest task's peak memory, in bytes.
     pub memory_per_task_bytes: u64,
+    /// `MemAvailable` of this machine, in bytes (None where unknown).
     pub memory_available_bytes: Option<u64>,
+    /// The job's physics warnings, as text.
     pub warnings: Vec<String>,
+    /// The plan as printed without `--json`.
     pub text: String,
 }
 

@@ -20,7 +20,11 @@ use std::time::Instant;
 /// The protocol as the command line names it.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
 pub enum ProtocolArg {
+    // `aqs`: global shear. `aqrd`: random displacement field. No doc comments: clap would print
+    // them as a list of possible values in `memsweep run --help`.
+    #[allow(missing_docs)]
     Aqs,
+    #[allow(missing_docs)]
     Aqrd,
 }
 

@@ -32,9 +32,13 @@ use std::path::{Path, PathBuf};
 /// Counts per status.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
 pub struct Counts {
+    /// Rows with status `pending`.
     pub pending: usize,
+    /// Rows with status `running`.
     pub running: usize,
+    /// Rows with status `done`.
     pub done: usize,
+    /// Rows with status `failed`.
     pub failed: usize,
     /// How the done tasks' steps were relaxed (Σ over them).
     pub steps: StepTotals,
@@ -44,9 +48,13 @@ pub struct Counts {
 /// `factorizations` (docs/physics.md §12).
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
 pub struct StepTotals {
+    /// Σ `summary/steps_continued`: steps accepted on the continued branch.
     pub continued: u64,
+    /// Σ `summary/events`: steps where the branch ended.
     pub events: u64,
+    /// Σ `summary/steps_redone`: events redone by plain FIRE.
     pub redone: u64,
+    /// Σ `summary/factorizations`: LDLᵀ factorizations.
     pub factorizations: u64,
 }
 
@@ -68,6 +76,7 @@ impl Counts {
             Status::Failed => self.failed += 1,
         }
     }
+    /// Rows of any status.
     pub fn total(&self) -> usize {
         self.pending + self.running + self.done + self.failed
     }
@@ -76,10 +85,13 @@ impl Counts {
 /// A failed task.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Failure {
+    /// The task's id.
     pub id: u64,
     /// Its label in logs (`Task::label`).
     pub label: String,
+    /// The attempt that failed (1 for the first run; the `attempts` column).
     pub attempt: u32,
+    /// The error it failed with.
     pub error: String,
 }
 
@@ -90,6 +102,7 @@ pub struct Writer {
     pub holder: String,
     /// Whether that process runs (on this host); false: a stale lock.
     pub running: bool,
+    /// The lock file (`store::lock::lock_path`).
     pub lock_file: PathBuf,
 }
 
@@ -97,17 +110,23 @@ pub struct Writer {
 pub struct StatusReport {
     /// The file, as given.
     pub path: PathBuf,
+    /// The file's provenance.
     pub provenance: crate::store::Provenance,
+    /// Counts over all rows.
     pub total: Counts,
     /// (protocol, ξ as text) → counts.
     pub groups: BTreeMap<(Protocol, String), Counts>,
+    /// The failed tasks, in row order.
     pub failures: Vec<Failure>,
     /// Rows that do not match their checksums.
     pub damaged: Vec<Damage>,
     /// Σ wall seconds of the done tasks / 3600.
     pub finished_core_hours: f64,
+    /// The writer named by the lock file, if there is one.
     pub writer: Option<Writer>,
+    /// Temporary files left beside the file by its writers.
     pub partial_files: Vec<crate::store::lock::Orphan>,
+    /// The report as printed without `--json`.
     pub text: String,
 }
 

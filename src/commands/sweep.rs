@@ -108,10 +108,16 @@ pub fn default_output(job: &LoadedJob) -> Result<PathBuf, InputError> {
 /// What a finished (or stopped) sweep did.
 #[derive(Debug, Clone, Default)]
 pub struct SweepSummary {
+    /// Rows of the output file.
     pub rows: usize,
+    /// Tasks done by this run (counted on rank 0; 0 on the other ranks, as below).
     pub done_now: usize,
+    /// Tasks failed in this run.
     pub failed_now: usize,
+    /// Rows finished before this run and not run again: done, or failed without
+    /// `--retry-failed`.
     pub finished_before: usize,
+    /// Tasks left unfinished: abandoned on a stop request or never handed out.
     pub remaining: usize,
 }
 

@@ -62,7 +62,9 @@ const SAME_STATE_RTOL: f64 = 1e-9;
 /// The group of a row: (protocol, ξ, amplitude). AQS groups have `xi = None`.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct GroupKey {
+    /// The protocol of the group's rows.
     pub protocol: Protocol,
+    /// Correlation length ξ (None for AQS).
     pub xi: Option<f64>,
     /// γmax (AQS) or ũmax/L (AQRD).
     pub amplitude: f64,
@@ -98,25 +100,42 @@ impl GroupKey {
 /// The per-task quantities averaged over seeds (§9). AQRD rows hold the tilde quantities.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
 pub enum Quantity {
+    /// σmax = ½[σ(+A) − σ(−A)] of the last cycle (σ̃max for AQRD).
     SigmaMax,
+    /// γ₀ = ½(γ_d − γ_u) from the loop-centre crossings γ_d, γ_u of the last cycle (γ̃₀ for AQRD).
     Gamma0,
+    /// The loop area I = ∮σ dγ of the last cycle (Ĩ for AQRD).
     LoopArea,
+    /// μ₀: the modulus of the task's protocol (μ_AQS or μ_AQRD) at the initial state.
     Mu0,
+    /// μ₀_AQS: μ_AQS of the initial state.
     Mu0Aqs,
+    /// The task's own μ₀_AQRD/μ₀_AQS (AQRD only; the sweep's κ₀(ξ) is [`XiSummary::kappa0`]).
     Kappa0,
+    /// 𝔉₀: the pattern variance of the task's pattern at the initial state (AQS: the affine one).
     PatternVariance0,
+    /// 𝔉₀^AQS: the pattern variance of the centred affine pattern at the initial state.
     PatternVariance0Aqs,
+    /// μ(end): the modulus of the task's protocol at the last snapshot.
     MuEnd,
+    /// κ(end) = μ_AQRD/μ_AQS at the last snapshot (AQRD only).
     KappaEnd,
+    /// 𝔉(end): the pattern variance of the task's pattern at the last snapshot.
     PatternVarianceEnd,
+    /// 𝔉(end)/𝔉₀^AQS of one task.
     PatternRatioEnd,
+    /// Stress drops in the last cycle.
     StressDrops,
+    /// 1 if the packing ends in a limit cycle, else 0: its seed mean is the locked fraction.
     Locked,
+    /// t*: the cycle from which the snapshots repeat with the final period (NaN if not locked).
     LockCycle,
+    /// λ: the decay rate per cycle of MSD(t, t−1) ≈ A e^(−λt) ([`msd_decay_rate`]).
     MsdDecay,
 }
 
 impl Quantity {
+    /// Every quantity, in the order of [`Group::values`].
     pub const ALL: [Quantity; 16] = [
         Quantity::SigmaMax,
         Quantity::Gamma0,
@@ -206,6 +225,7 @@ impl Quantity {
 /// One (protocol, ξ, amplitude) group.
 #[derive(Debug, Clone)]
 pub struct Group {
+    /// The group's (protocol, ξ, amplitude).
     pub key: GroupKey,
     /// Done rows, ordered by seed.
     pub rows: Vec<usize>,
@@ -217,8 +237,11 @@ pub struct Group {
     /// (on the branch), `summary/events` (where it ended), `summary/steps_redone` (events whose
     /// result broke an invariant, redone by plain FIRE), `summary/factorizations`.
     pub steps_continued: u64,
+    /// Σ `summary/events` of the done rows.
     pub events: u64,
+    /// Σ `summary/steps_redone` of the done rows.
     pub steps_redone: u64,
+    /// Σ `summary/factorizations` of the done rows.
     pub factorizations: u64,
     /// Steps per amplitude K.
     pub k: usize,
@@ -254,10 +277,15 @@ pub struct Group {
 /// Rows by status.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
 pub struct RowCounts {
+    /// Rows of any status.
     pub total: usize,
+    /// Rows with status `pending`.
     pub pending: usize,
+    /// Rows with status `running`.
     pub running: usize,
+    /// Rows with status `done`.
     pub done: usize,
+    /// Rows with status `failed`.
     pub failed: usize,
 }
 
@@ -276,6 +304,7 @@ impl RowCounts {
 }
 
 impl Group {
+    /// The seed estimate of `q`.
     pub fn get(&self, q: Quantity) -> Estimate {
         self.values[Quantity::ALL.iter().position(|&x| x == q).expect("in ALL")]
     }
@@ -293,6 +322,7 @@ impl Group {
 /// κ₀ and 𝔉₀/𝔉₀^AQS at one ξ.
 #[derive(Debug, Clone)]
 pub struct XiSummary {
+    /// Correlation length ξ.
     pub xi: f64,
     /// Seeds with a done AQRD row at this ξ.
     pub seeds: Vec<u64>,
@@ -308,14 +338,17 @@ pub struct XiSummary {
 /// One row of the conversion table ũmax/L → ũmax → γ̃max → √κ₀·γ̃max (§11).
 #[derive(Debug, Clone, Copy)]
 pub struct ConversionRow {
+    /// Correlation length ξ.
     pub xi: f64,
     /// ũmax/L.
     pub amplitude: f64,
     /// ũmax = (ũmax/L)·L.
     pub u_max: f64,
+    /// Box side L of the group.
     pub box_l: f64,
     /// γ̃max = (ũmax/L)/√(N/3).
     pub gamma_tilde_max: f64,
+    /// κ₀(ξ) with its bootstrap interval.
     pub kappa0: Interval,
     /// √κ₀·γ̃max.
     pub effective_strain: Interval,
@@ -326,23 +359,34 @@ pub struct ConversionRow {
 /// The whole report.
 #[derive(Debug, Clone)]
 pub struct Report {
+    /// The sweep file.
     pub path: PathBuf,
+    /// The file's provenance.
     pub provenance: Provenance,
+    /// Particles N.
     pub n: usize,
+    /// Cycles T.
     pub cycles: usize,
+    /// Whether the file holds the stress-strain curves.
     pub record_curve: bool,
     /// Rows of the file by status.
     pub rows: RowCounts,
+    /// Every group of the file, done rows or not, in [`GroupKey::order`].
     pub groups: Vec<Group>,
+    /// One summary per ξ of the file's AQRD groups, ascending.
     pub xis: Vec<XiSummary>,
+    /// κ₀ = A ξ^β (None with fewer than two ξ of positive κ₀).
     pub kappa0_fit: Option<PowerLaw>,
+    /// 𝔉₀/𝔉₀^AQS = A ξ^β (None with fewer than two ξ of positive ratio).
     pub pattern0_fit: Option<PowerLaw>,
+    /// The conversion table, one row per AQRD group.
     pub conversion: Vec<ConversionRow>,
     /// Consistency warnings found while aggregating.
     pub notes: Vec<String>,
 }
 
 impl Report {
+    /// The summary of `xi` (None if no AQRD group has that ξ).
     pub fn xi(&self, xi: f64) -> Option<&XiSummary> {
         self.xis.iter().find(|x| x.xi.to_bits() == xi.to_bits())
     }
@@ -755,6 +799,7 @@ pub struct LoopAverage {
 /// All cycles 1..T of one seed (a group's lowest), raw stress.
 #[derive(Debug, Clone)]
 pub struct SeedCycles {
+    /// The seed.
     pub seed: u64,
     /// Per cycle t = 1..T, the path (strain, stress).
     pub paths: Vec<(Vec<f64>, Vec<f64>)>,

@@ -39,13 +39,23 @@ pub use aggregate::Report;
 pub enum ReportError {
     /// The input cannot be reported on (no finished rows, …): a user error, exit code 2.
     #[error("{path}: {message}")]
-    Input { path: String, message: String },
+    Input {
+        /// The sweep file.
+        path: String,
+        /// Why it cannot be reported on.
+        message: String,
+    },
     /// The store could not be read.
     #[error("{0}")]
     Store(#[from] crate::store::StoreError),
     /// An output file could not be written.
     #[error("{path}: cannot be written: {message}")]
-    Output { path: String, message: String },
+    Output {
+        /// The file or directory that could not be written.
+        path: String,
+        /// Why.
+        message: String,
+    },
 }
 
 /// What [`write_report`] produced.

@@ -42,14 +42,19 @@ const LOOP_AMPLITUDES: usize = 4;
 /// Log bins of the stress-drop histogram.
 const DROP_BINS: usize = 12;
 
+/// File of figure 1, the loops (its SVG beside it).
 pub const FIG_LOOPS: &str = "fig1_loops.png";
+/// File of figure 2, 𝔉 and κ versus the effective strain, κ₀(ξ) and 𝔉₀(ξ)/𝔉₀^AQS.
 pub const FIG_PATTERN: &str = "fig2_pattern_kappa.png";
+/// File of figure 3, the rescaled loop measures versus the effective strain.
 pub const FIG_RESCALED: &str = "fig3_rescaled.png";
+/// File of figure 4, MSD(t, t−1) and the stress-drop sizes.
 pub const FIG_MSD: &str = "fig4_msd_drops.png";
 
 /// What [`write_figures`] wrote.
 #[derive(Debug, Clone, Default)]
 pub struct Figures {
+    /// The PNG files, one per figure, in order (each with its SVG beside it).
     pub files: Vec<PathBuf>,
     /// (file name, caption) for the summary.
     pub captions: Vec<(String, String)>,

@@ -20,9 +20,13 @@ pub const BOOTSTRAP_SEED: u64 = 0x6d65_6d73_7765_6570;
 /// Bootstrap tables (part of the generator key).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum BootstrapTable {
+    /// κ₀(ξ) at one ξ.
     Kappa0 = 1,
+    /// 𝔉₀(ξ)/𝔉₀^AQS at one ξ.
     Pattern0 = 2,
+    /// The power-law fit of κ₀(ξ).
     Kappa0Fit = 3,
+    /// The power-law fit of 𝔉₀(ξ)/𝔉₀^AQS.
     Pattern0Fit = 4,
 }
 
@@ -31,6 +35,7 @@ pub enum BootstrapTable {
 pub struct Estimate {
     /// Seeds with a finite value.
     pub n: usize,
+    /// Mean of the finite values (NaN for n = 0).
     pub mean: f64,
     /// Sample standard deviation (n − 1 in the denominator; NaN for n < 2).
     pub std: f64,
@@ -39,6 +44,7 @@ pub struct Estimate {
 }
 
 impl Estimate {
+    /// No finite value: n = 0, the rest NaN.
     pub const EMPTY: Estimate = Estimate {
         n: 0,
         mean: f64::NAN,
@@ -72,10 +78,12 @@ impl Estimate {
         }
     }
 
+    /// Lower end of the 95 % interval, mean − ci95.
     pub fn low(&self) -> f64 {
         self.mean - self.ci95
     }
 
+    /// Upper end of the 95 % interval, mean + ci95.
     pub fn high(&self) -> f64 {
         self.mean + self.ci95
     }
@@ -102,18 +110,23 @@ pub fn t_quantile(df: usize) -> f64 {
 /// A point estimate with an interval (NaN bounds where it has none).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Interval {
+    /// The point estimate.
     pub value: f64,
+    /// Lower bound.
     pub low: f64,
+    /// Upper bound.
     pub high: f64,
 }
 
 impl Interval {
+    /// No estimate: all NaN.
     pub const NAN: Interval = Interval {
         value: f64::NAN,
         low: f64::NAN,
         high: f64::NAN,
     };
 
+    /// The exact value `v`: both bounds `v`.
     pub fn exact(v: f64) -> Interval {
         Interval {
             value: v,
@@ -128,7 +141,9 @@ impl Interval {
 pub struct RatioEstimate {
     /// Seeds used (each contributes one numerator/denominator pair).
     pub seeds: usize,
+    /// ⟨numerator⟩ over the seeds.
     pub numerator_mean: f64,
+    /// ⟨denominator⟩ over the seeds.
     pub denominator_mean: f64,
     /// ⟨numerator⟩/⟨denominator⟩ with the 2.5 % and 97.5 % bootstrap quantiles.
     pub ratio: Interval,
@@ -141,13 +156,16 @@ pub struct RatioEstimate {
 pub struct PowerLaw {
     /// Number of ξ in the fit.
     pub points: usize,
+    /// Exponent β, with the 2.5 % and 97.5 % bootstrap quantiles.
     pub beta: Interval,
+    /// Prefactor A, with the 2.5 % and 97.5 % bootstrap quantiles.
     pub prefactor: Interval,
     /// Resamples with at least two ξ (out of [`BOOTSTRAP_RESAMPLES`]).
     pub valid_resamples: usize,
 }
 
 impl PowerLaw {
+    /// The fitted A ξ^β at `xi` (point estimates of A and β).
     pub fn at(&self, xi: f64) -> f64 {
         self.prefactor.value * xi.powf(self.beta.value)
     }
@@ -185,6 +203,7 @@ pub struct Bootstrap {
 }
 
 impl Bootstrap {
+    /// The generator of `table` at `xi` (the power-law fits use ξ = 0).
     pub fn new(table: BootstrapTable, xi: f64) -> Bootstrap {
         let mut key = [0u8; 32];
         key[..8].copy_from_slice(&BOOTSTRAP_SEED.to_le_bytes());
@@ -359,7 +378,9 @@ pub(super) fn power_law(pairs: &PairsByXi, table: BootstrapTable) -> Option<Powe
 /// per sample the probability density count/(total · bin width) per bin.
 #[derive(Debug, Clone)]
 pub struct LogHistogram {
+    /// Bin edges, geometric (bins + 1).
     pub edges: Vec<f64>,
+    /// Per sample, the density per bin (all 0 for an empty sample).
     pub density: Vec<Vec<f64>>,
 }
 
