@@ -23,8 +23,11 @@ use rustfft::FftPlanner;
 /// Complex white noise on the M × M grid (row-major [a·M + b]).
 #[derive(Debug, Clone, PartialEq)]
 pub struct WhiteNoise {
+    /// The grid side M.
     pub m: usize,
+    /// Real parts g_re, M² values.
     pub re: Vec<f64>,
+    /// Imaginary parts g_im, M² values.
     pub im: Vec<f64>,
 }
 
@@ -125,7 +128,9 @@ pub fn interpolate(grid: &[f64], m: usize, box_l: f64, x: f64, y: f64) -> f64 {
 /// The driving pattern |c⟩ as columns, ⟨c|c⟩ = 1.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Pattern {
+    /// x components c_x,i, one per particle.
     pub cx: Vec<f64>,
+    /// y components c_y,i, one per particle.
     pub cy: Vec<f64>,
 }
 

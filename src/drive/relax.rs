@@ -53,14 +53,18 @@ pub enum Definition {
 /// by the last minimum's factor where `factor` (block-Jacobi otherwise).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct PolishOptions {
+    /// max|F| below which the polish starts (E/d; 0: no polish).
     pub below: f64,
+    /// The inexact-Newton forcing η (0: exact solves).
     pub forcing: f64,
+    /// Precondition the polish's CG with the last minimum's factor.
     pub factor: bool,
 }
 
 /// The options of a relaxer.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct RelaxOptions {
+    /// What a step is: the quasistatic branch or plain FIRE (§12).
     pub definition: Definition,
     /// The invariants of every state (docs/physics.md §12); always on under `branch`.
     pub check_invariants: bool,
@@ -108,10 +112,15 @@ pub struct StepCounts {
 /// The state of the driver one step works on: the packing (at x_a on entry), its force field,
 /// the mode, the affine state x_a of the step and its end position.
 pub struct StepState<'a> {
+    /// The packing, at x_a on entry and at the accepted state on return.
     pub packing: &'a mut Packing,
+    /// Its force field (the neighbor list it keeps).
     pub ff: &'a mut ForceField,
+    /// How the packing is driven.
     pub mode: &'a Mode,
+    /// The reduced positions of the affine state x_a.
     pub affine: &'a (Vec<f64>, Vec<f64>),
+    /// The schedule position the step ends at (in steps of Δ).
     pub position: i64,
 }
 
@@ -140,7 +149,9 @@ impl StepState<'_> {
 
 /// A candidate state of a step, before its checks, and how it was reached.
 pub struct Candidate {
+    /// The minimization's outcome at the candidate state.
     pub stats: FireStats,
+    /// How the state was reached.
     pub method: Method,
 }
 
@@ -183,14 +194,17 @@ impl Relaxer {
         self.options.check_invariants |= options.definition == Definition::Branch;
     }
 
+    /// The options it runs with.
     pub fn options(&self) -> &RelaxOptions {
         &self.options
     }
 
+    /// FIRE's parameters.
     pub fn fire_params(&self) -> &FireParams {
         self.fire.params()
     }
 
+    /// How the steps so far were accepted (continued, events, redone, sub-steps).
     pub fn counts(&self) -> &StepCounts {
         &self.counts
     }

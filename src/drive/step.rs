@@ -46,11 +46,18 @@ pub enum Mode {
     /// Global shear with strain step Δγ about the initial strain (0 for a seeded task; a given
     /// initial state may start sheared): position n is γ = offset + nΔγ.
     Aqs {
+        /// Δγ per step.
         strain_step: f64,
+        /// The strain at position 0.
         strain_offset: f64,
     },
     /// Random displacement along the pattern with absolute step Δũ (= displacement_step · L).
-    Aqrd { pattern: Pattern, step: f64 },
+    Aqrd {
+        /// The frozen pattern |c⟩ (⟨c|c⟩ = 1).
+        pattern: Pattern,
+        /// Δũ per step (d).
+        step: f64,
+    },
 }
 
 impl Mode {
@@ -102,6 +109,7 @@ pub struct StepRecord {
     pub strain: f64,
     /// σ (AQS) or σ̃ (AQRD).
     pub stress: f64,
+    /// Energy U of the accepted state (E).
     pub energy: f64,
     /// Work done by the drive in this step, W = U(affine state) − U(previous) (0 for the
     /// initial state; module doc).
@@ -112,7 +120,9 @@ pub struct StepRecord {
     pub hessian_products: u64,
     /// Residual max|F| (projected for AQRD).
     pub max_force: f64,
+    /// Contacts of the accepted state.
     pub contacts: usize,
+    /// How the state was reached.
     pub method: Method,
 }
 
@@ -142,8 +152,11 @@ macro_rules! state {
 /// A packing being driven.
 #[derive(Debug, Clone)]
 pub struct Driver {
+    /// The packing, at the last accepted state between steps.
     pub packing: Packing,
+    /// Its force field.
     pub ff: ForceField,
+    /// How it is driven.
     pub mode: Mode,
     relaxer: Relaxer,
     position: i64,

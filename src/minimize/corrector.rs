@@ -56,7 +56,9 @@ pub enum CorrectorStop {
 /// How a corrector attempt ended.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Correction {
+    /// Whether it reached max|F| < ftol.
     pub converged: bool,
+    /// Why it stopped.
     pub stop: CorrectorStop,
     /// Force evaluations made.
     pub evaluations: u64,

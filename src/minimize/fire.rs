@@ -25,21 +25,32 @@ use std::sync::atomic::{AtomicBool, Ordering};
 /// FIRE 2.0's parameters (docs/physics.md §5; `[minimizer]` in the config gives their defaults).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct FireParams {
+    /// Convergence: max_i |F_i| < ftol (E/d).
     pub ftol: f64,
+    /// Iteration budget of one minimization.
     pub max_iterations: u64,
+    /// Initial time step Δt₀.
     pub dt0: f64,
+    /// Largest time step Δt_max.
     pub dt_max: f64,
+    /// Smallest time step Δt_min.
     pub dt_min: f64,
+    /// N_delay: downhill steps before Δt may grow; iterations before an uphill step shrinks it.
     pub n_delay: u32,
+    /// f_inc: Δt growth factor.
     pub f_inc: f64,
+    /// f_dec: Δt reduction factor on an uphill step.
     pub f_dec: f64,
+    /// α₀: the initial (and reset) mixing.
     pub alpha0: f64,
+    /// f_α: α's reduction factor on a downhill step.
     pub f_alpha: f64,
 }
 
 /// The outcome of one minimization.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct FireStats {
+    /// Why it stopped.
     pub termination: Termination,
     /// Force evaluations after the initial one (0 if the start was already converged).
     pub iterations: u64,

@@ -22,8 +22,11 @@ pub use crate::error::Termination;
 /// without a constraint).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Residual {
+    /// max_i |F_i|² of the (projected) force ((E/d)²).
     pub fmax2: f64,
+    /// Energy, virial and contacts at the positions.
     pub evaluation: crate::model::Evaluation,
+    /// ⟨F|c⟩ of the full force (E/d; 0 without a constraint).
     pub force_along_pattern: f64,
 }
 

@@ -43,6 +43,7 @@ pub const REFACTOR_ABOVE: usize = 10;
 
 /// The result of a polish attempt.
 pub struct Polish {
+    /// Whether it reached max|F| < ftol.
     pub converged: bool,
     /// Whether any Newton step was accepted (otherwise `p` and the forces are as they came).
     pub moved: bool,
@@ -58,9 +59,14 @@ pub struct Polish {
 /// off), the CG budget of one Newton step and the lagged factor (`polish_factor`; `None`: plain
 /// CG).
 pub struct PolishRequest<'a> {
+    /// The force tolerance max|F| < ftol (E/d).
     pub ftol: f64,
+    /// The inexact-Newton forcing η (0: exact solves).
     pub forcing: f64,
+    /// CG iterations per Newton step.
     pub cg_max_iterations: usize,
+    /// The factor cache whose factor preconditions the CG (block-Jacobi without), renewed where
+    /// stale.
     pub cache: Option<&'a mut FactorCache>,
 }
 

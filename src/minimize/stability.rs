@@ -492,12 +492,4 @@ impl FactorCache {
             false
         }
     }
-
-    pub fn is_stale(&self) -> bool {
-        self.stale
-    }
-
-    pub fn mark_stale(&mut self) {
-        self.stale = true;
-    }
 }
