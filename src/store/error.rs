@@ -11,13 +11,28 @@ pub enum StoreError {
     /// The file is not what it must be (not HDF5, truncated, damaged, another job, not
     /// writable, …): exit code 2.
     #[error("{path}: {message}")]
-    Input { path: String, message: String },
+    Input {
+        /// The file, as shown.
+        path: String,
+        /// What is wrong with it, shown after the path.
+        message: String,
+    },
     /// A write found no space left on the device: resumable once there is room (exit code 3).
     #[error("{path}: {message}")]
-    NoSpace { path: String, message: String },
+    NoSpace {
+        /// The file being written.
+        path: String,
+        /// The device, what the write needed and what is free.
+        message: String,
+    },
     /// Another I/O or library error while reading or writing.
     #[error("{path}: HDF5 error: {message}")]
-    Io { path: String, message: String },
+    Io {
+        /// The file.
+        path: String,
+        /// The HDF5 error (for a write, after what was being written).
+        message: String,
+    },
 }
 
 pub(super) type Result<T> = std::result::Result<T, StoreError>;

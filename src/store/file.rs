@@ -23,9 +23,12 @@ pub type RawComm = mpi::ffi::MPI_Comm;
 
 /// An open sweep file.
 pub struct SweepFile {
+    /// The file's path.
     pub path: PathBuf,
     pub(super) file: File,
+    /// Where each task's rows live.
     pub layout: Layout,
+    /// The provenance root attributes.
     pub provenance: Provenance,
     pub(super) float_ds: Vec<Dataset>,
     pub(super) int_ds: Vec<Dataset>,

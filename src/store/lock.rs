@@ -119,7 +119,12 @@ fn lock_output_file(_file: &File) -> std::io::Result<bool> {
 pub enum LockError {
     /// Another live writer holds it; the message names it.
     #[error("{output}: {message}")]
-    Held { output: String, message: String },
+    Held {
+        /// The output, or the file [`WriterLock::hold`] was asked to lock.
+        output: String,
+        /// Who holds the lock, and what to do.
+        message: String,
+    },
     /// The sidecar cannot be created or locked (permissions, file system).
     #[error("{0}")]
     Io(String),
@@ -272,7 +277,9 @@ fn describe(record: &str) -> String {
 /// A leftover temporary file of an output.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct Orphan {
+    /// The temporary file.
     pub path: PathBuf,
+    /// The PID its name ends in: the process that created it.
     pub pid: u32,
     /// Its creator is a running process on this host.
     pub alive: bool,

@@ -12,6 +12,7 @@ use hdf5::types::FixedUnicode;
 /// A row whose stored digests do not match what it holds.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Damage {
+    /// The row's index in the file.
     pub row: usize,
     /// The task as its (possibly damaged) task columns say, e.g. "task 3 (AQS A=0.001 seed 0)".
     pub task: String,
@@ -57,6 +58,7 @@ fn task_label(t: &TaskRow) -> String {
 /// The whole task table, the checksum rows and the summary and per-cycle datasets of a file,
 /// read once for verifying or copying its rows.
 pub struct RowTable {
+    /// The task columns of every row.
     pub tasks: Vec<TaskRow>,
     /// [rows × P] row-major.
     sums: Vec<u64>,

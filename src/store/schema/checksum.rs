@@ -76,20 +76,33 @@ pub fn u32_bytes(v: &[u32]) -> Vec<u8> {
 /// The `/tasks` columns of one row, as stored: the `tasks` checksum part.
 #[derive(Debug, Clone, PartialEq)]
 pub struct TaskRow {
+    /// /tasks/id: the task's id, its index in the job's task list.
     pub id: u64,
+    /// /tasks/protocol: the protocol code ([`protocol_code`]).
     pub protocol: u8,
     /// As stored (NaN for AQS).
     pub xi: f64,
+    /// /tasks/amplitude: γmax (AQS) or ũmax/L (AQRD).
     pub amplitude: f64,
+    /// /tasks/seed: the seed index.
     pub seed: u64,
+    /// /tasks/job_seed: the job seed.
     pub job_seed: u64,
+    /// /tasks/steps_per_amplitude: K, the steps from 0 to the amplitude.
     pub k: u64,
+    /// /tasks/curve_offset: the first point of the row's curve in /curves.
     pub curve_offset: u64,
+    /// /tasks/curve_length: the points of the row's curve, 1 + K + 4KT (0 without curves).
     pub curve_length: u64,
+    /// /tasks/drop_offset: the first of the row's slots in /drops.
     pub drop_offset: u64,
+    /// /tasks/drop_capacity: the row's slots in /drops, 4K.
     pub drop_capacity: u64,
+    /// /tasks/status: the status code ([`Status`]).
     pub status: u8,
+    /// /tasks/attempts: how many times the task was started.
     pub attempts: u32,
+    /// /tasks/wall_seconds: the wall time of the task's last run (s; NaN until it ran).
     pub wall_seconds: f64,
     /// The error's bytes (trailing NULs dropped).
     pub error: Vec<u8>,
@@ -125,6 +138,7 @@ impl TaskRow {
         part_digest("tasks", &[], &[&b])
     }
 
+    /// The row's status, from its code ([`Status::from_code`]).
     pub fn status(&self) -> Status {
         Status::from_code(self.status)
     }
@@ -135,18 +149,27 @@ impl TaskRow {
 /// (empty where the file records no curve or snapshots).
 #[derive(Debug, Clone, PartialEq, Default)]
 pub struct RowData {
+    /// The [`FLOAT_FIELDS`] values, in their order.
     pub floats: Vec<f64>,
+    /// The [`INT_FIELDS`] values, in their order.
     pub ints: Vec<u64>,
+    /// The /msd row: MSD(t, t−1), t = 1..T (d^2).
     pub msd: Vec<f64>,
+    /// The /msd2 row: MSD(t, t−2), t = 1..T (d^2).
     pub msd2: Vec<f64>,
+    /// The row's slot of the /curves datasets.
     pub curve: crate::simulate::Curve,
+    /// /drops/step of the used slots: each drop's step index within the last cycle's path.
     pub drop_step: Vec<u32>,
+    /// /drops/strain of the used slots: the strain of each drop's step, γ or γ̃.
     pub drop_strain: Vec<f64>,
+    /// /drops/size of the used slots: each drop's size |Δσ| (|Δσ̃| for AQRD; E/d^2).
     pub drop_size: Vec<f64>,
     /// [N × 2] row-major.
     pub initial: Vec<f64>,
     /// [(T + 1) × N × 2] row-major.
     pub positions: Vec<f64>,
+    /// The particles' radii, one per particle (d).
     pub radius: Vec<f64>,
 }
 

@@ -62,7 +62,10 @@ mod objects;
 pub use checksum::*;
 pub use objects::*;
 
+/// The root attribute `format`: the format's name.
 pub const FORMAT: &str = "memsweep-sweep";
+/// The format version this memsweep writes and the newest it reads (module doc: what each
+/// version added).
 pub const FORMAT_VERSION: u32 = 5;
 /// The f64 per-step curves (`/curves/<name>`, [`crate::simulate::Curve`]); `iterations` is u32.
 pub const CURVE_F64: &[&str] = &["strain", "stress", "energy", "work"];
@@ -74,13 +77,18 @@ pub const ERROR_BYTES: usize = 400;
 /// Per-task status, written after the task's data.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
 pub enum Status {
+    /// Not started.
     Pending = 0,
+    /// Started, not finished: run again on resume.
     Running = 1,
+    /// Finished: its data and digests are written.
     Done = 2,
+    /// Failed: the error is in /tasks/error; run again with --retry-failed.
     Failed = 3,
 }
 
 impl Status {
+    /// The status of a stored code; an unknown code reads as pending.
     pub fn from_code(c: u8) -> Status {
         match c {
             1 => Status::Running,
@@ -89,6 +97,7 @@ impl Status {
             _ => Status::Pending,
         }
     }
+    /// Its name, `STATUS_NAMES[code]`.
     pub fn name(self) -> &'static str {
         match self {
             Status::Pending => "pending",
@@ -102,17 +111,23 @@ impl Status {
 /// A float summary field: name (= the `--json` key), definition with its docs/physics.md
 /// section (the dataset's `description`) and units (its `units`; None: dimensionless).
 pub struct FloatField {
+    /// The dataset's name under /summary, and the `--json` key.
     pub name: &'static str,
+    /// The definition with its docs/physics.md section: the dataset's `description`.
     pub doc: &'static str,
     /// Reduced units ([`UNITS`]), None for a dimensionless quantity.
     pub units: Option<&'static str>,
+    /// The value of a task's result.
     pub get: fn(&TaskResult) -> f64,
 }
 
 /// An integer summary field: a count (no units); name and definition as for [`FloatField`].
 pub struct IntField {
+    /// The dataset's name under /summary, and the `--json` key.
     pub name: &'static str,
+    /// The definition with its docs/physics.md section: the dataset's `description`.
     pub doc: &'static str,
+    /// The value of a task's result.
     pub get: fn(&TaskResult) -> u64,
 }
 
@@ -370,20 +385,31 @@ pub const DROP_SLOT_BYTES: u64 = 4 + 8 + 8;
 /// Where each task's rows live.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Layout {
+    /// The task of each row.
     pub tasks: Vec<Task>,
     /// Steps per amplitude K of each task.
     pub k: Vec<usize>,
+    /// T, the cycles of every task (§8).
     pub cycles: usize,
+    /// N, the particles of a packing (§1).
     pub n: usize,
+    /// Whether the per-step curves are stored (root attribute `record_curve`).
     pub record_curve: bool,
+    /// Whether the snapshots are stored (root attribute `record_snapshots`).
     pub record_snapshots: bool,
+    /// Per row: the first point of its curve in the /curves datasets.
     pub curve_offset: Vec<u64>,
+    /// Per row: the points of its curve, 1 + K + 4KT (0 without `record_curve`).
     pub curve_length: Vec<u64>,
+    /// Per row: the first of its slots in the /drops datasets.
     pub drop_offset: Vec<u64>,
+    /// Per row: its slots in the /drops datasets, 4K.
     pub drop_capacity: Vec<u64>,
 }
 
 impl Layout {
+    /// The layout of `tasks` with K of each in `k` (one per task): curve and drop slots back to
+    /// back in row order.
     pub fn new(
         tasks: Vec<Task>,
         k: Vec<usize>,
@@ -426,6 +452,7 @@ impl Layout {
         }
     }
 
+    /// The number of task rows.
     pub fn rows(&self) -> usize {
         self.tasks.len()
     }
@@ -435,12 +462,14 @@ impl Layout {
         crate::drive::cycle::task_steps(self.k[r], self.cycles)
     }
 
+    /// Points of the /curves datasets: the sum of the curve lengths.
     pub fn curve_total(&self) -> u64 {
         self.curve_offset
             .last()
             .map_or(0, |o| o + self.curve_length.last().unwrap())
     }
 
+    /// Slots of the /drops datasets: the sum of the drop capacities.
     pub fn drops_total(&self) -> u64 {
         self.drop_offset
             .last()
@@ -513,13 +542,22 @@ impl Layout {
 pub struct Provenance {
     /// "run", "sweep", "shard" or "merged".
     pub kind: String,
+    /// The job's name.
     pub job_name: String,
+    /// The job's text (for a run file: the task and the `--initial` state).
     pub job_text: String,
+    /// The effective config, every key.
     pub config_text: String,
+    /// SHA-256 (hex) of the canonical job.
     pub job_hash: String,
+    /// SHA-256 (hex) of the canonical config.
     pub config_hash: String,
+    /// The version of the memsweep that created the file.
     pub memsweep_version: String,
+    /// The commit memsweep was built from (`unknown` outside a git checkout; `-dirty` with
+    /// uncommitted changes).
     pub git_commit: String,
+    /// The creation time, UTC, RFC 3339.
     pub created: String,
     /// "i/K" for a shard file, "" otherwise.
     pub shard: String,
@@ -536,6 +574,7 @@ pub fn sha256_hex(text: &str) -> String {
     digest.iter().map(|b| format!("{b:02x}")).collect()
 }
 
+/// The `/tasks/protocol` code of a protocol: 0 AQS, 1 AQRD ([`PROTOCOL_NAMES`]).
 pub fn protocol_code(p: Protocol) -> u8 {
     match p {
         Protocol::Aqs => 0,
@@ -543,6 +582,7 @@ pub fn protocol_code(p: Protocol) -> u8 {
     }
 }
 
+/// The protocol of a `/tasks/protocol` code; None for an unknown code.
 pub fn protocol_from_code(c: u8) -> Option<Protocol> {
     match c {
         0 => Some(Protocol::Aqs),

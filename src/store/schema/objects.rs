@@ -5,6 +5,7 @@
 
 use super::*;
 
+/// The names of the `/tasks/protocol` codes, `PROTOCOL_NAMES[code]` (the dataset's `names`).
 pub const PROTOCOL_NAMES: &[&str] = &["aqs", "aqrd"];
 /// The names of the `/tasks/status` codes, `STATUS_NAMES[code]` (the dataset's `names`).
 pub const STATUS_NAMES: &[&str] = &["pending", "running", "done", "failed"];
@@ -26,7 +27,9 @@ pub const UNITS: &[(&str, &str)] = &[
 /// A group or a dataset.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum ObjectKind {
+    /// An HDF5 group.
     Group,
+    /// An HDF5 dataset.
     Dataset,
 }
 
@@ -39,6 +42,7 @@ pub struct SchemaObject {
     pub parent: &'static str,
     /// Its name in that group ("" for the root group).
     pub name: &'static str,
+    /// Group or dataset.
     pub kind: ObjectKind,
     /// The element type as the documentation names it ("" for a group).
     pub dtype: &'static str,
@@ -405,10 +409,13 @@ pub enum AttrType {
 /// A root attribute: its name, type, content and since when files have it.
 #[derive(Debug, Clone, Copy)]
 pub struct RootAttribute {
+    /// The attribute's name.
     pub name: &'static str,
+    /// Its type.
     pub ty: AttrType,
     /// The first format version read ([`OLDEST_READ_VERSION`] or later) whose files have it.
     pub since: u32,
+    /// What it holds, as docs/file-format.md says.
     pub description: &'static str,
 }
 
