@@ -10,6 +10,9 @@ use super::sums::{combine8, dot};
 use super::{Contact, Potential};
 use crate::error::SimError;
 
+/// A preconditioner M⁻¹ of a CG solve: z = M⁻¹ r for (r, z), both interleaved 2N vectors.
+pub type Preconditioner<'a> = &'a dyn Fn(&[f64], &mut [f64]);
+
 /// The Hessian of a configuration restricted to its non-rattlers. The blocks are crate-visible
 /// for the one reader that needs them whole, the LDLᵀ factorization (`minimize::factor`); only
 /// this module writes them.
@@ -293,7 +296,7 @@ impl Hessian {
         b: &[f64],
         rtol: f64,
         max_iterations: usize,
-        pc: &dyn Fn(&[f64], &mut [f64]),
+        pc: Preconditioner<'_>,
     ) -> (Vec<f64>, usize, f64) {
         self.pcg(b, rtol, max_iterations, Some(pc))
     }
@@ -313,7 +316,7 @@ impl Hessian {
         b: &[f64],
         rtol: f64,
         max_iterations: usize,
-        pc: Option<&dyn Fn(&[f64], &mut [f64])>,
+        pc: Option<Preconditioner<'_>>,
     ) -> (Vec<f64>, usize, f64) {
         let m = 2 * self.n;
         let mut x = vec![0.0; m];
@@ -597,7 +600,7 @@ mod tests {
             b: &[f64],
             rtol: f64,
             max_iterations: usize,
-            pc: Option<&dyn Fn(&[f64], &mut [f64])>,
+            pc: Option<Preconditioner<'_>>,
         ) -> (Vec<f64>, usize) {
             let precondition = |r: &[f64], z: &mut [f64]| match pc {
                 Some(pc) => {
@@ -674,7 +677,7 @@ mod tests {
                         z[k] = r[k] / (1.0 + (k % 3) as f64);
                     }
                 };
-                let given: &dyn Fn(&[f64], &mut [f64]) = &scaled;
+                let given: Preconditioner = &scaled;
                 for (pcname, pc) in [("block Jacobi", None), ("given", Some(given))] {
                     let (x, it, _) = match pc {
                         None => h.solve(&b, 1e-12, 10_000),

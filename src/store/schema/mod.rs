@@ -376,7 +376,6 @@ pub fn schema_attribute() -> String {
     format!("{FORMAT} {FORMAT_VERSION}, docs/file-format.md")
 }
 
-/// The names of the `/tasks/protocol` codes, `PROTOCOL_NAMES[code]` (the dataset's `names`).
 /// Bytes per curve point: strain, stress, energy, work (f64) and iterations (u32).
 pub const CURVE_POINT_BYTES: u64 = 8 * 4 + 4;
 /// Bytes per drop slot: step (u32), strain and size (f64).
