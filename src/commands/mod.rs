@@ -6,6 +6,7 @@
 pub mod bench;
 pub mod config;
 pub mod export;
+pub mod initial;
 pub mod merge;
 pub mod plan;
 pub mod report;
@@ -105,6 +106,9 @@ impl CommandError {
 }
 
 pub use crate::sweep::progress::utc_now;
+
+/// How errors name the command line as their source.
+pub const CLI: &str = "command line";
 
 /// Bytes in binary units ("12.30 MiB", "4.56 GiB"), as indicatif writes them.
 pub fn human_bytes(b: u64) -> String {

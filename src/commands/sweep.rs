@@ -7,7 +7,7 @@
 //! decides about the output (`sweep::output`) and tells the others, the file is created
 //! collectively, and the scheduler (`sweep::scheduler`) runs the rows.
 
-use super::{utc_now, CommandError};
+use super::{utc_now, CommandError, CLI};
 use crate::error::{InputError, SimError};
 use crate::simulate::{simulate_with, RunOptions, TaskResult};
 use crate::store::{Layout, Status, SweepFile};
@@ -120,8 +120,6 @@ pub struct SweepSummary {
     /// Tasks left unfinished: abandoned on a stop request or never handed out.
     pub remaining: usize,
 }
-
-const CLI: &str = "command line";
 
 /// Parses "i/K".
 pub fn parse_shard(s: &str) -> Result<(u64, u64), InputError> {
