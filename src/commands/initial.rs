@@ -77,8 +77,6 @@ pub(super) fn check_initial_fits(
     Ok(())
 }
 
-/// Simulates the task, with a progress bar (unless `--quiet` or `--json`) and SIGINT/SIGTERM
-
 /// Reads `--initial`: a memsweep .h5 file (a row's initial state or snapshot t), extended XYZ,
 /// or the plain-text format of `model::snapshot`. A text file is read once, for both the format
 /// test and the parse; an .h5 file only through HDF5.

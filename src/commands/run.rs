@@ -300,6 +300,7 @@ pub fn run(args: &RunArgs) -> Result<(), CommandError> {
     Ok(())
 }
 
+/// Simulates the task, with a progress bar (unless `--quiet` or `--json`) and SIGINT/SIGTERM
 /// stopping it; returns the result and the wall time in seconds.
 fn simulate_with_progress(
     args: &RunArgs,
