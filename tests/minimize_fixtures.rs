@@ -254,6 +254,62 @@ fn fire_reports_max_iterations_and_non_finite() {
     assert_eq!(st.termination, Termination::NonFinite);
 }
 
+/// The fixture's minimum with every particle displaced uniformly in ±5e-4 per coordinate
+/// (real frame; seeded), inside its basin.
+fn perturbed(fix: &serde_json::Value, seed: u64) -> Packing {
+    let mut start = packing(fix, "positions", 0.0);
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+    for i in 0..start.n() {
+        start.displace_real(
+            i,
+            1e-3 * (rng.random::<f64>() - 0.5),
+            1e-3 * (rng.random::<f64>() - 0.5),
+        );
+    }
+    start
+}
+
+/// FIRE's two loops (`Fire::minimize`, and `Polish::minimize` with the Newton polish) run the same
+/// iteration: with a polish that never starts (`below` = 0) the second gives the first's result
+/// bit for bit — every position and the stats — unconstrained and along the fixture's pattern,
+/// from a perturbed N = 64 packing to ftol = 1e-13. Exact equality: the same operations in the
+/// same order.
+#[test]
+fn a_polish_that_never_starts_is_plain_fire_bit_for_bit() {
+    let fix = load("packing_N64.json");
+    let start = perturbed(&fix, 5);
+    let (cx, cy) = cols(&fix["pattern"]["c"]);
+    for c in [None, Some((&cx[..], &cy[..]))] {
+        let mut plain = start.clone();
+        let a = fire(1e-13).minimize(
+            &mut plain,
+            &mut ForceField::new(Potential::Hertz, 0.25),
+            c,
+            None,
+        );
+        let mut gated = start.clone();
+        let b = Polish {
+            below: 0.0,
+            forcing: 0.0,
+            cache: None,
+        }
+        .minimize(
+            &mut fire(1e-13),
+            &mut gated,
+            &mut ForceField::new(Potential::Hertz, 0.25),
+            c,
+            None,
+        );
+        let case = if c.is_some() { "along c" } else { "free" };
+        assert_eq!(a.termination, Termination::Converged, "{case}");
+        assert!(a.iterations > 100, "{case}: a real minimization");
+        assert_eq!(a, b, "{case}: stats");
+        let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+        assert_eq!(bits(&plain.sx), bits(&gated.sx), "{case}: s_x");
+        assert_eq!(bits(&plain.sy), bits(&gated.sy), "{case}: s_y");
+    }
+}
+
 /// The Newton–CG polish (FIRE to 1e-8, then Newton; and the presets' variant: from 1e-5, inexact
 /// Newton, CG preconditioned by a sparse factor) reaches the same minimum as plain FIRE: from
 /// the same perturbed start both end below ftol = 1e-13 with the reference energy and stress,
@@ -264,15 +320,7 @@ fn fire_reports_max_iterations_and_non_finite() {
 fn newton_polish_reaches_the_same_minimum_as_fire() {
     for name in ["packing_N64.json", "packing_N256.json"] {
         let fix = load(name);
-        let mut start = packing(&fix, "positions", 0.0);
-        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(2);
-        for i in 0..start.n() {
-            start.displace_real(
-                i,
-                1e-3 * (rng.random::<f64>() - 0.5),
-                1e-3 * (rng.random::<f64>() - 0.5),
-            );
-        }
+        let start = perturbed(&fix, 2);
         let (cx, cy) = cols(&fix["pattern"]["c"]);
         for constrained in [false, true] {
             let c = if constrained {

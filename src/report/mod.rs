@@ -25,6 +25,7 @@
 pub mod aggregate;
 mod chart;
 pub mod plots;
+pub mod quantity;
 mod read;
 pub mod stats;
 pub mod table;
