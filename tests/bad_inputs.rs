@@ -339,6 +339,12 @@ fn cli_workspace() -> tempfile::TempDir {
     std::fs::write(p.join("garbage.h5"), "this is not an HDF5 file\n").unwrap();
     std::fs::write(p.join("existing.h5"), "an existing output\n").unwrap();
     std::fs::write(p.join("initial.txt"), "N 4\nL abc\n").unwrap();
+    // Extended XYZ as far as the format test reads it (a count, then a Lattice= line).
+    std::fs::write(
+        p.join("state.xyz"),
+        "2\nLattice=\"9 0 0 0 9 0 0 0 1\" Properties=species:S:1:pos:R:3\n",
+    )
+    .unwrap();
     // A text state of the config's N in another box (L = 9 instead of 8.849…).
     let mut other_box = String::from("N 64\nL 9.0\ngamma 0.0\n");
     for i in 0..64 {
@@ -563,6 +569,12 @@ fn run_initial_cases() -> Vec<Case> {
             "run --initial-snapshot with a text state",
             run(&["--initial", "initial.txt", "--initial-snapshot", "2"]),
             "command line: --initial-snapshot applies to a memsweep .h5 state only; initial.txt is a text state",
+            "",
+        ),
+        (
+            "run --initial-row with an extended-XYZ state",
+            run(&["--initial", "state.xyz", "--initial-row", "1"]),
+            "command line: --initial-row applies to a memsweep .h5 state only; state.xyz is extended XYZ",
             "",
         ),
         (

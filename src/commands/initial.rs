@@ -132,14 +132,7 @@ fn load_xyz_initial(
     row: Option<usize>,
     shown: &str,
 ) -> Result<Packing, CommandError> {
-    if row.is_some() {
-        return Err(InputError::new(
-            CLI,
-            "--initial-row",
-            format!("applies to a memsweep .h5 state only; {shown} is extended XYZ"),
-        )
-        .into());
-    }
+    refuse_h5_only(&[("--initial-row", row.is_some())], shown, "extended XYZ")?;
     let which = match snapshot {
         None => None,
         Some("initial") => Some("initial".to_string()),
@@ -160,21 +153,29 @@ fn load_text_initial(
     row: Option<usize>,
     shown: &str,
 ) -> Result<Packing, CommandError> {
-    // Options that only apply to an .h5 state are errors here, not silently ignored.
-    for (key, given) in [
-        ("--initial-snapshot", snapshot.is_some()),
-        ("--initial-row", row.is_some()),
-    ] {
-        if given {
-            return Err(InputError::new(
-                CLI,
-                key,
-                format!("applies to a memsweep .h5 state only; {shown} is a text state"),
-            )
-            .into());
-        }
-    }
+    refuse_h5_only(
+        &[
+            ("--initial-snapshot", snapshot.is_some()),
+            ("--initial-row", row.is_some()),
+        ],
+        shown,
+        "a text state",
+    )?;
     Ok(parse_text(&text?, shown)?)
+}
+
+/// Refuses the options (key, given) that apply to a memsweep .h5 state only, for a state of
+/// another kind (`kind`, e.g. "extended XYZ"): an error, not silently ignored.
+fn refuse_h5_only(options: &[(&str, bool)], shown: &str, kind: &str) -> Result<(), CommandError> {
+    match options.iter().find(|(_, given)| *given) {
+        Some((key, _)) => Err(InputError::new(
+            CLI,
+            *key,
+            format!("applies to a memsweep .h5 state only; {shown} is {kind}"),
+        )
+        .into()),
+        None => Ok(()),
+    }
 }
 
 /// Reads an .h5 `--initial`: row `row`'s initial state or its snapshot `snapshot` (a cycle
