@@ -12,7 +12,7 @@ export OMPI_ALLOW_RUN_AS_ROOT=1 OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1 OMPI_MCA_rmaps_
 export HDF5_USE_FILE_LOCKING=FALSE
 cargo fmt --all -- --check
 cargo clippy --release --all-targets -- -D warnings
-# The library's docs: every public item documented (#![warn(missing_docs)]), no broken link.
+# The library's docs: every public item documented (missing_docs, Cargo.toml), no broken link.
 RUSTDOCFLAGS="-D warnings" cargo doc --release --lib --no-deps --quiet
 cargo test --release
 if [[ ${MEMSWEEP_SKIP_SLURM:-0} == 1 ]]; then

@@ -9,8 +9,6 @@
 // Numerical kernels index several parallel arrays (positions, forces, pattern) with one index;
 // iterator chains over zipped slices would hide that structure.
 #![allow(clippy::needless_range_loop)]
-// Every public item of the library has a doc comment (CI denies warnings).
-#![warn(missing_docs)]
 
 mod avx2;
 pub mod commands;
