@@ -357,15 +357,7 @@ fn the_tutorials_pandas_code_keeps_the_aqs_and_aqrd_groups() {
             .arg("-o")
             .arg(d.join("export")),
     );
-    let tutorial =
-        std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("docs/tutorial.md"))
-            .unwrap();
-    let code = tutorial
-        .split("<!-- pandas-snippet -->")
-        .nth(1)
-        .and_then(|r| r.split("```python").nth(1))
-        .and_then(|r| r.split("```").next())
-        .expect("docs/tutorial.md has a python block after <!-- pandas-snippet -->");
+    let code = doc_python_block("docs/tutorial.md", "<!-- pandas-snippet -->");
     // The snippet's own groupby `g` and its means `means`, one row per group.
     let check = r#"
 import json
@@ -663,15 +655,7 @@ with h5py.File(sys.argv[1], "r") as f:
     assert!(statuses.iter().all(|&s| s == "done"), "{statuses:?}");
 
     // The documented snippet: the schema line, then one line per group and dataset.
-    let doc =
-        std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("docs/file-format.md"))
-            .unwrap();
-    let code = doc
-        .split("<!-- h5py-attributes-snippet -->")
-        .nth(1)
-        .and_then(|r| r.split("```python").nth(1))
-        .and_then(|r| r.split("```").next())
-        .expect("docs/file-format.md has a python block after <!-- h5py-attributes-snippet -->");
+    let code = doc_python_block("docs/file-format.md", "<!-- h5py-attributes-snippet -->");
     std::fs::write(d.join("attributes.py"), code).unwrap();
     let out = run_ok(Command::new(python).arg(d.join("attributes.py")).arg(&h5));
     let text = String::from_utf8_lossy(&out.stdout);

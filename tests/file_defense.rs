@@ -118,14 +118,18 @@ fn stale_locks_and_orphans_are_taken_over() {
     let d = scratch("stale");
     let out = d.join("run.h5");
     let dead = 999_999_999u32;
-    std::fs::write(
-        d.join("run.h5.lock"),
-        format!(
-            "host {}\npid {dead}\nstarted 2026-01-01T00:00:00Z\ncommand memsweep run\n",
-            memsweep::store::lock::host_name()
-        ),
-    )
-    .unwrap();
+    // A lock file naming this host and a process that is not running.
+    let write_stale_lock = || {
+        std::fs::write(
+            d.join("run.h5.lock"),
+            format!(
+                "host {}\npid {dead}\nstarted 2026-01-01T00:00:00Z\ncommand memsweep run\n",
+                memsweep::store::lock::host_name()
+            ),
+        )
+        .unwrap()
+    };
+    write_stale_lock();
     let orphan = d.join(format!(".run.h5.partial-{dead}"));
     let alive = d.join(format!(".run.h5.partial-{}", std::process::id()));
     std::fs::write(&orphan, b"half a file").unwrap();
@@ -151,14 +155,7 @@ fn stale_locks_and_orphans_are_taken_over() {
     assert!(!d.join("run.h5.lock").exists());
     // `status --json` says the same: a stale lock (its writer is not running) and the temporary
     // file of a running process.
-    std::fs::write(
-        d.join("run.h5.lock"),
-        format!(
-            "host {}\npid {dead}\nstarted 2026-01-01T00:00:00Z\ncommand memsweep run\n",
-            memsweep::store::lock::host_name()
-        ),
-    )
-    .unwrap();
+    write_stale_lock();
     let st = run_ok(memsweep().args(["status", "--json"]).arg(&out));
     let j: serde_json::Value = serde_json::from_slice(&st.stdout).unwrap();
     assert_eq!(j["writer"]["running"], false, "{j}");

@@ -463,15 +463,7 @@ fn the_documented_h5py_snippet_reads_the_file() {
     let _g = mpi_lock();
     let d = tmp();
     let r = reference(d.path());
-    let doc =
-        std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("docs/file-format.md"))
-            .unwrap();
-    let start = doc
-        .find("<!-- h5py-snippet -->")
-        .expect("docs/file-format.md has the h5py snippet marker");
-    let code = &doc[start..];
-    let code = &code[code.find("```python").unwrap() + 9..];
-    let code = &code[..code.find("```").unwrap()];
+    let code = doc_python_block("docs/file-format.md", "<!-- h5py-snippet -->");
     let script = d.path().join("snippet.py");
     std::fs::write(&script, code).unwrap();
     // Debian's python3-h5py lives with /usr/bin/python3 (installed by scripts/bootstrap.sh --test).

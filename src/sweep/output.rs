@@ -125,13 +125,7 @@ pub fn decide(
     };
     drop(existing);
     if policy.force {
-        let aside = PathBuf::from(format!(
-            "{}.replaced-{}",
-            out.display(),
-            utc_now().replace(':', "")
-        ));
-        std::fs::rename(out, &aside)
-            .map_err(|e| OutputError::Other(format!("{shown}: cannot move it aside: {e}")))?;
+        let aside = move_aside(out, &shown, "replaced")?;
         log(&format!(
             "memsweep sweep: --force: {mismatch}; moved the old file to {} (nothing deleted)",
             aside.display()
@@ -413,13 +407,7 @@ pub fn grow(
             return Err(e);
         }
     };
-    let aside = PathBuf::from(format!(
-        "{}.before-growth-{}",
-        out.display(),
-        utc_now().replace(':', "")
-    ));
-    std::fs::rename(out, &aside)
-        .map_err(|e| OutputError::Other(format!("{shown}: cannot move it aside: {e}")))?;
+    let aside = move_aside(out, &shown, "before-growth")?;
     if let Err(e) = std::fs::rename(&tmp, out) {
         let _ = std::fs::rename(&aside, out);
         return Err(OutputError::Other(format!(
@@ -473,6 +461,19 @@ pub fn place(tmp: &Path, to: &Path) -> Result<(), OutputError> {
             tmp.display()
         ))),
     }
+}
+
+/// Renames `out` (shown as `shown`) to `<out>.<tag>-<UTC time>` beside it (nothing is deleted)
+/// and returns the new path.
+fn move_aside(out: &Path, shown: &str, tag: &str) -> Result<PathBuf, OutputError> {
+    let aside = PathBuf::from(format!(
+        "{}.{tag}-{}",
+        out.display(),
+        utc_now().replace(':', "")
+    ));
+    std::fs::rename(out, &aside)
+        .map_err(|e| OutputError::Other(format!("{shown}: cannot move it aside: {e}")))?;
+    Ok(aside)
 }
 
 #[cfg(test)]

@@ -264,3 +264,16 @@ impl Rng {
         lo + (hi - lo) * (self.next() >> 11) as f64 / (1u64 << 53) as f64
     }
 }
+
+/// The first ```python block after `marker` in the documentation page `page` (relative to the
+/// repository root): the snippet a test runs as the page shows it.
+pub fn doc_python_block(page: &str, marker: &str) -> String {
+    let doc = std::fs::read_to_string(PathBuf::from(env!("CARGO_MANIFEST_DIR")).join(page))
+        .unwrap_or_else(|e| panic!("{page}: {e}"));
+    doc.split(marker)
+        .nth(1)
+        .and_then(|r| r.split("```python").nth(1))
+        .and_then(|r| r.split("```").next())
+        .unwrap_or_else(|| panic!("{page} has a python block after {marker}"))
+        .to_string()
+}
